@@ -1,0 +1,35 @@
+# rptcal — set-up is two commands: `make demo` and `make test`.
+# Each creates or refreshes .venv (only Python >= 3.11 is needed on the machine).
+
+PYTHON ?= python3
+VENV   := .venv
+BIN    := $(VENV)/bin
+STAMP  := $(VENV)/.installed
+
+.PHONY: demo test lint bench clean venv
+
+$(BIN)/python:
+	$(PYTHON) -m venv $(VENV)
+
+$(STAMP): pyproject.toml | $(BIN)/python
+	$(BIN)/python -m pip install --quiet --upgrade pip
+	$(BIN)/python -m pip install --quiet -e ".[dev]"
+	@touch $(STAMP)
+
+venv: $(STAMP)
+
+test: $(STAMP)
+	$(BIN)/python -m pytest -q -p no:cacheprovider tests
+
+lint: $(STAMP)
+	$(BIN)/ruff check rptcal tests benchmarks
+
+demo: $(STAMP)
+	$(BIN)/rptcal synth build/demo-synth --seed 0 --force
+	@echo "demo: synthetic reference datasets written to build/demo-synth (see datasets/README.md)"
+
+bench: $(STAMP)
+	@for f in benchmarks/bench_*.py; do echo "== $$f"; $(BIN)/python $$f || exit 1; done
+
+clean:
+	rm -rf build .pytest_cache

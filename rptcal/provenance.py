@@ -1,0 +1,83 @@
+"""Provenance: input file hashes, the command line and the code revision that made an output."""
+
+from __future__ import annotations
+
+import hashlib
+import shlex
+import subprocess
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+from rptcal.errors import InputError
+
+PROVENANCE_COLUMNS = ("path", "sha256", "fragment", "command", "creator_version")
+
+
+@dataclass(frozen=True)
+class ProvenanceRow:
+    """One input of a fragment or bundle (SPEC §5 ``/provenance``)."""
+
+    path: str
+    sha256: str
+    fragment: str
+    command: str
+    creator_version: str
+
+    def as_tuple(self) -> tuple[str, ...]:
+        return (self.path, self.sha256, self.fragment, self.command, self.creator_version)
+
+
+def file_sha256(path: str | Path, chunk: int = 1 << 20) -> str:
+    """SHA-256 of a file's bytes, as 64 lowercase hex digits.
+
+    Raises
+    ------
+    InputError
+        If the file does not exist or cannot be read.
+    """
+    p = Path(path)
+    h = hashlib.sha256()
+    try:
+        with p.open("rb") as fh:
+            while block := fh.read(chunk):
+                h.update(block)
+    except FileNotFoundError:
+        raise InputError(f"{p}: file not found") from None
+    except OSError as exc:
+        raise InputError(f"{p}: cannot read ({exc.strerror or exc})") from None
+    return h.hexdigest()
+
+
+def command_line(default: str | None = None) -> str:
+    """The command line of this process when it is the ``rptcal`` CLI, else ``default``."""
+    argv0 = Path(sys.argv[0]).name if sys.argv else ""
+    if argv0 in ("rptcal", "rptcal.exe", "__main__.py"):
+        return shlex.join(["rptcal", *sys.argv[1:]])
+    return default if default is not None else shlex.join(["python", *sys.argv])
+
+
+def git_revision() -> str:
+    """The git revision of the rptcal source tree (``<sha>`` or ``<sha>-dirty``), or ``""``."""
+    here = Path(__file__).resolve().parent
+    try:
+        top = subprocess.run(["git", "-C", str(here), "rev-parse", "--show-toplevel"],
+                             capture_output=True, text=True, timeout=5, check=True).stdout.strip()
+        if not (Path(top) / "rptcal" / "provenance.py").exists():
+            return ""
+        sha = subprocess.run(["git", "-C", top, "rev-parse", "HEAD"], capture_output=True,
+                             text=True, timeout=5, check=True).stdout.strip()
+        dirty = subprocess.run(["git", "-C", top, "status", "--porcelain", "--", "rptcal"],
+                               capture_output=True, text=True, timeout=5, check=True).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return ""
+    return f"{sha}-dirty" if dirty else sha
+
+
+def creator_version() -> str:
+    """The rptcal version, with the git revision when running from a checkout."""
+    from rptcal import __version__
+
+    rev = git_revision()
+    return f"{__version__}+g{rev[:12]}{'-dirty' if rev.endswith('-dirty') else ''}" if rev \
+        else __version__
