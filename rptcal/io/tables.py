@@ -1,0 +1,874 @@
+"""Tabular input files (SPEC §3.1): CSV, Parquet, HDF5, MATLAB .mat → a DataFrame in SI units.
+
+:func:`read_table` chooses the format by the file's suffix:
+
+``.csv``, ``.txt``, ``.tsv``
+    Text with a header line. The delimiter is detected (``,`` ``;`` tab ``|`` or blanks); with ``;``
+    and numbers such as ``1,5`` the decimal separator is the comma. UTF-8 (with or without BOM),
+    falling back to Latin-1.
+``.parquet``, ``.pq``
+    Any Parquet table (a named pandas index becomes a column).
+``.h5``, ``.hdf5``, ``.hdf``
+    One 1-D dataset per column, at the root or under ``group`` (if the root holds no columns but
+    exactly one group does, that group is used). A dataset attribute ``unit`` (or ``units``) gives
+    the unit of a column whose name has none. A pandas ``to_hdf`` table in ``fixed`` format is read
+    without PyTables when its columns are numeric; pandas string blocks are stored as pickled
+    Python objects, which rptcal never loads, so such a file is refused with a clear message.
+``.mat``
+    MATLAB v5 (``scipy.io.loadmat``) or v7.3 (HDF5, read with h5py): one variable per column, or a
+    single struct whose fields are the columns. Column and row vectors are flattened, char arrays
+    and cell arrays of char become strings, ``logical`` becomes bool. Scalar variables beside
+    vector columns are metadata and are skipped (listed in ``df.attrs["skipped"]``).
+
+The columns are then renamed to canonical names (channel map first, then the ``[unit]`` stripped),
+numeric columns are converted to SI float64, and other columns (``mode``, ``run_id``) are kept as
+strings; ``converged`` is parsed to bool. Every error is an :class:`~rptcal.errors.InputError` with
+one line naming the file, the column and the 1-based data row (the header is not counted).
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import os
+import re
+from collections.abc import Iterable, Mapping
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pandas as pd
+
+from rptcal.errors import InputError
+from rptcal.io.atomic import atomic_write
+from rptcal.io.channels import apply_channel_map, load_channel_map
+from rptcal.io.units import split_unit, to_si
+
+__all__ = [
+    "TEXT_SUFFIXES",
+    "PARQUET_SUFFIXES",
+    "HDF5_SUFFIXES",
+    "MAT_SUFFIXES",
+    "read_table",
+    "numeric_column",
+    "bool_column",
+    "write_table",
+]
+
+TEXT_SUFFIXES = (".csv", ".txt", ".tsv")
+PARQUET_SUFFIXES = (".parquet", ".pq")
+HDF5_SUFFIXES = (".h5", ".hdf5", ".hdf")
+MAT_SUFFIXES = (".mat",)
+_ALL_SUFFIXES = TEXT_SUFFIXES + PARQUET_SUFFIXES + HDF5_SUFFIXES + MAT_SUFFIXES
+
+_HDF5_SIGNATURE = b"\x89HDF\r\n\x1a\n"
+_TRUE = {"true", "t", "yes", "y", "1", "1.0", "on"}
+_FALSE = {"false", "f", "no", "n", "0", "0.0", "off"}
+
+
+# --------------------------------------------------------------------------------------------
+# public API
+# --------------------------------------------------------------------------------------------
+
+def read_table(path: str | os.PathLike, *, channels: Mapping[str, str] | str | os.PathLike |
+               None = None, group: str | None = None, required: Iterable[str] = (),
+               booleans: Iterable[str] = ("converged",),
+               text: Iterable[str] = ("mode", "run_id")) -> pd.DataFrame:
+    """Read a table file into a DataFrame with canonical column names and SI values.
+
+    Parameters
+    ----------
+    path : str or path-like
+        The file; the format follows its suffix (see the module documentation).
+    channels : dict, str, path-like or None
+        A channel map (canonical → raw logger name) or the path of a channel map TOML file.
+    group : str or None
+        HDF5 / MATLAB v7.3 only: the group that holds the column datasets.
+    required : iterable of str
+        Canonical column names that must be present.
+    booleans : iterable of str
+        Canonical columns parsed to bool (``true/false``, ``1/0``, ``yes/no``).
+    text : iterable of str
+        Canonical columns always kept as strings, even if they look numeric (run ids ``1, 2``
+        stay ``"1", "2"``).
+
+    Returns
+    -------
+    pandas.DataFrame
+        Columns renamed to canonical names; numeric columns float64 in SI; non-numeric columns
+        as strings. ``attrs["path"]`` is the file, ``attrs["units"]`` maps each column to the unit
+        it was given in (``None`` if it had none), ``attrs["skipped"]`` lists ignored entries.
+
+    Raises
+    ------
+    InputError
+        The file is missing, unreadable, empty or of unknown format; a unit is unknown; a column
+        with a unit holds a non-number; two columns give the same name; a required column is
+        missing; HDF5/MATLAB columns differ in length.
+    """
+    source = Path(path)
+    if not source.exists():
+        raise InputError(f"{source}: no such file")
+    if source.is_dir():
+        raise InputError(f"{source}: is a folder, expected a table file")
+    if source.stat().st_size == 0:
+        raise InputError(f"{source}: empty file")
+    suffix = source.suffix.lower()
+    skipped: list[str] = []
+    if suffix in TEXT_SUFFIXES:
+        raw = _read_text(source)
+    elif suffix in PARQUET_SUFFIXES:
+        raw = _read_parquet(source)
+    elif suffix in HDF5_SUFFIXES:
+        raw = _frame_from_columns(source, _read_hdf5(source, group, skipped), skipped)
+    elif suffix in MAT_SUFFIXES:
+        raw = _frame_from_columns(source, _read_mat(source, group, skipped), skipped)
+    else:
+        known = ", ".join(_ALL_SUFFIXES)
+        raise InputError(f"{source}: unknown table format '{source.suffix}' (known: {known})")
+
+    if raw.shape[1] == 0:
+        raise InputError(f"{source}: no columns")
+    if raw.shape[0] == 0:
+        raise InputError(f"{source}: no data rows")
+
+    cmap = channels
+    if cmap is not None and not isinstance(cmap, Mapping):
+        cmap = load_channel_map(cmap)
+    renames = apply_channel_map([str(c) for c in raw.columns], cmap, source)
+    bool_names = set(booleans)
+    text_names = set(text)
+
+    data: dict[str, object] = {}
+    units: dict[str, str | None] = {}
+    origin: dict[str, str] = {}
+    for position, column in enumerate(raw.columns):
+        raw_name = str(column)
+        name, unit = split_unit(renames.get(raw_name, raw_name))
+        if not name:
+            raise InputError(f"{source}: column {position + 1} ('{raw_name}') has no name")
+        if name in data:
+            raise InputError(f"{source}: columns '{origin[name]}' and '{raw_name}' both give "
+                             f"the column '{name}'")
+        series = raw.iloc[:, position]
+        where = f"{source}: column '{raw_name}'"
+        if name in bool_names:
+            data[name] = _parse_bool(series, where)
+        elif name in text_names and unit is None:
+            data[name] = _as_text(series)
+        elif unit is not None:
+            data[name] = to_si(_to_float(series, where), unit, where=where)
+        else:
+            data[name] = _auto_convert(series)
+        units[name] = unit
+        origin[name] = raw_name
+
+    frame = pd.DataFrame(data, index=pd.RangeIndex(raw.shape[0]))
+    missing = [c for c in required if c not in frame.columns]
+    if missing:
+        found = ", ".join(frame.columns)
+        what = "column" if len(missing) == 1 else "columns"
+        names = ", ".join(f"'{c}'" for c in missing)
+        raise InputError(f"{source}: missing {what} {names} (columns: {found})")
+    frame.attrs["path"] = str(source)
+    frame.attrs["units"] = units
+    frame.attrs["skipped"] = skipped
+    return frame
+
+
+def numeric_column(df: pd.DataFrame, name: str, *, allow_nan: bool = False) -> np.ndarray:
+    """One column as float64, with a precise error for the first bad cell.
+
+    Parameters
+    ----------
+    df : pandas.DataFrame
+        A table from :func:`read_table` (its ``attrs["path"]`` names the file in errors).
+    name : str
+        The canonical column name.
+    allow_nan : bool
+        Accept missing values (NaN). Infinite values are never accepted unless this is true.
+
+    Returns
+    -------
+    numpy.ndarray
+        float64 copy of the column [SI unit of the column].
+
+    Raises
+    ------
+    InputError
+        The column is missing (the message lists the columns), a cell is not a number
+        (``file: column 'x', row 17: not a number ('abc')``), or a value is NaN/inf and
+        ``allow_nan`` is false.
+    """
+    source = df.attrs.get("path", "<table>")
+    if name not in df.columns:
+        found = ", ".join(str(c) for c in df.columns)
+        raise InputError(f"{source}: no column '{name}' (columns: {found})")
+    values = _to_float(df[name], f"{source}: column '{name}'")
+    if not allow_nan:
+        bad = np.flatnonzero(~np.isfinite(values))
+        if bad.size:
+            row = int(bad[0])
+            what = "missing value" if np.isnan(values[row]) else f"not finite ({values[row]})"
+            more = f" ({bad.size} such rows)" if bad.size > 1 else ""
+            raise InputError(f"{source}: column '{name}', row {row + 1}: {what}{more}")
+    return values
+
+
+def bool_column(df: pd.DataFrame, name: str) -> np.ndarray:
+    """One column as bool (``true/false``, ``yes/no``, ``1/0``).
+
+    Parameters
+    ----------
+    df : pandas.DataFrame
+        A table from :func:`read_table`.
+    name : str
+        The column name.
+
+    Returns
+    -------
+    numpy.ndarray
+        bool array.
+
+    Raises
+    ------
+    InputError
+        The column is missing or a cell is not a boolean.
+    """
+    source = df.attrs.get("path", "<table>")
+    if name not in df.columns:
+        found = ", ".join(str(c) for c in df.columns)
+        raise InputError(f"{source}: no column '{name}' (columns: {found})")
+    return _parse_bool(df[name], f"{source}: column '{name}'")
+
+
+def write_table(df: pd.DataFrame, path: str | os.PathLike, *, force: bool = False) -> Path:
+    """Write a table atomically, format by suffix.
+
+    ``.csv`` (comma, full float precision), ``.parquet``/``.pq`` (zstd), ``.h5``/``.hdf5``/``.hdf``
+    (one gzip-compressed dataset per column under the root, strings as UTF-8 variable length,
+    column order in the root attribute ``columns``). The index is not written.
+
+    Parameters
+    ----------
+    df : pandas.DataFrame
+        The table; column names must be strings and unique.
+    path : str or path-like
+        The output file.
+    force : bool
+        Replace an existing file.
+
+    Returns
+    -------
+    Path
+        The written file.
+
+    Raises
+    ------
+    OutputExistsError
+        The file exists and ``force`` is false.
+    InputError
+        Unknown suffix, or non-string / duplicate column names.
+    """
+    target = Path(path)
+    suffix = target.suffix.lower()
+    columns = [c for c in df.columns]
+    if any(not isinstance(c, str) for c in columns) or len(set(columns)) != len(columns):
+        raise InputError(f"{target}: column names must be unique strings to be written")
+    if suffix not in (".csv", *PARQUET_SUFFIXES, *HDF5_SUFFIXES):
+        raise InputError(f"{target}: cannot write a table as '{target.suffix}' "
+                         f"(use .csv, .parquet or .h5)")
+    plain = df.copy()
+    plain.attrs = {}
+    with atomic_write(target, force=force) as tmp:
+        if suffix == ".csv":
+            plain.to_csv(tmp, index=False, lineterminator="\n")
+        elif suffix in PARQUET_SUFFIXES:
+            plain.to_parquet(tmp, index=False, compression="zstd")
+        else:
+            _write_hdf5(plain, tmp)
+    return target
+
+
+# --------------------------------------------------------------------------------------------
+# column conversion
+# --------------------------------------------------------------------------------------------
+
+def _is_blank(value) -> bool:
+    if value is None:
+        return True
+    if isinstance(value, float) and np.isnan(value):
+        return True
+    if isinstance(value, str) and value.strip().lower() in ("", "nan", "na", "n/a", "null"):
+        return True
+    return value is pd.NA or value is pd.NaT
+
+
+_BLANK_WORDS = ["", "nan", "na", "n/a", "null"]
+
+
+def _blank_mask(series: pd.Series) -> np.ndarray:
+    """True where a cell is missing (NaN/None) or a blank / NA word."""
+    missing = series.isna().to_numpy(dtype=bool)
+    words = series.astype(object).where(~missing, "").map(
+        lambda v: v.strip().lower() if isinstance(v, str) else v)
+    return missing | words.isin(_BLANK_WORDS).to_numpy(dtype=bool)
+
+
+def _to_float(series: pd.Series, where: str) -> np.ndarray:
+    """float64 values of a column; the first cell that is not a number is an error."""
+    if pd.api.types.is_bool_dtype(series.dtype) or pd.api.types.is_numeric_dtype(series.dtype):
+        if pd.api.types.is_complex_dtype(series.dtype):
+            raise InputError(f"{where}: complex values are not supported")
+        return series.to_numpy(dtype=np.float64, na_value=np.nan)
+    coerced = pd.to_numeric(series, errors="coerce")
+    values = coerced.to_numpy(dtype=np.float64, na_value=np.nan)
+    nan_rows = np.isnan(values)
+    if nan_rows.any():
+        bad = np.flatnonzero(nan_rows & ~_blank_mask(series))
+        if bad.size:
+            row = int(bad[0])
+            raise InputError(f"{where}, row {row + 1}: not a number ('{series.iloc[row]}')")
+    return values
+
+
+def _auto_convert(series: pd.Series):
+    """Numbers → float64; bool stays bool; text columns that are all numbers → float64."""
+    dtype = series.dtype
+    if pd.api.types.is_bool_dtype(dtype):
+        return series.to_numpy()
+    if pd.api.types.is_numeric_dtype(dtype) and not pd.api.types.is_complex_dtype(dtype):
+        return series.to_numpy(dtype=np.float64, na_value=np.nan)
+    if pd.api.types.is_datetime64_any_dtype(dtype) or pd.api.types.is_timedelta64_dtype(dtype):
+        return series
+    coerced = pd.to_numeric(series, errors="coerce")
+    lost = coerced.isna().to_numpy(dtype=bool) & ~_blank_mask(series)
+    if not lost.any() and coerced.notna().any():
+        return coerced.to_numpy(dtype=np.float64, na_value=np.nan)
+    return _as_text(series)
+
+
+def _as_text(series: pd.Series) -> pd.Series:
+    """A column as strings; whole numbers given as numbers keep no ``.0`` (run ids)."""
+    def text(value):
+        if isinstance(value, str) or _is_blank(value):
+            return value if isinstance(value, str) else np.nan
+        if isinstance(value, float | np.floating) and float(value).is_integer():
+            return str(int(value))
+        if isinstance(value, bytes | np.bytes_):
+            return _decode(value)
+        return str(value)
+
+    return series.astype(object).map(text).astype("str")
+
+
+def _parse_bool(series: pd.Series, where: str) -> np.ndarray:
+    if pd.api.types.is_bool_dtype(series.dtype):
+        return series.to_numpy(dtype=bool)
+    out = np.empty(len(series), dtype=bool)
+    for row, cell in enumerate(series.tolist()):
+        if isinstance(cell, (bool, np.bool_)):
+            out[row] = bool(cell)
+            continue
+        if isinstance(cell, (int, float, np.integer, np.floating)) and not _is_blank(cell):
+            text = repr(float(cell))
+        else:
+            text = "" if _is_blank(cell) else str(cell).strip().lower()
+        if text in _TRUE:
+            out[row] = True
+        elif text in _FALSE:
+            out[row] = False
+        else:
+            raise InputError(f"{where}, row {row + 1}: not a boolean ('{cell}'; use true/false)")
+    return out
+
+
+def _frame_from_columns(source: Path, columns: dict[str, object],
+                        skipped: list[str]) -> pd.DataFrame:
+    """A DataFrame from equal-length 1-D columns (HDF5 / MATLAB)."""
+    if not columns:
+        listed = f" (skipped: {', '.join(skipped[:10])})" if skipped else ""
+        raise InputError(f"{source}: no 1-D column datasets or variables found{listed}")
+    lengths = {name: len(values) for name, values in columns.items()}
+    if len(set(lengths.values())) > 1:
+        first = next(iter(lengths))
+        other = next(n for n in lengths if lengths[n] != lengths[first])
+        raise InputError(f"{source}: columns differ in length ('{first}' has {lengths[first]} "
+                         f"rows, '{other}' has {lengths[other]})")
+    return pd.DataFrame({name: _as_series_values(v) for name, v in columns.items()})
+
+
+def _as_series_values(values):
+    array = np.asarray(values) if not isinstance(values, list) else np.array(values, dtype=object)
+    if array.dtype.kind in "SU":
+        array = np.array([_decode(v) for v in array], dtype=object)
+    return array
+
+
+def _decode(value) -> str:
+    if isinstance(value, bytes | np.bytes_):
+        try:
+            return bytes(value).decode("utf-8")
+        except UnicodeDecodeError:
+            return bytes(value).decode("latin-1")
+    return str(value)
+
+
+# --------------------------------------------------------------------------------------------
+# text
+# --------------------------------------------------------------------------------------------
+
+def _read_text(source: Path) -> pd.DataFrame:
+    raw = source.read_bytes()
+    if not raw.strip():
+        raise InputError(f"{source}: empty file")
+    text = None
+    for encoding in ("utf-8-sig", "cp1252", "latin-1"):
+        try:
+            text = raw.decode(encoding)
+            break
+        except UnicodeDecodeError:
+            continue
+    assert text is not None  # latin-1 decodes any byte string
+    lines = [ln for ln in text[:65536].splitlines() if ln.strip()]
+    if len(text) > 65536 and len(lines) > 1:
+        lines.pop()  # possibly cut in the middle
+    header = lines[0]
+    sample = lines[1:50]
+    sep, decimal = _sniff(header, sample, source.suffix.lower())
+    try:
+        frame = pd.read_csv(io.StringIO(text), sep=sep, decimal=decimal, skipinitialspace=True,
+                            engine="c", skip_blank_lines=True)
+    except pd.errors.EmptyDataError as exc:
+        raise InputError(f"{source}: empty file") from exc
+    except pd.errors.ParserError as exc:
+        message = str(exc).strip().splitlines()[-1]
+        found = re.search(r"line (\d+)", message)
+        if found:
+            row = int(found.group(1)) - 1
+            message = f"data row {row}: wrong number of fields ({message})"
+        raise InputError(f"{source}: {message}") from exc
+    if sep == r"\s+":
+        names = header.split()
+    else:
+        names = next(csv.reader([header], delimiter=sep, skipinitialspace=True), [])
+    names = [n.strip() for n in names]
+    for position, name in enumerate(names):
+        if name and names.index(name) != position:
+            raise InputError(f"{source}: columns {names.index(name) + 1} and {position + 1} are "
+                             f"both named '{name}'")
+    frame.columns = [str(c).strip() for c in frame.columns]
+    unnamed = [c for c in frame.columns if c.startswith("Unnamed: ")]
+    if unnamed:
+        position = list(frame.columns).index(unnamed[0]) + 1
+        raise InputError(f"{source}: column {position} has no name in the header")
+    return frame
+
+
+def _sniff(header: str, sample: list[str], suffix: str) -> tuple[str, str]:
+    """The delimiter and decimal separator of a text table."""
+    candidates = ["\t", ";", ",", "|"] if suffix == ".tsv" else [",", ";", "\t", "|"]
+    counts = {d: header.count(d) for d in candidates}
+    best = max(candidates, key=lambda d: counts[d])
+    if counts[best] == 0:
+        fields = header.split()
+        if len(fields) > 1 and sample and all(len(s.split()) == len(fields) for s in sample[:5]):
+            return r"\s+", "."
+        return ",", "."
+    if best == ";" and sample:
+        try:
+            rows = list(csv.reader(sample[:20], delimiter=";"))
+        except csv.Error:
+            rows = []
+        cells = [c.strip() for r in rows for c in r]
+        comma = sum(bool(re.fullmatch(r"[-+]?\d+,\d+([eE][-+]?\d+)?", c)) for c in cells)
+        dot = sum(bool(re.fullmatch(r"[-+]?\d*\.\d+([eE][-+]?\d+)?", c)) for c in cells)
+        if comma > dot:
+            return ";", ","
+    return best, "."
+
+
+# --------------------------------------------------------------------------------------------
+# parquet
+# --------------------------------------------------------------------------------------------
+
+def _read_parquet(source: Path) -> pd.DataFrame:
+    import pyarrow
+
+    try:
+        frame = pd.read_parquet(source)
+    except (pyarrow.ArrowException, OSError, ValueError) as exc:
+        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise InputError(f"{source}: cannot read as Parquet ({first})") from exc
+    if frame.index.name is not None or not isinstance(frame.index, pd.RangeIndex):
+        if any(n is not None for n in frame.index.names):
+            frame = frame.reset_index()
+    return frame
+
+
+# --------------------------------------------------------------------------------------------
+# HDF5
+# --------------------------------------------------------------------------------------------
+
+def _open_hdf5(source: Path) -> h5py.File:
+    try:
+        return h5py.File(source, "r")
+    except OSError as exc:
+        raise InputError(f"{source}: cannot read as HDF5 (truncated or corrupt file?): "
+                         f"{_short(exc)}") from exc
+
+
+def _short(exc: BaseException) -> str:
+    text = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+    return text[:200]
+
+
+def _read_hdf5(source: Path, group: str | None, skipped: list[str]) -> dict[str, object]:
+    with _open_hdf5(source) as f:
+        try:
+            return _hdf5_columns(source, f, group, skipped)
+        except (OSError, RuntimeError, KeyError) as exc:
+            raise InputError(f"{source}: cannot read as HDF5 (truncated or corrupt file?): "
+                             f"{_short(exc)}") from exc
+
+
+def _attr_str(node, name: str) -> str | None:
+    if name not in node.attrs:
+        return None
+    value = node.attrs[name]
+    if isinstance(value, np.ndarray) and value.size == 1:
+        value = value.reshape(-1)[0]
+    if isinstance(value, bytes | np.bytes_ | str | np.str_):
+        return _decode(value)
+    return None
+
+
+def _select_group(source: Path, f: h5py.File, group: str | None) -> h5py.Group:
+    if group is None:
+        return f
+    node = f.get(group)
+    if node is None:
+        groups = [k for k, v in f.items() if isinstance(v, h5py.Group)]
+        raise InputError(f"{source}: no group '{group}' (groups: {', '.join(groups) or 'none'})")
+    if not isinstance(node, h5py.Group):
+        raise InputError(f"{source}: '{group}' is a dataset, expected a group of columns")
+    return node
+
+
+def _hdf5_columns(source: Path, f: h5py.File, group: str | None,
+                  skipped: list[str]) -> dict[str, object]:
+    node = _select_group(source, f, group)
+    pandas_node = _find_pandas_group(source, node)
+    if pandas_node is not None:
+        return _read_pandas_fixed(source, pandas_node)
+    columns = _dataset_columns(source, node, skipped)
+    if columns or group is not None:
+        return columns
+    candidates = []
+    for name, child in node.items():
+        if isinstance(child, h5py.Group):
+            sub_skipped: list[str] = []
+            sub = _dataset_columns(source, child, sub_skipped)
+            if sub:
+                candidates.append((name, sub, sub_skipped))
+    if len(candidates) == 1:
+        skipped.extend(candidates[0][2])
+        return candidates[0][1]
+    if len(candidates) > 1:
+        names = ", ".join(c[0] for c in candidates)
+        raise InputError(f"{source}: several groups hold columns ({names}); choose one with "
+                         f"group=")
+    return {}
+
+
+def _column_name(name: str, dataset: h5py.Dataset) -> str:
+    unit = _attr_str(dataset, "unit") or _attr_str(dataset, "units")
+    if unit and split_unit(name)[1] is None:
+        return f"{name} [{unit}]"
+    return name
+
+
+def _dataset_values(dataset: h5py.Dataset):
+    if h5py.check_string_dtype(dataset.dtype) is not None:
+        return np.asarray(dataset.asstr(errors="replace")[()], dtype=object).reshape(-1)
+    if dataset.dtype.kind == "O":
+        raise InputError(f"dataset '{dataset.name}' holds variable-length objects")
+    return np.asarray(dataset[()]).reshape(-1)
+
+
+def _is_column(dataset: h5py.Dataset) -> bool:
+    shape = dataset.shape
+    if shape is None or len(shape) == 0:
+        return False
+    return sum(1 for s in shape if s != 1) <= 1 and dataset.dtype.kind in "biufSOUc"
+
+
+def _dataset_columns(source: Path, node: h5py.Group, skipped: list[str]) -> dict[str, object]:
+    datasets = {k: v for k, v in node.items() if isinstance(v, h5py.Dataset)}
+    order = list(datasets)
+    declared = node.attrs.get("columns")
+    if declared is not None:
+        declared = [_decode(c) for c in np.asarray(declared).reshape(-1)]
+        if sorted(declared) == sorted(k for k in datasets if _is_column(datasets[k])):
+            order = declared + [k for k in datasets if k not in declared]
+    columns: dict[str, object] = {}
+    for name in order:
+        dataset = datasets[name]
+        if not _is_column(dataset):
+            skipped.append(f"{dataset.name} (shape {dataset.shape})")
+            continue
+        if dataset.dtype.kind == "c":
+            raise InputError(f"{source}: dataset '{dataset.name}': complex values are not "
+                             f"supported")
+        try:
+            columns[_column_name(name, dataset)] = _dataset_values(dataset)
+        except InputError as exc:
+            raise InputError(f"{source}: {exc}") from exc
+    return columns
+
+
+def _find_pandas_group(source: Path, node: h5py.Group) -> h5py.Group | None:
+    """The group of a pandas ``to_hdf`` table at ``node`` or directly below it."""
+    if _attr_str(node, "pandas_type") is not None:
+        return node
+    found = [child for child in node.values()
+             if isinstance(child, h5py.Group) and _attr_str(child, "pandas_type") is not None]
+    if len(found) > 1:
+        names = ", ".join(g.name.lstrip("/") for g in found)
+        raise InputError(f"{source}: several pandas tables in the file ({names}); choose one "
+                         f"with group=")
+    return found[0] if found else None
+
+
+def _read_pandas_fixed(source: Path, node: h5py.Group) -> dict[str, object]:
+    """Numeric columns of a pandas ``fixed``-format DataFrame, without PyTables.
+
+    Layout (pandas ``BlockManagerFixed``): ``axis0`` column names, ``axis1`` the index,
+    ``block{i}_items`` the names in block ``i`` and ``block{i}_values`` its values, stored
+    transposed as (rows × items).
+    """
+    kind = _attr_str(node, "pandas_type")
+    label = node.name
+    if kind == "frame_table":
+        raise InputError(f"{source}: '{label}' is a pandas table in 'table' format, which needs "
+                         f"PyTables; save it with format='fixed', or as Parquet or CSV")
+    if kind != "frame":
+        raise InputError(f"{source}: '{label}' is a pandas '{kind}' object, not a DataFrame")
+    names = [_decode(c) for c in np.asarray(node["axis0"][()]).reshape(-1)]
+    blocks = sorted((k for k in node if re.fullmatch(r"block\d+_items", k)),
+                    key=lambda k: int(re.findall(r"\d+", k)[0]))
+    columns: dict[str, object] = {}
+    for items_key in blocks:
+        number = items_key[len("block"):-len("_items")]
+        values_node = node[f"block{number}_values"]
+        items = [_decode(c) for c in np.asarray(node[items_key][()]).reshape(-1)]
+        if not isinstance(values_node, h5py.Dataset) or values_node.dtype.kind not in "biuf":
+            raise InputError(f"{source}: pandas table '{label}': columns "
+                             f"{', '.join(items)} are stored as pickled Python objects "
+                             f"(text columns), which rptcal does not load; save the table as "
+                             f"Parquet or CSV, or one dataset per column")
+        values = np.asarray(values_node[()])
+        if "shape" in values_node.attrs:  # pandas' sentinel for an empty block
+            values = np.empty((0, len(items)))
+        if values.ndim != 2:
+            raise InputError(f"{source}: pandas table '{label}': unexpected block layout")
+        if values.shape[1] != len(items) and values.shape[0] == len(items):
+            values = values.T
+        for j, item in enumerate(items):
+            columns[item] = values[:, j]
+    return {name: columns[name] for name in names if name in columns}
+
+
+# --------------------------------------------------------------------------------------------
+# MATLAB
+# --------------------------------------------------------------------------------------------
+
+def _read_mat(source: Path, group: str | None, skipped: list[str]) -> dict[str, object]:
+    with open(source, "rb") as handle:
+        head = handle.read(520)
+    if len(head) == 0:
+        raise InputError(f"{source}: empty file")
+    if head[512:520] == _HDF5_SIGNATURE or head[:8] == _HDF5_SIGNATURE:
+        return _read_mat73(source, group, skipped)
+    return _read_mat5(source, skipped)
+
+
+def _scalar_vs_vector(variables: dict[str, object],
+                      skipped: list[str]) -> dict[str, object]:
+    """Drop scalar variables (metadata) when other variables are vectors."""
+    lengths = {k: len(v) for k, v in variables.items()}
+    if any(n != 1 for n in lengths.values()):
+        for name in [k for k, n in lengths.items() if n == 1]:
+            skipped.append(f"{name} (scalar)")
+            del variables[name]
+    return variables
+
+
+def _mat5_column(value):
+    """A MATLAB v5 value (as scipy loads it with simplify_cells) → 1-D column or None."""
+    if isinstance(value, str):
+        return np.array([value], dtype=object)
+    if isinstance(value, list | tuple):
+        if all(isinstance(v, str) for v in value):
+            return np.array(list(value), dtype=object)
+        flat = [v.item() if isinstance(v, np.ndarray) and v.size == 1 else v for v in value]
+        if all(isinstance(v, int | float | bool | np.number | np.bool_ | str) for v in flat):
+            return np.array(flat, dtype=object)
+        return None
+    if isinstance(value, np.ndarray):
+        if value.dtype.kind == "U":
+            # chars_as_strings: one string per row of a MATLAB char matrix (space padded)
+            return np.array([str(x).rstrip() for x in value.reshape(-1)], dtype=object)
+        if value.dtype.kind == "O":
+            items = [v for v in value.reshape(-1)]
+            if all(isinstance(v, str) for v in items):
+                return np.array(items, dtype=object)
+            return None
+        if value.dtype.kind in "biuf":
+            if sum(1 for s in value.shape if s != 1) > 1:
+                return None
+            return value.reshape(-1)
+        return None
+    if isinstance(value, int | float | bool | np.number | np.bool_):
+        return np.array([value])
+    return None
+
+
+def _read_mat5(source: Path, skipped: list[str]) -> dict[str, object]:
+    import scipy.io
+    import scipy.io.matlab
+
+    try:
+        contents = scipy.io.loadmat(source, squeeze_me=True, simplify_cells=True,
+                                    mat_dtype=False, chars_as_strings=True)
+    except NotImplementedError as exc:
+        raise InputError(f"{source}: unsupported MATLAB file ({_short(exc)})") from exc
+    except (ValueError, TypeError, OSError, EOFError) as exc:
+        raise InputError(f"{source}: cannot read as MATLAB .mat (truncated or corrupt?): "
+                         f"{_short(exc)}") from exc
+    variables = {k: v for k, v in contents.items() if not k.startswith("__")}
+    if not variables:
+        raise InputError(f"{source}: no variables in the MATLAB file")
+    if len(variables) == 1:
+        (only_name, only), = variables.items()
+        if isinstance(only, dict):
+            variables = dict(only)
+        elif isinstance(only, list) and only and all(isinstance(r, dict) for r in only):
+            variables = pd.DataFrame(only).to_dict(orient="list")
+        elif isinstance(only, np.ndarray) and only.dtype.kind == "O" and only.size == 0:
+            raise InputError(f"{source}: variable '{only_name}' is empty")
+    columns: dict[str, object] = {}
+    for name, value in variables.items():
+        if isinstance(value, dict):
+            skipped.append(f"{name} (struct)")
+            continue
+        column = _mat5_column(value)
+        if column is None:
+            if isinstance(value, scipy.io.matlab.MatlabOpaque):
+                raise InputError(f"{source}: variable '{name}' looks like a MATLAB table or "
+                                 f"object, which cannot be read; save it as a struct "
+                                 f"(table2struct(T, 'ToScalar', true))")
+            skipped.append(f"{name} (shape {getattr(value, 'shape', type(value).__name__)})")
+            continue
+        columns[name] = column
+    for name in [k for k, v in variables.items() if isinstance(v, np.ndarray) and v.size == 0
+                 and k not in columns]:
+        skipped.append(f"{name} (empty)")
+    return _scalar_vs_vector(columns, skipped)
+
+
+def _matlab_class(node) -> str | None:
+    return _attr_str(node, "MATLAB_class")
+
+
+def _mat73_value(f: h5py.File, dataset: h5py.Dataset):
+    cls = _matlab_class(dataset)
+    if "MATLAB_empty" in dataset.attrs and int(np.asarray(dataset.attrs["MATLAB_empty"])):
+        return np.array([], dtype=object if cls in ("char", "cell") else float)
+    data = dataset[()]
+    if cls == "char":
+        codes = np.asarray(data)
+        if codes.ndim == 2 and codes.shape[1] > 1 and codes.shape[0] > 1:
+            # MATLAB (rows × chars) is stored transposed as (chars × rows)
+            return np.array(["".join(chr(c) for c in codes[:, j] if c).rstrip()
+                             for j in range(codes.shape[1])], dtype=object)
+        return np.array(["".join(chr(c) for c in codes.reshape(-1) if c)], dtype=object)
+    if cls == "cell":
+        items = []
+        for ref in np.asarray(data).reshape(-1):
+            target = f[ref]
+            if not isinstance(target, h5py.Dataset):
+                return None
+            value = _mat73_value(f, target)
+            if value is None or len(value) != 1:
+                return None
+            items.append(value[0])
+        return np.array(items, dtype=object)
+    if cls == "logical":
+        array = np.asarray(data).astype(bool)
+    elif dataset.dtype.kind in "biuf":
+        array = np.asarray(data)
+    elif dataset.dtype.names and set(dataset.dtype.names) == {"real", "imag"}:
+        raise InputError(f"dataset '{dataset.name}': complex values are not supported")
+    else:
+        return None
+    if sum(1 for s in array.shape if s != 1) > 1:
+        return None
+    return array.reshape(-1)
+
+
+def _read_mat73(source: Path, group: str | None, skipped: list[str]) -> dict[str, object]:
+    with _open_hdf5(source) as f:
+        try:
+            node = _select_group(source, f, group)
+            entries = {k: v for k, v in node.items() if not k.startswith("#")}
+            if group is None and len(entries) == 1:
+                (only,) = entries.values()
+                if isinstance(only, h5py.Group) and _matlab_class(only) in ("struct", None):
+                    entries = dict(only.items())
+            columns: dict[str, object] = {}
+            for name, child in entries.items():
+                if isinstance(child, h5py.Group):
+                    skipped.append(f"{name} (group)")
+                    continue
+                try:
+                    value = _mat73_value(f, child)
+                except InputError as exc:
+                    raise InputError(f"{source}: {exc}") from exc
+                if value is None:
+                    if _matlab_class(child) in (None,) and "MATLAB_object_decode" in child.attrs:
+                        raise InputError(f"{source}: variable '{name}' is a MATLAB object "
+                                         f"(table?), which cannot be read; save it as a struct")
+                    skipped.append(f"{name} (shape {child.shape})")
+                    continue
+                columns[name] = value
+        except (OSError, RuntimeError, KeyError) as exc:
+            raise InputError(f"{source}: cannot read as MATLAB v7.3 (truncated or corrupt?): "
+                             f"{_short(exc)}") from exc
+    return _scalar_vs_vector(columns, skipped)
+
+
+# --------------------------------------------------------------------------------------------
+# writing HDF5
+# --------------------------------------------------------------------------------------------
+
+def _write_hdf5(df: pd.DataFrame, path: Path) -> None:
+    with h5py.File(path, "w", track_order=True) as f:
+        for name in df.columns:
+            series = df[name]
+            dtype = series.dtype
+            if pd.api.types.is_bool_dtype(dtype) and not series.isna().any():
+                values = series.to_numpy(dtype=bool)
+                f.create_dataset(name, data=values, compression="gzip")
+            elif pd.api.types.is_numeric_dtype(dtype) and not pd.api.types.is_complex_dtype(dtype):
+                if pd.api.types.is_integer_dtype(dtype) and not series.isna().any():
+                    values = series.to_numpy(dtype=np.int64)
+                else:
+                    values = series.to_numpy(dtype=np.float64, na_value=np.nan)
+                f.create_dataset(name, data=values, compression="gzip")
+            else:
+                values = np.array(["" if _is_blank(v) else str(v) for v in series.tolist()],
+                                  dtype=object)
+                f.create_dataset(name, data=values, dtype=h5py.string_dtype("utf-8"),
+                                 compression="gzip")
+        f.attrs["columns"] = np.array(list(df.columns), dtype=h5py.string_dtype("utf-8"))
