@@ -1,0 +1,94 @@
+"""``rptcal synth``: write the synthetic reference datasets, their rig file and ground truth.
+
+A thin command layer over :func:`rptcal.synth.generate`: it shows the progress of the simulation
+and of the writes on stderr and ends with a short summary of what was written (files, sizes and a
+few true values). The datasets are SYNTHETIC: simulated from a model rig with known parameters,
+not measured.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+from rptcal.console import Progress, info
+from rptcal.synth import generate
+
+__all__ = ["synth"]
+
+_LABELS = {"simulate": "simulating the rig tests (samples)", "write": "writing files"}
+
+
+class _StageProgress:
+    """Adapts ``progress(stage, done, total)`` to one :class:`~rptcal.console.Progress` per stage."""
+
+    def __init__(self) -> None:
+        self._stage: str | None = None
+        self._bar: Progress | None = None
+
+    def __call__(self, stage: str, done: int, total: int) -> None:
+        if stage != self._stage:
+            self.close()
+            self._stage = stage
+            self._bar = Progress(_LABELS.get(stage, stage), total)
+        bar = self._bar
+        assert bar is not None
+        if done > bar.done:
+            bar.advance(done - bar.done)
+        if done >= total:
+            self.close()
+
+    def close(self) -> None:
+        if self._bar is not None:
+            self._bar.close()
+        self._bar = None
+        self._stage = None
+
+
+def _size(n: int) -> str:
+    return f"{n / 1e6:.2f} MB" if n >= 1e5 else f"{n / 1e3:.1f} kB"
+
+
+def synth(outdir: str | os.PathLike, *, seed: int = 0, force: bool = False) -> dict:
+    """Write the synthetic reference datasets into ``outdir`` (see :func:`rptcal.synth.generate`).
+
+    Parameters
+    ----------
+    outdir : str or path-like
+        Output folder (created if missing).
+    seed : int
+        Seed of every random stream; the same seed gives identical files.
+    force : bool
+        Replace existing files (without it an existing output is refused before anything is
+        written).
+
+    Returns
+    -------
+    dict
+        ``{"files": [written paths], "truth": truth}``.
+
+    Raises
+    ------
+    OutputExistsError
+        An output file exists and ``force`` is false.
+    """
+    progress = _StageProgress()
+    try:
+        result = generate(outdir, seed=seed, force=force, progress=progress)
+    finally:
+        progress.close()
+    sizes = {Path(p).name: Path(p).stat().st_size for p in result["files"]}
+    total = sum(sizes.values())
+    truth = result["truth"]
+    info(f"wrote {len(sizes)} SYNTHETIC dataset files to {outdir} ({_size(total)}, seed {seed}):")
+    for name, n in sizes.items():
+        rows = truth["logs"].get(name, {}).get("rows")
+        info(f"  {name:34s} {_size(n):>9s}" + (f"  {rows} rows" if rows is not None else ""))
+    fr, inertia = truth["friction"], truth["inertia"]
+    for r in ("runner1", "runner2"):
+        h, e = fr["hydraulic"][r], fr["emulator"][r]
+        info(f"  true {r}: hydraulic J={inertia['hydraulic'][r]:.3g} kg·m², "
+             f"alpha={h['alpha']:.3g} N·m·s, beta={h['beta']:.3g} N·m; emulator "
+             f"J={inertia['emulator'][r]:.3g} kg·m², alpha≈{e['alpha']:.3g}, "
+             f"beta≈{e['beta']:.3g} (linear fit); DTC lag {truth['dtc'][r]['lag'] * 1e3:.3g} ms")
+    return result

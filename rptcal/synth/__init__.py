@@ -1,0 +1,214 @@
+"""The synthetic reference rig: simulated test logs and CFD runs with a known ground truth.
+
+Nothing here is measured. :func:`generate` simulates the tests of the paper's §4.1–4.2 on a model rig
+whose parameters are known exactly (:class:`ReferenceRig`, after Table 2 and Fig. 6, 8), measures them
+as the paper's acquisition would (:mod:`rptcal.synth.measurement`), adds a steady CFD result set of a
+model pump-turbine (:mod:`rptcal.synth.cfd`), and writes the files plus ``truth.json`` so that every
+calibration stage can be checked against the truth.
+
+Files written into the output folder: ``cfd_runs.parquet``, ``friction_hydraulic.parquet``,
+``friction_emulator_im.parquet``, ``friction_emulator_pmsm.parquet``,
+``coastdown_hydraulic_{1,2,3}.parquet``, ``coastdown_emulator_{1,2,3}.parquet``,
+``dtc_map.parquet``, ``rig.toml`` (the default rig) and ``truth.json``.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from rptcal import __version__
+from rptcal.errors import InputError
+from rptcal.io.atomic import atomic_write_text, ensure_can_write
+from rptcal.io.tables import write_table
+from rptcal.rig import load_rig
+from rptcal.synth.experiments import LOG_FILES, ExperimentPlan, run_experiments
+from rptcal.synth.measurement import MeasurementModel
+from rptcal.synth.rig_model import (
+    LINEAR_FIT_RANGE,
+    ReferenceRig,
+    true_drive_torque,
+    true_dtc_error,
+    true_friction,
+)
+
+__all__ = [
+    "OUTPUT_FILES",
+    "ExperimentPlan",
+    "MeasurementModel",
+    "ReferenceRig",
+    "generate",
+    "ground_truth",
+    "true_drive_torque",
+    "true_dtc_error",
+    "true_friction",
+]
+
+#: Every file :func:`generate` writes, in the order it writes them.
+OUTPUT_FILES = ("cfd_runs.parquet", *LOG_FILES, "rig.toml", "truth.json")
+
+#: ``progress(stage, done, total)``: stage ``"simulate"`` (samples) or ``"write"`` (files).
+ProgressFn = Callable[[str, int, int], None]
+
+
+def _plain(obj: Any) -> Any:
+    """JSON-ready copy: numpy scalars and arrays become Python numbers and lists."""
+    if isinstance(obj, dict):
+        return {str(k): _plain(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_plain(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return [_plain(v) for v in obj.tolist()]
+    if isinstance(obj, (bool, np.bool_)):
+        return bool(obj)
+    if isinstance(obj, (np.integer,)):
+        return int(obj)
+    if isinstance(obj, (np.floating, float)):
+        return float(obj)
+    return obj
+
+
+def ground_truth(rig: ReferenceRig, plan: ExperimentPlan) -> dict:
+    """The rig-level parts of ``truth.json``: friction, inertia and DTC drive.
+
+    Parameters
+    ----------
+    rig : ReferenceRig
+        True physics.
+    plan : ExperimentPlan
+        The tests (the DTC grid of the ``dtc`` entry is the plan's map grid).
+
+    Returns
+    -------
+    dict
+        ``{"friction", "inertia", "dtc"}``.
+    """
+    friction: dict[str, dict] = {"hydraulic": {}, "emulator": {}}
+    inertia: dict[str, dict] = {"hydraulic": {}, "emulator": {}}
+    dtc: dict[str, Any] = {}
+    omega = np.asarray(plan.dtc_speeds, dtype=float)
+    tau_set = np.asarray(plan.dtc_setpoints, dtype=float)
+    for i in (1, 2):
+        r = f"runner{i}"
+        hyd = rig.hydraulic_drivetrain(i)
+        friction["hydraulic"][r] = {"alpha": hyd.friction.alpha, "beta": hyd.friction.beta}
+        inertia["hydraulic"][r] = hyd.inertia
+        emu = rig.emulator_drivetrain(i)
+        alpha, beta = rig.emulator_linear_fit(i)
+        friction["emulator"][r] = {"im": emu.friction_im.to_dict(),
+                                   "pmsm": emu.friction_pmsm.to_dict(),
+                                   "alpha": alpha, "beta": beta,
+                                   "fit_range": list(LINEAR_FIT_RANGE)}
+        inertia["emulator"][r] = emu.inertia
+        sensor = rig.true_drive_torque(i, tau_set[:, None], omega[None, :])
+        dtc[r] = {"lag": emu.drive.lag, "drive": emu.drive.to_dict(),
+                  "grid": {"omega": omega, "tau_set": tau_set, "sensor_torque": sensor,
+                           "error": sensor - tau_set[:, None]}}
+    dtc["model"] = ("steady sensor torque tau = tau_set + e(tau_set, omega) - tau_f_im(omega); "
+                    "air-gap torque = first-order lag 'lag' of tau_set + e; grid arrays are "
+                    "(n_tau_set x n_omega)")
+    friction["emulator"]["note"] = ("alpha, beta: best linear fit of im + pmsm over fit_range "
+                                    "(for information); each machine: alpha*omega + "
+                                    "beta*sign(omega) + gamma*omega*|omega|")
+    return _plain({"friction": friction, "inertia": inertia, "dtc": dtc})
+
+
+def _cfd():
+    """The CFD result-set generator (imported late: its own module, its own author)."""
+    from rptcal.synth import cfd
+
+    return cfd
+
+
+def generate(outdir: str | os.PathLike, *, seed: int = 0, force: bool = False,
+             plan: ExperimentPlan | None = None, rig: ReferenceRig | None = None,
+             measurement: MeasurementModel | None = None,
+             progress: ProgressFn | None = None) -> dict:
+    """Write the synthetic reference datasets, their rig file and their ground truth.
+
+    Parameters
+    ----------
+    outdir : str or path-like
+        Output folder (created if missing).
+    seed : int
+        Seed of every random stream; the same seed gives identical files.
+    force : bool
+        Replace existing files. Without it, an existing output file is refused before anything
+        is written.
+    plan : ExperimentPlan, optional
+        The tests (default :class:`ExperimentPlan` ``()``; :meth:`ExperimentPlan.quick` is short).
+    rig : ReferenceRig, optional
+        True physics (default :meth:`ReferenceRig.default`).
+    measurement : MeasurementModel, optional
+        The acquisition (default :class:`MeasurementModel` ``()``).
+    progress : callable, optional
+        ``progress(stage, done, total)``.
+
+    Returns
+    -------
+    dict
+        ``{"files": [written paths], "truth": truth}`` (``truth`` as in ``truth.json``).
+
+    Raises
+    ------
+    OutputExistsError
+        An output file exists and ``force`` is false (nothing is written).
+    """
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise InputError(f"seed {seed!r}: expected an integer >= 0")
+    seed = int(seed)
+    out = Path(outdir)
+    paths = [out / name for name in OUTPUT_FILES]
+    for path in paths:  # refuse before any work or any write
+        ensure_can_write(path, force=force)
+
+    plan = ExperimentPlan() if plan is None else plan
+    rig = ReferenceRig.default() if rig is None else rig
+    measurement = MeasurementModel() if measurement is None else measurement
+    root = np.random.SeedSequence(seed)
+    cfd_seed, log_seed = root.spawn(2)
+    cfd = _cfd()
+    cfd_frame = cfd.cfd_result_set(np.random.default_rng(cfd_seed))
+
+    def sim_progress(done: int, total: int) -> None:
+        if progress is not None:
+            progress("simulate", done, total)
+
+    logs, measured = run_experiments(rig, plan, measurement, log_seed, progress=sim_progress)
+
+    truth = {
+        "seed": seed,
+        "generator": __version__,
+        "rig_model": rig.to_truth(),
+        **ground_truth(rig, plan),
+        "cfd": _plain(cfd.cfd_truth(frame=cfd_frame)),
+        "measurement": _plain(measured),
+        "logs": {"cfd_runs.parquet": {"kind": "cfd", "rows": int(len(cfd_frame)),
+                                      "channels": [str(c) for c in cfd_frame.columns]},
+                 **{log.name: _plain(log.info) for log in logs}},
+        "plan": plan.to_dict(),
+    }
+    text = json.dumps(_plain(truth), indent=2, sort_keys=True, allow_nan=False) + "\n"
+
+    written: list[str] = []
+
+    def wrote(path: Path) -> None:
+        written.append(str(path))
+        if progress is not None:
+            progress("write", len(written), len(paths))
+
+    write_table(cfd_frame, out / "cfd_runs.parquet", force=force)
+    wrote(out / "cfd_runs.parquet")
+    for log in logs:
+        write_table(log.frame, out / log.name, force=force)
+        wrote(out / log.name)
+    atomic_write_text(out / "rig.toml", load_rig(None).to_toml(), force=force)
+    wrote(out / "rig.toml")
+    atomic_write_text(out / "truth.json", text, force=force)
+    wrote(out / "truth.json")
+    return {"files": written, "truth": json.loads(text)}
