@@ -1,0 +1,419 @@
+"""``rptcal fit-friction``: friction from the speed plateaus of friction-step logs (SPEC §4.2).
+
+Reads the logs, finds the steady part of every speed plateau of each drivetrain present
+(:func:`rptcal.friction.friction_plateaus`), fits eq. (10) to the plateau means
+(:func:`rptcal.friction.fit_linear_friction`) and, for the emulator setup, makes the friction
+table of each machine (:func:`rptcal.friction.table_from_plateaus`) and, when both machines are
+given, the drivetrain table (:func:`rptcal.friction.drivetrain_table`). Writes a ``friction``
+fragment (SPEC §5) and optionally a Fig. 6 analogue.
+
+Which machine a log of the emulator setup characterises (``component``) is given
+
+* once, for all logs: ``--component im``;
+* once per log, in the order of the logs: ``--component im --component pmsm`` for two logs;
+* or not at all: each log's file name must then contain ``im`` or ``pmsm`` as a word
+  (separated by ``_``, ``-``, ``.`` or the like), e.g. ``friction_emulator_im.parquet``.
+
+Zero offset of the torque sensor: when the plateaus cover both directions of rotation, a constant
+torque is fitted with α and β (friction is odd in ω, an offset even), so the offset does not bias
+β; it is stored as ``fit_offset``. With one direction only it cannot be told apart from β. The
+tables keep the measured plateau torques as they are: in the emulator setup the IM and the AF-PMSM
+are characterised through the same sensor with opposite signs, so its offset cancels in the
+drivetrain sum. (The torque read at standstill is no zero reference: static friction, the speed
+controller and the AF-PMSM's cogging all hold torque at rest.)
+
+Logs of the same component and drivetrain are pooled. With both components in one call the
+fragment holds the drivetrain table ``omega``, ``tau`` and ``alpha``, ``beta`` too (their sums);
+with one component per call, ``bundle build`` combines the fragments.
+"""
+
+from __future__ import annotations
+
+import io
+import math
+import os
+import re
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from rptcal.console import info, warn
+from rptcal.errors import ComputationError, InputError
+from rptcal.friction import (
+    ROBUST_LOSSES,
+    FrictionFit,
+    FrictionPlateaus,
+    FrictionTable,
+    drivetrain_table,
+    fit_linear_friction,
+    friction_plateaus,
+    table_from_plateaus,
+)
+from rptcal.io.atomic import atomic_write_bytes, ensure_can_write
+from rptcal.io.channels import load_channel_map
+from rptcal.io.fragment import make_fragment, write_fragment
+from rptcal.io.hdf5tree import Node
+from rptcal.io.logs import RigLog, read_log
+
+__all__ = ["fit_friction", "SETUPS", "COMPONENTS", "component_from_name", "render_figure",
+           "check_outputs"]
+
+SETUPS = ("hydraulic", "emulator")
+COMPONENTS = ("im", "pmsm")
+
+
+def component_from_name(path: str | os.PathLike) -> str | None:
+    """The machine a log characterises, from its file name: ``im`` or ``pmsm`` as a word.
+
+    Parameters
+    ----------
+    path : str or path-like
+        The log file.
+
+    Returns
+    -------
+    str or None
+        ``"im"`` or ``"pmsm"``, or ``None`` when the name holds neither or both.
+
+    Examples
+    --------
+    >>> component_from_name("logs/friction_emulator_im.parquet")
+    'im'
+    >>> component_from_name("logs/pmsm-run3.csv")
+    'pmsm'
+    >>> component_from_name("logs/trim.csv") is None
+    True
+    """
+    words = set(re.split(r"[^a-z0-9]+", Path(path).name.lower()))
+    found = [c for c in COMPONENTS if c in words]
+    return found[0] if len(found) == 1 else None
+
+
+def _components(logs: Sequence[Path], setup: str, component) -> list[str | None]:
+    """The component of each log (see the module notes)."""
+    if component is None:
+        comps: list[str] = []
+    elif isinstance(component, str):
+        comps = [component]
+    else:
+        comps = [str(c) for c in component]
+    for c in comps:
+        if c not in COMPONENTS:
+            raise InputError(f"--component '{c}': expected 'im' or 'pmsm'")
+    if setup == "hydraulic":
+        if comps:
+            raise InputError("--component applies to --setup emulator only (the hydraulic setup "
+                             "characterises the whole runner drivetrain)")
+        return [None] * len(logs)
+    if len(comps) == 1:
+        return comps * len(logs)
+    if len(comps) == len(logs):
+        return comps
+    if comps:
+        raise InputError(f"--component given {len(comps)} times for {len(logs)} logs: give it "
+                         "once for all logs, or once per log in the order of the logs")
+    out = []
+    for p in logs:
+        c = component_from_name(p)
+        if c is None:
+            raise InputError(f"{p}: cannot tell whether this log characterises the 'im' or the "
+                             "'pmsm' (give --component, or name the file with _im or _pmsm)")
+        out.append(c)
+    return out
+
+
+def check_outputs(output: str | os.PathLike, plot: str | os.PathLike | None, force: bool
+                  ) -> tuple[Path, Path | None, str | None]:
+    """Check the fragment and figure outputs before any work (exists without --force, format).
+
+    Returns
+    -------
+    tuple
+        ``(output, plot or None, plot format or None)``.
+    """
+    out = Path(output)
+    ensure_can_write(out, force)
+    if plot is None:
+        return out, None, None
+    plot_path = Path(plot)
+    if plot_path.resolve() == out.resolve():
+        raise InputError(f"{plot_path}: the figure and the fragment cannot be the same file")
+    fmt = plot_path.suffix.lower().lstrip(".")
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    supported = FigureCanvasAgg(Figure()).get_supported_filetypes()
+    if fmt not in supported:
+        raise InputError(f"{plot_path}: unknown figure format '.{fmt}' "
+                         f"(use one of {', '.join('.' + k for k in sorted(supported))})")
+    ensure_can_write(plot_path, force)
+    return out, plot_path, fmt
+
+
+def render_figure(fig, fmt: str) -> bytes:
+    """A matplotlib figure as file content in format ``fmt`` (png, svg, pdf…)."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    FigureCanvasAgg(fig)
+    buf = io.BytesIO()
+    fig.savefig(buf, format=fmt, dpi=120)
+    return buf.getvalue()
+
+
+def _runner_channels(log: RigLog) -> list[int]:
+    """Drivetrains of a friction log; each needs both ``omegaN`` and ``tauN``."""
+    runners = log.runners()
+    if not runners:
+        raise InputError(f"{log.path}: no drivetrain channels (need omega1 and tau1, or omega2 "
+                         f"and tau2; channels: {', '.join(log.names)})")
+    for r in runners:
+        log.require(f"omega{r}", f"tau{r}")
+    return runners
+
+
+def _fit_entry(fit: FrictionFit, suffix: str) -> dict[str, Any]:
+    return {f"alpha{suffix}": fit.alpha, f"beta{suffix}": fit.beta,
+            f"alpha{suffix}_std": fit.alpha_std, f"beta{suffix}_std": fit.beta_std,
+            f"n_plateaus{suffix}": int(fit.n), f"rmse{suffix}": fit.rmse,
+            f"fit_offset{suffix}": fit.offset}
+
+
+def _plateau_datasets(p: FrictionPlateaus, suffix: str) -> dict[str, np.ndarray]:
+    return {f"plateau_omega{suffix}": p.omega, f"plateau_tau{suffix}": p.tau,
+            f"plateau_std{suffix}": p.std, f"plateau_duration{suffix}": p.duration}
+
+
+def _summary(fit: FrictionFit, lut: tuple[np.ndarray, np.ndarray]) -> dict[str, Any]:
+    return {"alpha": fit.alpha, "beta": fit.beta, "alpha_std": fit.alpha_std,
+            "beta_std": fit.beta_std, "n_plateaus": int(fit.n), "rmse": fit.rmse,
+            "lut_omega": lut[0].tolist(), "lut_tau": lut[1].tolist()}
+
+
+def fit_friction(logs: Sequence[str | os.PathLike], *, setup: str, output: str | os.PathLike,
+                 component: str | Sequence[str] | None = None,
+                 plot: str | os.PathLike | None = None, channels: str | os.PathLike | None = None,
+                 robust: str | None = None, f_scale: float | None = None, settle: float = 0.5,
+                 min_duration: float = 1.0, omega_min: float = 1.0, merge_tol: float = 0.5,
+                 force: bool = False) -> dict[str, Any]:
+    """Identify friction from friction-step logs and write a ``friction`` fragment.
+
+    Parameters
+    ----------
+    logs : sequence of path
+        Friction-step logs (SPEC §3.3), one or both drivetrains each.
+    setup : {"hydraulic", "emulator"}
+        Test setup the logs come from.
+    output : path
+        The fragment to write.
+    component : str, sequence of str or None
+        Emulator setup: ``im`` or ``pmsm``, once for all logs or once per log; ``None`` reads it
+        from the file names (module notes).
+    plot : path or None
+        Also write a Fig. 6 analogue (format from the suffix: .png, .svg, .pdf…).
+    channels : path or None
+        Channel map (TOML) of the logger's channel names.
+    robust : str or None
+        Robust loss for the fit of eq. (10): ``soft_l1``, ``huber`` or ``cauchy``; ``None`` or
+        ``linear`` for ordinary least squares.
+    f_scale : float or None
+        Robust loss scale (default two robust standard deviations of the ordinary residuals) [N·m].
+    settle : float
+        Time dropped at the start of each plateau [s].
+    min_duration : float
+        Shortest steady part of a plateau used [s].
+    omega_min : float
+        Plateaus slower than this are ignored (friction undefined at standstill) [rad/s].
+    merge_tol : float
+        Plateau speeds closer than this become one table breakpoint [rad/s].
+    force : bool
+        Overwrite existing outputs.
+
+    Returns
+    -------
+    dict
+        ``{runnerN: {alpha, beta, alpha_std, beta_std, n_plateaus, rmse, lut_omega, lut_tau}}``
+        (SPEC §4); emulator setup also ``component``, and with both machines the drivetrain
+        values plus ``im`` and ``pmsm`` sub-dicts.
+
+    Raises
+    ------
+    InputError
+        Bad options, unreadable logs, a log without the drivetrain channels, time not increasing.
+    ComputationError
+        No plateau in a log, or fewer than 3 plateaus for a drivetrain.
+    OutputExistsError
+        An output exists and ``force`` is false.
+    """
+    if setup not in SETUPS:
+        raise InputError(f"--setup '{setup}': expected 'hydraulic' or 'emulator'")
+    loss = "linear" if robust in (None, "", "linear") else str(robust)
+    if loss not in ROBUST_LOSSES:
+        raise InputError(f"--robust '{robust}': expected one of "
+                         f"{', '.join(x for x in ROBUST_LOSSES if x != 'linear')}")
+    if f_scale is not None and not (math.isfinite(f_scale) and f_scale > 0.0):
+        raise InputError(f"--f-scale {f_scale}: expected a positive number [N·m]")
+    for name, value in (("settle", settle), ("min-duration", min_duration),
+                        ("omega-min", omega_min), ("merge-tol", merge_tol)):
+        if not (math.isfinite(value) and value >= 0.0):
+            raise InputError(f"--{name} {value}: expected a number >= 0")
+    paths = [Path(p) for p in logs]
+    if not paths:
+        raise InputError("no log given")
+    comps = _components(paths, setup, component)
+    out_path, plot_path, plot_fmt = check_outputs(output, plot, force)
+    cmap = load_channel_map(channels) if channels is not None else None
+
+    # -- plateaus of every log, pooled per (runner, component) --------------------------------
+    pooled: dict[tuple[int, str | None], list[FrictionPlateaus]] = {}
+    sources: dict[tuple[int, str | None], list[str]] = {}
+    for path, comp in zip(paths, comps, strict=True):
+        log = read_log(path, channels=cmap)
+        for note in log.notes:
+            info(f"{path}: {note}")
+        for r in _runner_channels(log):
+            omega, tau = log[f"omega{r}"], log[f"tau{r}"]
+            plats, _ = friction_plateaus(log.t, omega, tau, omega_min=omega_min, settle=settle,
+                                         min_duration=min_duration)
+            what = f"runner{r}" + (f" {comp}" if comp else "")
+            if len(plats) == 0:
+                raise ComputationError(f"{path}: {what}: no speed plateau found (channels "
+                                       f"omega{r}, tau{r}; need steady stretches of at least "
+                                       f"{min_duration:g} s after {settle:g} s settling, "
+                                       f"|omega| >= {omega_min:g} rad/s)")
+            dropped = []
+            if plats.n_rejected:
+                dropped.append(f"{plats.n_rejected} torque samples left out: the blocks that "
+                               "hold outliers or missing values")
+            if plats.n_slow:
+                dropped.append(f"{plats.n_slow} plateau(s) below {omega_min:g} rad/s ignored")
+            info(f"{path}: {what}: {len(plats)} plateaus, "
+                 f"{plats.omega.min():.4g}..{plats.omega.max():.4g} rad/s"
+                 + (f" ({'; '.join(dropped)})" if dropped else ""))
+            pooled.setdefault((r, comp), []).append(plats)
+            sources.setdefault((r, comp), []).append(str(path))
+
+    # -- fits and tables ---------------------------------------------------------------------
+    fits: dict[tuple[int, str | None], FrictionFit] = {}
+    tables: dict[tuple[int, str | None], tuple[np.ndarray, np.ndarray]] = {}
+    allp: dict[tuple[int, str | None], FrictionPlateaus] = {}
+    for key in sorted(pooled, key=lambda k: (k[0], k[1] or "")):
+        r, comp = key
+        p = FrictionPlateaus.concatenate(pooled[key])
+        where = ", ".join(sources[key]) if len(sources[key]) <= 3 else \
+            f"{len(sources[key])} logs"
+        what = f"runner{r}" + (f" {comp}" if comp else "")
+        if len(p) < 3:
+            raise ComputationError(f"{where}: {what}: only {len(p)} plateau"
+                                   f"{'s' if len(p) != 1 else ''} found, at least 3 are needed")
+        both = min(np.count_nonzero(p.omega > 0), np.count_nonzero(p.omega < 0)) >= 2
+        try:
+            fit = fit_linear_friction(p.omega, p.tau, loss=loss, f_scale=f_scale, offset=both)
+        except ComputationError as exc:
+            raise ComputationError(f"{where}: {what}: {exc}") from None
+        fits[key], allp[key] = fit, p
+        tables[key] = table_from_plateaus(p.omega, p.tau, p.n, merge_tol=merge_tol)
+        if tables[key][0].size < 2:
+            raise ComputationError(f"{where}: {what}: all plateaus at one speed "
+                                   f"({tables[key][0][0]:.4g} rad/s)")
+        info(f"{what}: alpha = {fit.alpha:.5g} ± {fit.alpha_std:.2g} N·m·s, "
+             f"beta = {fit.beta:.5g} ± {fit.beta_std:.2g} N·m, rmse {fit.rmse:.3g} N·m "
+             f"({fit.n} plateaus{', loss ' + loss if loss != 'linear' else ''}"
+             + (f", both directions, offset {fit.offset:+.3g} N·m" if both else "") + ")")
+        if fit.alpha < 0.0 or fit.beta < 0.0:
+            warn(f"{what}: negative friction coefficient (alpha {fit.alpha:.4g}, "
+                 f"beta {fit.beta:.4g}); check the torque sign of the logs (SPEC §3.3)")
+
+    # -- groups ------------------------------------------------------------------------------
+    groups: dict[str, Node] = {}
+    summary: dict[str, Any] = {}
+    series: list = []  # figure content, only when a figure is wanted (matplotlib is slow to import)
+    if plot_path is not None:
+        from rptcal.report.friction_plot import FrictionSeries
+
+    runners = sorted({r for r, _ in fits})
+    for r in runners:
+        name = f"runner{r}"
+        if setup == "hydraulic":
+            fit, p = fits[(r, None)], allp[(r, None)]
+            groups[f"/friction/hydraulic/{name}"] = Node(
+                attrs={**_fit_entry(fit, ""), "loss": loss},
+                datasets=_plateau_datasets(p, ""))
+            summary[name] = _summary(fit, tables[(r, None)])
+            if plot_path is not None:
+                series.append(FrictionSeries("hydraulic", p.omega, p.tau, p.std, fit.model,
+                                             "hydraulic", panel=name))
+            continue
+        node = Node(attrs={"loss": loss})
+        present = [c for c in COMPONENTS if (r, c) in fits]
+        for c in present:
+            fit, p, lut = fits[(r, c)], allp[(r, c)], tables[(r, c)]
+            node.attrs.update(_fit_entry(fit, f"_{c}"))
+            node.datasets[f"omega_{c}"] = lut[0]
+            node.datasets[f"tau_{c}"] = lut[1]
+            node.datasets.update(_plateau_datasets(p, f"_{c}"))
+            if plot_path is not None:
+                series.append(FrictionSeries(f"emulator {c}", p.omega, p.tau, p.std,
+                                             FrictionTable(*lut), "emulator", panel=name))
+        if len(present) == 2:
+            fi, fp = fits[(r, "im")], fits[(r, "pmsm")]
+            omega_dt, tau_dt = drivetrain_table(*tables[(r, "im")], *tables[(r, "pmsm")])
+            node.datasets["omega"], node.datasets["tau"] = omega_dt, tau_dt
+            lo = max(tables[(r, c)][0][0] for c in COMPONENTS)
+            hi = min(tables[(r, c)][0][-1] for c in COMPONENTS)
+            sel = (omega_dt >= lo) & (omega_dt <= hi) & (np.abs(omega_dt) >= omega_min)
+            w_sel = omega_dt[sel]
+            both = min(np.count_nonzero(w_sel > 0), np.count_nonzero(w_sel < 0)) >= 2
+            try:
+                fd = fit_linear_friction(w_sel, tau_dt[sel], offset=both)
+            except ComputationError as exc:
+                raise ComputationError(f"runner{r}: the im and pmsm plateaus overlap too little "
+                                       f"for the drivetrain ({lo:.4g}..{hi:.4g} rad/s): {exc}"
+                                       ) from None
+            drive = {"alpha": fd.alpha, "beta": fd.beta, "alpha_std": fd.alpha_std,
+                     "beta_std": fd.beta_std, "n_plateaus": int(fi.n + fp.n), "rmse": fd.rmse}
+            node.attrs.update(drive)
+            node.attrs["fit_offset"] = fd.offset
+            summary[name] = {**drive, "lut_omega": omega_dt.tolist(),
+                             "lut_tau": tau_dt.tolist(), "component": "im+pmsm",
+                             "im": _summary(fi, tables[(r, "im")]),
+                             "pmsm": _summary(fp, tables[(r, "pmsm")])}
+            if plot_path is not None:
+                series.append(FrictionSeries("emulator drivetrain (im + pmsm)",
+                                             model=FrictionTable(omega_dt, tau_dt),
+                                             setup="emulator", omega_range=(lo, hi), panel=name))
+            info(f"{name}: drivetrain table (im + pmsm), {omega_dt.size} breakpoints "
+                 f"{omega_dt[0]:.4g}..{omega_dt[-1]:.4g} rad/s, both machines measured over "
+                 f"{lo:.4g}..{hi:.4g} rad/s (outside it one table is extrapolated); "
+                 f"for information alpha = {fd.alpha:.5g} N·m·s, beta = {fd.beta:.5g} N·m "
+                 f"(eq. 10 fitted to the table over that range)")
+        else:
+            c = present[0]
+            summary[name] = {**_summary(fits[(r, c)], tables[(r, c)]), "component": c}
+        groups[f"/friction/emulator/{name}"] = node
+
+    # Everything is computed: render the figure, then write the fragment and the figure.
+    figure_bytes = None
+    if plot_path is not None:
+        from rptcal.report.friction_plot import friction_figure
+
+        fig = friction_figure(series, title=f"Friction characterisation, {setup} setup")
+        figure_bytes = render_figure(fig, plot_fmt)
+
+    used = sorted({c for c in comps if c})
+    options = {"setup": setup,
+               "component": "+".join(used) if used else None,
+               "components": {str(p): c for p, c in zip(paths, comps, strict=True) if c},
+               "loss": loss, "f_scale": f_scale, "settle": settle, "min_duration": min_duration,
+               "omega_min": omega_min, "merge_tol": merge_tol,
+               "channels": str(channels) if channels is not None else None}
+    inputs: list[str | os.PathLike] = list(paths) + ([channels] if channels is not None else [])
+    fragment = make_fragment("friction", groups, inputs, options=options,
+                             command="rptcal.fit_friction")
+    write_fragment(out_path, fragment, force=force)
+    info(f"wrote {out_path}")
+    if figure_bytes is not None:
+        atomic_write_bytes(plot_path, figure_bytes, force=force)
+        info(f"wrote {plot_path}")
+    return summary

@@ -1,0 +1,320 @@
+"""``rptcal identify-inertia``: rotational inertia from coast-down logs, eq. (11) (SPEC §4.2).
+
+Reads the friction of the same setup (fragments of ``fit-friction`` or a bundle), analyses every
+drivetrain of every coast-down log with :func:`rptcal.inertia.analyse_coastdown` (release ``T0``,
+end ``T``, J by eq. 11, J_fit by a fit of the trajectory), and writes an ``inertia`` fragment with
+``/inertia/{setup}/runner{1,2}`` (SPEC §5) and optionally the coast-down figure.
+
+Friction used (``--friction``, once or twice):
+
+* hydraulic setup: ``/friction/hydraulic/runnerN`` attrs ``alpha``, ``beta`` (eq. 10);
+* emulator setup: the drivetrain table ``/friction/emulator/runnerN`` datasets ``omega``, ``tau``
+  when a file holds it, else the sum (:func:`rptcal.friction.drivetrain_table`) of the machine
+  tables ``omega_im``/``tau_im`` and ``omega_pmsm``/``tau_pmsm``, from one file or two (e.g. the
+  ``--component im`` and ``--component pmsm`` fragments).
+
+One coast-down per log and drivetrain. The release is found on ``tau_setN`` if the log has it;
+else, in the hydraulic setup, on ``tauN`` (the sensor reads the drive torque, which falls to
+zero); else from the speed alone (the first fall below the top speed). In the emulator setup the
+sensor sits between the IM and the AF-PMSM and keeps reading the AF-PMSM's friction and inertia
+torque after the release, so there it is never used. ``--t0`` overrides the detection (once for
+all logs or once per log; it applies to every drivetrain of the log — eq. 11 holds on any part
+of the free deceleration, so a time after both releases is fine).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from rptcal.commands.fit_friction import SETUPS, check_outputs, render_figure
+from rptcal.console import info, warn
+from rptcal.errors import BundleError, ComputationError, InputError
+from rptcal.friction import FrictionTable, LinearFriction, drivetrain_table
+from rptcal.inertia import Coastdown, analyse_coastdown
+from rptcal.io.channels import load_channel_map
+from rptcal.io.fragment import make_fragment, read_fragment, write_fragment
+from rptcal.io.hdf5tree import Node, read_tree
+from rptcal.io.logs import read_log
+
+__all__ = ["identify_inertia", "load_friction", "DEFAULT_OMEGA_END", "J_FIT_TOLERANCE"]
+
+#: End speed of the coast-down per setup: standstill, or 35 rad/s above the AF-PMSM cogging [rad/s].
+DEFAULT_OMEGA_END = {"hydraulic": 0.0, "emulator": 35.0}
+#: Relative difference between J (eq. 11) and J_fit above which a warning is given [-].
+J_FIT_TOLERANCE = 0.05
+
+_BUNDLE_SCHEMA = "rptcal.bundle"
+_FRAGMENT_SCHEMA = "rptcal.fragment"
+
+
+def _friction_groups(path: Path) -> dict[str, Node]:
+    tree = read_tree(path)
+    schema = tree["/"].attrs.get("schema") if "/" in tree else None
+    if schema == _FRAGMENT_SCHEMA:
+        return read_fragment(path, kind="friction").groups
+    if schema == _BUNDLE_SCHEMA:
+        return tree
+    raise BundleError(f"{path}: not a friction fragment or a bundle (schema {schema!r})")
+
+
+def load_friction(paths: Sequence[str | os.PathLike], setup: str) -> dict[int, Any]:
+    """The friction model per drivetrain of ``setup`` from friction fragments or bundles.
+
+    Parameters
+    ----------
+    paths : sequence of path
+        One or two files (see the module notes).
+    setup : {"hydraulic", "emulator"}
+        The setup whose friction is wanted.
+
+    Returns
+    -------
+    dict of int to callable
+        Runner → :class:`~rptcal.friction.LinearFriction` (hydraulic) or
+        :class:`~rptcal.friction.FrictionTable` (emulator drivetrain).
+
+    Raises
+    ------
+    BundleError
+        A file is neither a friction fragment nor a bundle, holds no friction of ``setup``
+        (e.g. friction of the other setup), misses a value, or gives the same table twice.
+    """
+    parts: dict[int, dict[str, tuple[Path, tuple[np.ndarray, np.ndarray]]]] = {}
+    linear: dict[int, tuple[Path, LinearFriction]] = {}
+    for raw in paths:
+        path = Path(raw)
+        groups = _friction_groups(path)
+        mine = {k: v for k, v in groups.items() if k.startswith(f"/friction/{setup}/runner")}
+        if not mine:
+            other = sorted({k.split("/")[2] for k in groups
+                            if k.startswith("/friction/") and k.count("/") >= 3})
+            held = f"it holds {' and '.join(other)} friction" if other else "it holds no friction"
+            raise BundleError(f"{path}: no {setup} friction (/friction/{setup}/runnerN; {held})")
+        for key, node in sorted(mine.items()):
+            try:
+                r = int(key.rsplit("runner", 1)[1])
+            except ValueError:
+                raise BundleError(f"{path}: unexpected group {key}") from None
+            if setup == "hydraulic":
+                missing = [a for a in ("alpha", "beta") if a not in node.attrs]
+                if missing:
+                    raise BundleError(f"{path}: {key}: no attribute '{missing[0]}'")
+                if r in linear:
+                    raise BundleError(f"{path}: {key} is also in {linear[r][0]}; give it once")
+                linear[r] = (path, LinearFriction(float(node.attrs["alpha"]),
+                                                  float(node.attrs["beta"])))
+                continue
+            found = False
+            for what, (wk, tk) in (("drivetrain", ("omega", "tau")),
+                                   ("im", ("omega_im", "tau_im")),
+                                   ("pmsm", ("omega_pmsm", "tau_pmsm"))):
+                if wk in node.datasets and tk in node.datasets:
+                    have = parts.setdefault(r, {})
+                    if what in have:
+                        raise BundleError(f"{path}: {key}: the {what} friction table is also in "
+                                          f"{have[what][0]}; give it once")
+                    have[what] = (path, (np.asarray(node.datasets[wk], dtype=float),
+                                         np.asarray(node.datasets[tk], dtype=float)))
+                    found = True
+            if not found:
+                raise BundleError(f"{path}: {key}: no friction table (datasets omega/tau, "
+                                  "omega_im/tau_im or omega_pmsm/tau_pmsm)")
+    if setup == "hydraulic":
+        return {r: m for r, (_, m) in linear.items()}
+    models: dict[int, Any] = {}
+    for r, have in parts.items():
+        try:
+            if "drivetrain" in have:
+                models[r] = FrictionTable(*have["drivetrain"][1])
+            elif "im" in have and "pmsm" in have:
+                models[r] = FrictionTable(*drivetrain_table(*have["im"][1], *have["pmsm"][1]))
+            else:
+                given = "im" if "im" in have else "pmsm"
+                lacking = "pmsm" if given == "im" else "im"
+                raise BundleError(f"{have[given][0]}: runner{r}: only the {given} friction; the "
+                                  f"emulator drivetrain also needs the {lacking} friction (give "
+                                  f"its fragment with a second --friction)")
+        except InputError as exc:
+            raise BundleError(f"runner{r}: invalid friction table: {exc}") from None
+    return models
+
+
+def _release_channels(setup: str, r: int) -> tuple[str, ...]:
+    """Channels that show the release, best first (module notes)."""
+    if setup == "emulator":
+        return (f"tau_set{r}",)
+    return (f"tau_set{r}", f"tau{r}")
+
+
+def _t0_per_log(t0, n: int) -> list[float | None]:
+    if t0 is None:
+        return [None] * n
+    vals = [float(t0)] if isinstance(t0, (int, float)) else [float(v) for v in t0]
+    if not vals:
+        return [None] * n
+    if len(vals) == 1:
+        return vals * n
+    if len(vals) == n:
+        return vals
+    raise InputError(f"--t0 given {len(vals)} times for {n} logs: give it once for all logs, or "
+                     "once per log in the order of the logs")
+
+
+def identify_inertia(logs: Sequence[str | os.PathLike], *,
+                     friction: str | os.PathLike | Sequence[str | os.PathLike], setup: str,
+                     output: str | os.PathLike, omega_end: float | None = None,
+                     t0: float | Sequence[float] | None = None,
+                     plot: str | os.PathLike | None = None,
+                     channels: str | os.PathLike | None = None, force: bool = False
+                     ) -> dict[str, Any]:
+    """Identify the inertia of each drivetrain from coast-down logs and write an ``inertia`` fragment.
+
+    Parameters
+    ----------
+    logs : sequence of path
+        Coast-down logs (SPEC §3.3), one test each, one or both drivetrains.
+    friction : path or sequence of path
+        Friction fragment(s) or a bundle with the friction of ``setup`` (module notes).
+    setup : {"hydraulic", "emulator"}
+        Test setup of the logs.
+    output : path
+        The fragment to write.
+    omega_end : float or None
+        End speed ``ω(T)``: default 0 (standstill) for hydraulic, 35 rad/s for emulator [rad/s].
+    t0 : float, sequence of float or None
+        Start of the free deceleration instead of the detected release: once for all logs or
+        once per log [s].
+    plot : path or None
+        Also write the coast-down figure (format from the suffix).
+    channels : path or None
+        Channel map (TOML) of the logger's channel names.
+    force : bool
+        Overwrite existing outputs.
+
+    Returns
+    -------
+    dict
+        ``{runnerN: {J, J_std, n_tests, T0, T, J_fit, J_tests, J_fit_tests}}`` (SPEC §4; ``T0``,
+        ``T`` and the ``*_tests`` are lists, one entry per log).
+
+    Raises
+    ------
+    InputError
+        Bad options, unreadable logs, a log without a speed channel, time not increasing.
+    BundleError
+        Friction missing, of the wrong setup, or incomplete.
+    ComputationError
+        A coast-down without a release, or that never reaches the end speed.
+    OutputExistsError
+        An output exists and ``force`` is false.
+    """
+    if setup not in SETUPS:
+        raise InputError(f"--setup '{setup}': expected 'hydraulic' or 'emulator'")
+    w_end = DEFAULT_OMEGA_END[setup] if omega_end is None else float(omega_end)
+    if not (math.isfinite(w_end) and w_end >= 0.0):
+        raise InputError(f"--omega-end {omega_end}: expected a speed >= 0 [rad/s]")
+    paths = [Path(p) for p in logs]
+    if not paths:
+        raise InputError("no log given")
+    fpaths = [Path(friction)] if isinstance(friction, (str, os.PathLike)) else \
+        [Path(f) for f in friction]
+    if not fpaths:
+        raise InputError("no --friction given")
+    t0s = _t0_per_log(t0, len(paths))
+    out_path, plot_path, plot_fmt = check_outputs(output, plot, force)
+    models = load_friction(fpaths, setup)
+    cmap = load_channel_map(channels) if channels is not None else None
+    fsrc = ", ".join(str(f) for f in fpaths)
+
+    results: dict[int, list[tuple[Path, Coastdown]]] = {}
+    for path, t0_log in zip(paths, t0s, strict=True):
+        log = read_log(path, channels=cmap)
+        for note in log.notes:
+            info(f"{path}: {note}")
+        runners = [r for r in log.runners() if f"omega{r}" in log]
+        if not runners:
+            log.require(*(f"omega{r}" for r in log.runners() or [1]))
+        for r in runners:
+            if r not in models:
+                raise BundleError(f"{fsrc}: no {setup} friction for runner{r} "
+                                  f"(needed by {path})")
+            channel = next((c for c in _release_channels(setup, r) if c in log), None)
+            try:
+                cd = analyse_coastdown(log.t, log[f"omega{r}"], models[r],
+                                       torque=log[channel] if channel else None,
+                                       omega_end=w_end, t0=t0_log)
+            except (ComputationError, InputError) as exc:
+                raise type(exc)(f"{path}: runner{r}: {exc}") from None
+            by = {"torque": f"{channel} falls to about zero", "speed": "speed starts to fall",
+                  "given": "--t0"}[cd.release_by]
+            info(f"{path}: runner{r}: T0 = {cd.T0:.4f} s ({by}), T = {cd.T:.4f} s, "
+                 f"ω {cd.omega_T0:.4g} → {cd.omega_T:.4g} rad/s; J = {cd.J:.5g} kg·m² (eq. 11), "
+                 f"J_fit = {cd.J_fit:.5g} kg·m² (rms {cd.fit_rmse:.3g} rad/s)")
+            rel = abs(cd.J_fit - cd.J) / cd.J
+            if rel > J_FIT_TOLERANCE:
+                warn(f"{path}: runner{r}: J_fit {cd.J_fit:.4g} and eq. (11) J {cd.J:.4g} kg·m² "
+                     f"differ by {100 * rel:.1f} % (> {100 * J_FIT_TOLERANCE:g} %): check the "
+                     "friction model and the release")
+            results.setdefault(r, []).append((path, cd))
+
+    groups: dict[str, Node] = {}
+    summary: dict[str, Any] = {}
+    plots = []
+    for r in sorted(results):
+        tests = results[r]
+        J = np.array([cd.J for _, cd in tests])
+        Jf = np.array([cd.J_fit for _, cd in tests])
+        T0 = np.array([cd.T0 for _, cd in tests])
+        T = np.array([cd.T for _, cd in tests])
+        n = len(tests)
+        J_mean = float(J.mean())
+        J_std = float(J.std(ddof=1)) if n > 1 else float("nan")
+        J_fit = float(Jf.mean())
+        groups[f"/inertia/{setup}/runner{r}"] = Node(
+            attrs={"J": J_mean, "J_std": J_std, "n_tests": n, "J_fit": J_fit,
+                   "omega_end": w_end},
+            datasets={"J_tests": J, "J_fit_tests": Jf, "T0": T0, "T": T,
+                      "omega_T0": np.array([cd.omega_T0 for _, cd in tests]),
+                      "omega_T": np.array([cd.omega_T for _, cd in tests])})
+        summary[f"runner{r}"] = {"J": J_mean, "J_std": J_std, "n_tests": n, "T0": T0.tolist(),
+                                 "T": T.tolist(), "J_fit": J_fit, "J_tests": J.tolist(),
+                                 "J_fit_tests": Jf.tolist()}
+        spread = f" ± {J_std:.2g} (sample std)" if n > 1 else " (one test: no spread)"
+        info(f"runner{r}: J = {J_mean:.5g}{spread} kg·m² over {n} test(s); J_fit = {J_fit:.5g} "
+             f"kg·m²")
+        if plot_path is not None:
+            from rptcal.report.friction_plot import CoastdownSeries
+
+            for path, cd in tests:
+                plots.append(CoastdownSeries(f"{path.name} runner{r}", cd.t_plot, cd.omega_plot,
+                                             cd.t_model, cd.omega_model, cd.omega_model_fit,
+                                             cd.T0, cd.T, cd.J, cd.J_fit))
+
+    figure_bytes = None
+    if plot_path is not None:
+        from rptcal.report.friction_plot import coastdown_figure
+
+        fig = coastdown_figure(plots, title=f"Coast-downs, {setup} setup")
+        figure_bytes = render_figure(fig, plot_fmt)
+
+    options = {"setup": setup, "omega_end": w_end,
+               "t0": [v for v in t0s] if t0 is not None else None,
+               "friction": [str(f) for f in fpaths],
+               "channels": str(channels) if channels is not None else None}
+    inputs: list[str | os.PathLike] = [*paths, *fpaths] + ([channels] if channels else [])
+    fragment = make_fragment("inertia", groups, inputs, options=options,
+                             command="rptcal.identify_inertia")
+    write_fragment(out_path, fragment, force=force)
+    info(f"wrote {out_path}")
+    if figure_bytes is not None:
+        from rptcal.io.atomic import atomic_write_bytes
+
+        atomic_write_bytes(plot_path, figure_bytes, force=force)
+        info(f"wrote {plot_path}")
+    return summary

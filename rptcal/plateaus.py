@@ -1,0 +1,622 @@
+"""Plateau (steady segment) detection in rig logs and robust per-plateau statistics.
+
+A *plateau* is a stretch of a log during which one or more signals are held constant: the speed
+steps of a friction characterisation (SPEC §3.3, paper §4.1) or the (speed, torque-setpoint) cells
+of a DTC map (paper §4.2). :func:`find_plateaus` finds the steady part of each one;
+:func:`find_plateaus_with_stats` also gives an outlier-resistant mean and spread of each signal
+over them, and :func:`plateau_stats` does so for any other signal.
+
+The detector is vectorised (no Python loop over samples) and works in four steps:
+
+1. *Blocks.* The samples are averaged in blocks of about ``block`` seconds. A block mean of an
+   encoder speed telescopes (it is the angle difference over the block divided by its length), so
+   the ±1.5 rad/s per-sample quantisation of a 1024-ppr quadrature encoder at 1 ms shrinks by the
+   block length; an isolated outlier is diluted by it.
+2. *Smoothing.* A Hampel filter (running median over 5 blocks) replaces blocks that stand out
+   as outliers, then a running mean over ``window`` seconds smooths the noise.
+3. *Steadiness.* A block is steady when, for every signal, the range (max − min) of the smoothed
+   signal over the ``window`` seconds around it stays below the signal's tolerance. The tolerance
+   is either given or estimated from the data: ``tol_factor`` × the robust standard deviation of
+   the smoothed signal, estimated as 1.4826·median|x̄(k+w) − 2x̄(k) + x̄(k−w)|/√6 (second
+   differences of non-overlapping windows, blind to a steady ramp; the median is dominated by the
+   plateaus, which are most of a log),
+   and never below twice the signal's resolution (its median non-zero sample-to-sample step, the
+   quantum of a quantised signal) divided by the samples in ``window``: the largest range that
+   quantisation alone gives a running mean of a constant signal.
+   Blocks near a gap in time (a step longer than ``max_gap``) or near a missing value are never
+   steady, so no plateau spans a gap.
+4. *Trimming.* Each run of steady blocks becomes a plateau after dropping ``settle`` seconds at
+   its start (the end of the speed controller's transient and of the inertia torque) and
+   ``trim`` seconds at its end; runs shorter than ``min_duration`` after trimming are discarded.
+   Plateaus therefore start and end on block boundaries.
+
+Statistics (:func:`robust_mean`, :func:`plateau_stats`): the robust centre is the median, the
+robust scale the larger of 1.4826·MAD and (q99 − q1)/4.653 (both σ for Gaussian noise; the second
+does not collapse to zero on quantised data with few distinct levels); values farther than
+``reject`` scales from the centre are outliers. :func:`find_plateaus_with_stats` applies this rule
+to the block means of each plateau and leaves out whole blocks (a block holding a torque spike),
+which costs a few samples and makes it fast on hour-long logs.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import ndimage
+
+from rptcal.errors import InputError
+
+__all__ = ["Plateau", "PlateauStats", "find_plateaus", "find_plateaus_with_stats",
+           "plateau_stats", "robust_mean", "resolution", "despike", "GAP_DEFAULT"]
+
+#: Running-median length in blocks (or samples) of the Hampel filter.
+_MEDIAN_BLOCKS = 5
+#: Values per plateau used to estimate its robust centre and scale (the mean uses all).
+_ROBUST_SUBSAMPLE = 256
+#: Block means per plateau used to estimate its robust centre and scale.
+_ROBUST_BLOCKS = 64
+#: Default gap threshold in median sample steps (as rptcal.io.logs reports gaps).
+GAP_DEFAULT = 5.0
+
+
+@dataclass(frozen=True)
+class Plateau:
+    """The steady part of one plateau: samples ``start`` to ``stop - 1`` of the log.
+
+    Attributes
+    ----------
+    start : int
+        Index of the first sample.
+    stop : int
+        One past the index of the last sample.
+    t_start : float
+        Time of the first sample [s].
+    t_stop : float
+        Time of the last sample [s].
+    """
+
+    start: int
+    stop: int
+    t_start: float
+    t_stop: float
+
+    @property
+    def duration(self) -> float:
+        """Length of the steady part [s]."""
+        return self.t_stop - self.t_start
+
+    @property
+    def slice(self) -> slice:
+        """The plateau's samples as a slice of the log's arrays."""
+        return slice(self.start, self.stop)
+
+    def __len__(self) -> int:
+        return self.stop - self.start
+
+
+@dataclass(frozen=True)
+class PlateauStats:
+    """Robust statistics of one signal over a list of plateaus (one entry per plateau).
+
+    Attributes
+    ----------
+    mean : numpy.ndarray
+        Mean over the samples kept [signal unit].
+    std : numpy.ndarray
+        Sample standard deviation of the samples kept (NaN with fewer than 2) [signal unit].
+    n : numpy.ndarray
+        Number of samples kept.
+    n_rejected : numpy.ndarray
+        Number of samples rejected as outliers or missing.
+    duration : numpy.ndarray
+        Length of each plateau [s].
+    """
+
+    mean: np.ndarray
+    std: np.ndarray
+    n: np.ndarray
+    n_rejected: np.ndarray
+    duration: np.ndarray
+
+
+# --------------------------------------------------------------------------------------------
+# helpers
+# --------------------------------------------------------------------------------------------
+
+def _as_channels(signal, n: int) -> list[np.ndarray]:
+    """The signal(s) as a list of float 1-D arrays of length ``n`` (no copy when possible)."""
+    if isinstance(signal, np.ndarray) and signal.ndim == 2:
+        chans = [signal[:, j] for j in range(signal.shape[1])]
+    elif isinstance(signal, np.ndarray) or np.isscalar(signal):
+        chans = [signal]
+    else:
+        chans = list(signal)
+    out = []
+    for j, c in enumerate(chans):
+        a = np.asarray(c, dtype=float)
+        if a.ndim != 1 or a.size != n:
+            raise InputError(f"signal {j}: expected {n} samples like t, got shape {a.shape}")
+        out.append(a)
+    if not out:
+        raise InputError("find_plateaus: no signal given")
+    return out
+
+
+def _per_channel(value, k: int, name: str) -> list:
+    if value is None or np.isscalar(value):
+        return [value] * k
+    vals = list(value)
+    if len(vals) != k:
+        raise InputError(f"find_plateaus: {name} has {len(vals)} entries for {k} signals")
+    return vals
+
+
+def _chunk_starts(n: int, chunks: int, length: int) -> np.ndarray:
+    """Starts of ``chunks`` evenly spread runs of ``length`` consecutive indices in ``range(n)``."""
+    return np.unique(np.linspace(0, max(n - length, 0), chunks).astype(np.int64))
+
+
+def _consecutive_diffs(x: np.ndarray, most: int) -> np.ndarray:
+    """Differences of consecutive samples, at most ``most`` of them, from evenly spread runs
+    (contiguous runs read fast; a strided sample would touch every cache line of a long log)."""
+    n = x.size
+    if n - 1 <= most:
+        return np.diff(x)
+    length = 1000
+    starts = _chunk_starts(n, max(1, most // length), length + 1)
+    idx = (starts[:, None] + np.arange(length + 1)[None, :]).ravel()
+    return np.diff(x[idx].reshape(starts.size, length + 1), axis=1).ravel()
+
+
+def _median_dt(t: np.ndarray) -> float:
+    """Median sample step [s], from at most 20 000 steps in evenly spread runs."""
+    return float(np.median(_consecutive_diffs(t, 20_000)))
+
+
+def _median(x: np.ndarray, most: int = 20_000) -> float:
+    """Median of at most ``most`` evenly strided samples of ``x`` (a robust scale needs no more)."""
+    return float(np.median(x[:: max(1, x.size // most)]))
+
+
+def resolution(x, pairs: int = 10_000) -> float:
+    """Per-sample resolution of a signal: the median non-zero step between consecutive samples.
+
+    For a quantised signal (an encoder speed, a torque logged to 0.01 N·m) this is the
+    quantum; for a noisy one, about its sample-to-sample noise. Estimated on at most ``pairs``
+    pairs of consecutive samples from evenly spread runs.
+
+    Parameters
+    ----------
+    x : array_like
+        The samples [unit].
+    pairs : int
+        Most pairs of consecutive samples used.
+
+    Returns
+    -------
+    float
+        The resolution (0 for a constant signal) [unit].
+    """
+    x = np.asarray(x, dtype=float)
+    if x.size < 2:
+        return 0.0
+    d = np.abs(_consecutive_diffs(x, pairs))
+    d = d[np.isfinite(d) & (d > 0.0)]
+    return float(np.median(d)) if d.size else 0.0
+
+
+def _spikes(x: np.ndarray, floor: float, factor: float, valid) -> tuple[np.ndarray, np.ndarray]:
+    med = ndimage.median_filter(x, size=_MEDIAN_BLOCKS, mode="nearest")
+    dev = np.abs(x - med)
+    sel = dev if valid is None else dev[valid]
+    scale = 1.4826 * _median(sel) if sel.size else 0.0
+    return dev > max(factor * scale, floor), med
+
+
+def despike(x, *, floor: float = 0.0, factor: float = 8.0, valid=None) -> np.ndarray:
+    """Replace isolated outliers by the running median of 5 samples (a Hampel filter).
+
+    Only samples farther than ``max(factor·scale, floor)`` from the running median are replaced
+    (``scale`` = 1.4826·the median absolute departure from it), so a quantised signal keeps its
+    values, and with them the telescoping property of its running means, and only real spikes
+    are removed.
+
+    Parameters
+    ----------
+    x : array_like
+        Samples, finite [unit].
+    floor : float
+        Smallest departure that counts as a spike, e.g. a few quanta of a quantised signal
+        [unit].
+    factor : float
+        Departure that counts as a spike, in robust standard deviations [-].
+    valid : array_like of bool or None
+        Samples that take part in the scale estimate (default all).
+
+    Returns
+    -------
+    numpy.ndarray
+        The samples with spikes replaced (``x`` itself when there are none).
+    """
+    xb = np.asarray(x, dtype=float)
+    if xb.size < _MEDIAN_BLOCKS:
+        return xb
+    spikes, med = _spikes(xb, floor, factor, valid)
+    return np.where(spikes, med, xb) if spikes.any() else xb
+
+
+def _centre_and_threshold(y: np.ndarray, starts: np.ndarray, stops: np.ndarray, reject: float,
+                          floor: float, most: int = _ROBUST_SUBSAMPLE
+                          ) -> tuple[np.ndarray, np.ndarray]:
+    """Robust centre and rejection threshold of each slice ``y[start:stop]`` (vectorised).
+
+    Estimated on ``most`` evenly spread values per slice (repeated for short slices), with one
+    percentile call over all slices.
+    """
+    lens = stops - starts
+    k = np.arange(most)
+    idx = starts[:, None] + (k[None, :] * lens[:, None]) // most
+    sub = y[idx]
+    if np.isnan(sub).any():
+        q1, centre, q99 = np.nanpercentile(sub, [1.0, 50.0, 99.0], axis=1)
+        mad = np.nanpercentile(np.abs(sub - centre[:, None]), 50.0, axis=1)
+    else:  # order statistics of the sorted rows (linear interpolation, as np.percentile)
+        sub.sort(axis=1)
+        q1, centre, q99 = (_sorted_quantile(sub, q) for q in (0.01, 0.5, 0.99))
+        dev = np.abs(sub - centre[:, None])
+        dev.sort(axis=1)
+        mad = _sorted_quantile(dev, 0.5)
+    scale = np.maximum(1.4826 * mad, (q99 - q1) / 4.653)
+    thr = np.maximum(reject * scale, floor)
+    return centre, thr
+
+
+def _sorted_quantile(rows: np.ndarray, q: float) -> np.ndarray:
+    """Quantile ``q`` of each sorted row (linear interpolation between order statistics)."""
+    pos = q * (rows.shape[1] - 1)
+    lo = int(np.floor(pos))
+    hi = min(lo + 1, rows.shape[1] - 1)
+    frac = pos - lo
+    return rows[:, lo] + frac * (rows[:, hi] - rows[:, lo])
+
+
+def _kept_stats(seg: np.ndarray, centre: float, thr: float) -> tuple[float, float, int]:
+    """Mean, sample std and count of the samples of ``seg`` within ``thr`` of ``centre``."""
+    dev = seg - centre
+    keep = np.abs(dev) <= thr  # NaN compares False
+    n_kept = int(np.count_nonzero(keep))
+    if n_kept == 0:
+        return float("nan"), float("nan"), 0
+    if n_kept != seg.size:
+        dev = dev[keep]
+    s1 = float(dev.sum())
+    mean_dev = s1 / n_kept
+    if n_kept < 2:
+        return centre + mean_dev, float("nan"), n_kept
+    var = max(float(dev @ dev) - s1 * mean_dev, 0.0) / (n_kept - 1)
+    return centre + mean_dev, var ** 0.5, n_kept
+
+
+# --------------------------------------------------------------------------------------------
+# detection
+# --------------------------------------------------------------------------------------------
+
+@dataclass
+class _Detection:
+    b: int                       # samples per block
+    plateaus: list[Plateau]
+    block_start: np.ndarray      # first block of each plateau
+    block_stop: np.ndarray       # one past its last block
+    means: list[np.ndarray]      # raw block means per channel (NaN where a block has a NaN)
+    blocks: list[np.ndarray]     # (nb, b) views of each channel
+
+
+def _detect(t, signal, *, tol, min_tol, tol_factor, window, block, min_duration, settle, trim,
+            max_gap) -> _Detection | None:
+    t = np.asarray(t, dtype=float)
+    if t.ndim != 1:
+        raise InputError(f"find_plateaus: t must be 1-D, got shape {t.shape}")
+    n = t.size
+    chans = _as_channels(signal, n)
+    k = len(chans)
+    tols = _per_channel(tol, k, "tol")
+    floors = _per_channel(min_tol, k, "min_tol")
+    if n < 4:
+        return None
+    dt_med = _median_dt(t)
+    if not np.isfinite(dt_med) or dt_med <= 0.0:
+        raise InputError("find_plateaus: time not increasing")
+    gap = GAP_DEFAULT * dt_med if max_gap is None else float(max_gap)
+    b = max(1, int(round(block / dt_med)))
+    nb = n // b
+    if nb < 3:
+        return None
+    w = max(1, int(round(window / (b * dt_med))))
+
+    # A block whose span (to the first sample of the next block) exceeds its nominal length by
+    # more than a gap can never be steady; nor can one whose time does not increase.
+    first_of = np.arange(nb) * b
+    span = t[np.minimum(first_of + b, n - 1)] - t[first_of]
+    if not span[:-1].min() > 0.0:
+        i = int(np.flatnonzero(~(span[:-1] > 0.0))[0]) * b
+        raise InputError(f"find_plateaus: near row {i + 1}: time not increasing")
+    valid = span <= b * dt_med + max(gap - dt_med, 0.0)
+    del span
+
+    steady = np.ones(nb, dtype=bool)
+    avg = np.full(b, 1.0 / b)
+    means, blocks = [], []
+    for x, tol_c, floor_c in zip(chans, tols, floors, strict=True):
+        res = resolution(x)
+        xr = x[: nb * b].reshape(nb, b)
+        xb = xr @ avg  # block means (a matrix-vector product is fast)
+        blocks.append(xr)
+        means.append(xb)
+        finite = np.isfinite(xb)
+        if not finite.all():
+            valid &= finite
+            xb = np.where(finite, xb, 0.0)
+        xb = despike(xb, floor=2.0 * res / b, valid=valid)
+        xs = ndimage.uniform_filter1d(xb, size=w, mode="nearest")
+        rng = (ndimage.maximum_filter1d(xs, size=w, mode="nearest")
+               - ndimage.minimum_filter1d(xs, size=w, mode="nearest"))
+        if tol_c is None and nb > 2 * w:
+            # second differences of non-overlapping windows: blind to a constant slope, so a
+            # ramp does not pass for noise; for noise their variance is 6·σ̄².
+            d = np.abs(xs[2 * w:] - 2.0 * xs[w:-w] + xs[: -2 * w])
+            sel = valid[2 * w:] & valid[w:-w] & valid[: -2 * w]
+            sigma = 1.4826 * _median(d[sel]) / np.sqrt(6.0) if sel.any() else 0.0
+            tol_c = max(float(floor_c or 0.0), tol_factor * sigma, 2.0 * res / (b * w))
+        elif tol_c is None:
+            tol_c = max(float(floor_c or 0.0), 2.0 * res / (b * w))
+        steady &= rng <= float(tol_c)
+
+    # Keep away from invalid blocks by the reach of the filters.
+    reach = _MEDIAN_BLOCKS // 2 + w + 1
+    if not valid.all():
+        valid = ndimage.minimum_filter1d(valid.astype(np.uint8), size=2 * reach + 1,
+                                         mode="nearest").astype(bool)
+        steady &= valid
+
+    edges = np.diff(np.concatenate(([0], steady.view(np.int8), [0])))
+    run_start = np.flatnonzero(edges == 1)
+    run_stop = np.flatnonzero(edges == -1)
+    # Trim in whole blocks: settle at the start, trim at the end.
+    block_dt = b * dt_med
+    b0 = run_start + int(np.ceil(settle / block_dt - 1e-9))
+    b1 = run_stop - int(np.ceil(trim / block_dt - 1e-9))
+    keep = b1 > b0
+    b0, b1 = b0[keep], b1[keep]
+    s0, s1 = b0 * b, b1 * b
+    long_enough = (t[s1 - 1] - t[s0]) >= min_duration
+    b0, b1, s0, s1 = b0[long_enough], b1[long_enough], s0[long_enough], s1[long_enough]
+    plateaus = [Plateau(a, z, ta, tz) for a, z, ta, tz in
+                zip(s0.tolist(), s1.tolist(), t[s0].tolist(), t[s1 - 1].tolist(), strict=True)]
+    return _Detection(b=b, plateaus=plateaus, block_start=b0, block_stop=b1, means=means,
+                      blocks=blocks)
+
+
+_DETECT_DOC_PARAMS = """
+    t : array_like
+        Sample times, strictly increasing (shape ``(n,)``) [s].
+    signal : array_like or sequence of array_like
+        The signal(s) that must all be constant on a plateau: one array of shape ``(n,)``, an
+        array of shape ``(n, k)`` or a sequence of ``k`` arrays of shape ``(n,)``, e.g.
+        ``omega`` for a speed staircase or ``(omega, tau_set)`` for a DTC map [signal units].
+        Missing values (NaN) are allowed; no plateau contains the block around them.
+    tol : float or sequence of float or None
+        Largest range (max − min) of the smoothed signal over ``window`` seconds that still counts
+        as steady, one per signal; ``None`` estimates it from the data (see the module notes)
+        [signal units].
+    min_tol : float or sequence of float
+        Lower bound of an estimated tolerance (e.g. the resolution that matters) [signal units].
+    tol_factor : float
+        Estimated tolerance in robust standard deviations of the smoothed signal [-].
+    window : float
+        Smoothing length, and the length over which the range is taken [s].
+    block : float
+        Length of the averaging blocks [s]; the detector's time resolution.
+    min_duration : float
+        Shortest steady part kept (after trimming) [s].
+    settle : float
+        Time dropped at the start of each steady run (rounded up to whole blocks) [s].
+    trim : float
+        Time dropped at the end of each steady run (rounded up to whole blocks) [s].
+    max_gap : float or None
+        A sample step longer than this is a gap that splits plateaus; default 5 × the median step [s].
+"""
+
+
+def find_plateaus(t, signal, *, tol=None, min_tol=0.0, tol_factor: float = 8.0,
+                  window: float = 0.1, block: float = 0.02, min_duration: float = 1.0,
+                  settle: float = 0.5, trim: float = 0.1, max_gap: float | None = None
+                  ) -> list[Plateau]:
+    """Find the steady part of every plateau of one or several signals.
+
+    Parameters
+    ----------
+    {params}
+    Returns
+    -------
+    list of Plateau
+        In time order, non-overlapping, each within one gap-free stretch of the log.
+
+    Raises
+    ------
+    InputError
+        ``t`` and the signals differ in length, or ``t`` is not increasing.
+
+    Examples
+    --------
+    >>> t = np.arange(0.0, 20.0, 1e-3)
+    >>> omega = 5.24 * np.floor(t / 5.0)              # four 5-s steps
+    >>> [round(p.t_start, 2) for p in find_plateaus(t, omega, min_tol=0.01)]
+    [0.5, 5.58, 10.58, 15.58]
+    """
+    det = _detect(t, signal, tol=tol, min_tol=min_tol, tol_factor=tol_factor, window=window,
+                  block=block, min_duration=min_duration, settle=settle, trim=trim,
+                  max_gap=max_gap)
+    return [] if det is None else det.plateaus
+
+
+find_plateaus.__doc__ = find_plateaus.__doc__.replace("    {params}\n",
+                                                      _DETECT_DOC_PARAMS.lstrip("\n"))
+
+
+def find_plateaus_with_stats(t, signal, *, tol=None, min_tol=0.0, tol_factor: float = 8.0,
+                             window: float = 0.1, block: float = 0.02, min_duration: float = 1.0,
+                             settle: float = 0.5, trim: float = 0.1, max_gap: float | None = None,
+                             reject: float = 6.0, std=True
+                             ) -> tuple[list[Plateau], list[PlateauStats]]:
+    """:func:`find_plateaus`, plus each signal's robust mean and spread over every plateau.
+
+    The statistics come from the detector's block means and block sums of squares: the robust
+    rule of :func:`robust_mean` is applied to the block means of each plateau (on 64 evenly
+    spread ones), the blocks beyond the threshold (holding an outlier or a missing value) are left
+    out, and mean and sample standard deviation are those of all samples of the blocks kept.
+
+    Parameters
+    ----------
+    {params}    reject : float
+        Rejection threshold in robust standard deviations of the block means [-].
+    std : bool or sequence of bool
+        Compute the standard deviation (one pass more over the samples), per signal; where not,
+        ``std`` is NaN.
+
+    Returns
+    -------
+    plateaus : list of Plateau
+        As :func:`find_plateaus`.
+    stats : list of PlateauStats
+        One per signal, in the order given.
+    """
+    det = _detect(t, signal, tol=tol, min_tol=min_tol, tol_factor=tol_factor, window=window,
+                  block=block, min_duration=min_duration, settle=settle, trim=trim,
+                  max_gap=max_gap)
+    if det is None or not det.plateaus:
+        chans = len(_as_channels(signal, np.asarray(t).size))
+        empty = PlateauStats(np.empty(0), np.empty(0), np.empty(0, dtype=np.int64),
+                             np.empty(0, dtype=np.int64), np.empty(0))
+        return [], [empty] * chans
+    b = det.b
+    b0, b1 = det.block_start, det.block_stop
+    nblk = b1 - b0
+    duration = np.array([p.duration for p in det.plateaus], dtype=float)
+    # Block indices of all plateaus, concatenated, and the group boundaries for reduceat.
+    offsets = np.concatenate(([0], np.cumsum(nblk)))
+    idx = np.repeat(b0 - offsets[:-1], nblk) + np.arange(offsets[-1])
+    want_std = _per_channel(std, len(det.means), "std")
+    stats = []
+    for xb, xr, with_std in zip(det.means, det.blocks, want_std, strict=True):
+        centre, thr = _centre_and_threshold(xb, b0, b1, reject, 0.0, most=_ROBUST_BLOCKS)
+        v = xb[idx]
+        c_rep = np.repeat(centre, nblk)
+        dev = v - c_rep
+        keep = np.abs(dev) <= np.repeat(thr, nblk)  # NaN compares False
+        kept = np.add.reduceat(keep.astype(np.int64), offsets[:-1])
+        s1 = np.add.reduceat(np.where(keep, dev, 0.0), offsets[:-1]) * b
+        n = kept * b
+        with np.errstate(invalid="ignore", divide="ignore"):
+            mean_dev = s1 / n
+            mean = np.where(n > 0, centre + mean_dev, np.nan)
+            if with_std:
+                # Σ(x − c)² of the kept samples = Σx² − 2cΣx + n·c², block by block
+                sq = np.einsum("ij,ij->i", xr, xr)[idx]  # Σx² per block, one pass, no copy
+                s2 = np.add.reduceat(np.where(keep, sq - 2.0 * c_rep * v * b + b * c_rep * c_rep,
+                                              0.0), offsets[:-1])
+                var = np.maximum(s2 - s1 * mean_dev, 0.0) / (n - 1)
+                sd = np.where(n > 1, np.sqrt(var), np.nan)
+            else:
+                sd = np.full(mean.shape, np.nan)
+        stats.append(PlateauStats(mean=mean, std=sd, n=n, n_rejected=nblk * b - n,
+                                  duration=duration))
+    return det.plateaus, stats
+
+
+find_plateaus_with_stats.__doc__ = find_plateaus_with_stats.__doc__.replace(
+    "    {params}", _DETECT_DOC_PARAMS.lstrip("\n"))
+
+
+# --------------------------------------------------------------------------------------------
+# statistics of any signal
+# --------------------------------------------------------------------------------------------
+
+def robust_mean(y, *, reject: float = 6.0, floor: float = 0.0) -> tuple[float, float, int, int]:
+    """Mean and standard deviation of samples after rejecting outliers and missing values.
+
+    The centre is the median and the scale the larger of 1.4826·MAD and (q99 − q1)/4.653, both
+    estimated on 256 evenly spread samples (module notes). Samples farther than
+    ``max(reject·scale, floor)`` from the centre are rejected.
+
+    Parameters
+    ----------
+    y : array_like
+        Samples [unit].
+    reject : float
+        Rejection threshold in robust standard deviations [-].
+    floor : float
+        Smallest rejection threshold [unit].
+
+    Returns
+    -------
+    tuple
+        ``(mean, std, n_kept, n_rejected)``; std is the sample standard deviation (ddof 1),
+        NaN with fewer than 2 samples kept.
+
+    Examples
+    --------
+    >>> y = np.r_[np.full(99, 2.0), 50.0]            # one outlier
+    >>> robust_mean(y)[0], robust_mean(y)[3]
+    (2.0, 1)
+    """
+    y = np.asarray(y, dtype=float).ravel()
+    finite = np.isfinite(y)
+    if not finite.any():
+        return float("nan"), float("nan"), 0, int(y.size)
+    fin = y if finite.all() else y[finite]
+    centre, thr = _centre_and_threshold(fin, np.array([0]), np.array([fin.size]), reject, floor)
+    mean, std, n_kept = _kept_stats(y, float(centre[0]), float(thr[0]))
+    return mean, std, n_kept, int(y.size - n_kept)
+
+
+def plateau_stats(y, plateaus: Sequence[Plateau], *, reject: float = 6.0, floor: float = 0.0
+                  ) -> PlateauStats:
+    """Outlier-resistant mean and spread of a signal over each plateau (sample by sample).
+
+    See :func:`robust_mean` for the rejection rule; the robust centres and scales of all
+    plateaus are estimated in one vectorised call.
+
+    Parameters
+    ----------
+    y : array_like
+        The signal, same samples as the ``t`` given to :func:`find_plateaus` [unit].
+    plateaus : sequence of Plateau
+        From :func:`find_plateaus`.
+    reject : float
+        Rejection threshold in robust standard deviations [-].
+    floor : float
+        Smallest rejection threshold [unit].
+
+    Returns
+    -------
+    PlateauStats
+        One entry per plateau.
+    """
+    y = np.asarray(y, dtype=float)
+    m = len(plateaus)
+    mean = np.full(m, np.nan)
+    std = np.full(m, np.nan)
+    n = np.zeros(m, dtype=np.int64)
+    starts = np.fromiter((p.start for p in plateaus), dtype=np.int64, count=m)
+    stops = np.fromiter((p.stop for p in plateaus), dtype=np.int64, count=m)
+    duration = np.array([p.duration for p in plateaus], dtype=float)
+    if m:
+        centre, thr = _centre_and_threshold(y, starts, stops, reject, floor)
+        for i, (a, z, c, h) in enumerate(zip(starts.tolist(), stops.tolist(), centre.tolist(),
+                                             thr.tolist(), strict=True)):
+            if np.isfinite(c):
+                mean[i], std[i], n[i] = _kept_stats(y[a:z], c, h)
+    return PlateauStats(mean=mean, std=std, n=n, n_rejected=(stops - starts) - n,
+                        duration=duration)
