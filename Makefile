@@ -25,8 +25,8 @@ lint: $(STAMP)
 	$(BIN)/ruff check rptcal tests benchmarks
 
 demo: $(STAMP)
-	$(BIN)/rptcal synth build/demo-synth --seed 0 --force
-	@echo "demo: synthetic reference datasets written to build/demo-synth (see datasets/README.md)"
+	MPLBACKEND=Agg $(BIN)/rptcal pipeline datasets/project.toml
+	@echo "demo: open reports/synthetic-cr-rpt/index.html (bundle in bundles/)"
 
 bench: $(STAMP)
 	@for f in benchmarks/bench_*.py; do echo "== $$f"; $(BIN)/python $$f || exit 1; done

@@ -116,6 +116,464 @@ ForceOpt = Annotated[bool, typer.Option("--force", help="Overwrite an existing o
 # Each command: @app.command(...) + @guarded, parse options, call the library, print.
 # (insert new commands below this line, one block each)
 
+@app.command("emulate", help=(
+    "Run a closed-loop test case offline (SPEC 6; paper Fig. 9, 10): the emulator runtime of the "
+    "bundle (QSS RPT model and conduit, eq. 1-6; eq. 9 with J_a, tau_fa and J_b, tau_fb; the DTC "
+    "calibration; the drive limits and the safety layer) drives a model of the emulator rig "
+    "(J_b, tau_fb, the drive's measured DTC error and torque lag, AF-PMSMs in PI speed control "
+    "with clamping anti-windup, optional encoder quantisation), and beside it the same speed "
+    "references and controllers run on a model of the hydraulic setup (J_a, tau_fa, tau_h "
+    "directly) as the reference. The scenario TOML gives mode, fallhead, duration, dt, the "
+    "[[profile]] of speed references (step or ramp), [pmsm1]/[pmsm2] PI gains and torque limits, "
+    "release_at (coast-down) and [plant] options. Writes one row per step (CSV, Parquet or HDF5 "
+    "by the suffix of -o). --json: steady values per constant-speed segment, tracking errors "
+    "against the hydraulic-setup model, the inertia seen in the coast-down (eq. 11) and the wall "
+    "time per step. Example: rptcal emulate bundles/calib-v0001.h5 --scenario "
+    "datasets/scenarios/pump.toml -o runs/pump.parquet --plot runs/pump.png"))
+@guarded
+def _emulate(
+    bundle: Annotated[Path, typer.Argument(help="Parameter bundle (.h5, SPEC 5).",
+                                           metavar="BUNDLE", show_default=False)],
+    scenario: Annotated[Path, typer.Option("--scenario", help="Scenario file (TOML, SPEC 6).",
+                                           show_default=False)],
+    output: Annotated[Path, typer.Option("-o", "--output", help="Run to write (.csv, .parquet "
+                                         "or .h5).", show_default=False)],
+    plot: Annotated[Path | None, typer.Option("--plot", help="Also write the Fig. 9 and Fig. 10 "
+                                              "analogues (.png, .pdf or .svg).",
+                                              show_default=False)] = None,
+    json_out: JsonOpt = False,
+    force: ForceOpt = False,
+) -> None:
+    from rptcal.commands.emulate import emulate  # lazy import keeps --help fast
+
+    summary = emulate(bundle, scenario=scenario, output=output, plot=plot, force=force)
+    if json_out:
+        emit_json(summary)
+
+
+def _friction_setup(value: str) -> str:
+    if value not in ("hydraulic", "emulator"):
+        raise typer.BadParameter(f"{value!r} is not one of 'hydraulic', 'emulator'")
+    return value
+
+
+def _friction_components(value: list[str] | None) -> list[str] | None:
+    for v in value or []:
+        if v not in ("im", "pmsm"):
+            raise typer.BadParameter(f"{v!r} is not one of 'im', 'pmsm'")
+    return value
+
+
+def _robust_loss(value: str | None) -> str | None:
+    if value is not None and value not in ("soft_l1", "huber", "cauchy", "linear"):
+        raise typer.BadParameter(f"{value!r} is not one of 'soft_l1', 'huber', 'cauchy'")
+    return value
+
+
+@app.command("fit-friction", help=(
+    "Identify drivetrain friction from friction-step logs (SPEC 3.3, 4.2; paper eq. 10, Table 2, "
+    "Fig. 6). Each log holds, per drivetrain N, omegaN and tauN: a staircase of held speeds "
+    "(either or both directions) with the friction torque on each plateau. The command keeps the "
+    "steady part of every plateau (against encoder quantisation, torque outliers, gaps and the "
+    "inertia spikes between plateaus, and says what it dropped), takes the mean speed and torque "
+    "of each, and fits alpha, beta of eq. 10 by least squares with standard errors (--robust for "
+    "a robust loss). Emulator setup: each log characterises one machine, im or pmsm (--component "
+    "once for all logs, once per log in order, or omitted when the file names contain im or "
+    "pmsm); each machine gets a friction table (the plateau means) and, when both are given, "
+    "the drivetrain table is their sum. Writes an HDF5 fragment of kind 'friction'. "
+    "Example: rptcal fit-friction datasets/friction_hydraulic.parquet --setup hydraulic "
+    "-o build/friction_hydraulic.h5 --plot build/friction_hydraulic.png"))
+@guarded
+def _fit_friction(
+    logs: Annotated[list[Path], typer.Argument(help="Friction-step logs (CSV, Parquet, HDF5, "
+                                               ".mat).", metavar="LOG", show_default=False)],
+    setup: Annotated[str, typer.Option("--setup", callback=_friction_setup,
+                                       metavar="hydraulic|emulator",
+                                       help="Test setup of the logs.", show_default=False)],
+    output: Annotated[Path, typer.Option("-o", "--output", help="Fragment to write (.h5).",
+                                         show_default=False)],
+    component: Annotated[list[str] | None, typer.Option(
+        "--component", callback=_friction_components, metavar="im|pmsm",
+        help="Emulator setup: the machine a log characterises; once for all logs or once per "
+        "log in order [default: from the file name].", show_default=False)] = None,
+    robust: Annotated[str | None, typer.Option(
+        "--robust", callback=_robust_loss, metavar="soft_l1|huber|cauchy",
+        help="Robust loss of the eq. 10 fit [default: ordinary least squares].",
+        show_default=False)] = None,
+    f_scale: Annotated[float | None, typer.Option(
+        "--f-scale", help="Residual where the robust loss turns linear [N·m] [default: 2 robust "
+        "std of the ordinary residuals].", show_default=False)] = None,
+    settle: Annotated[float, typer.Option("--settle", help="Time dropped at the start of each "
+                                          "plateau [s].")] = 0.5,
+    min_duration: Annotated[float, typer.Option("--min-duration", help="Shortest steady part "
+                                                "of a plateau that is used [s].")] = 1.0,
+    omega_min: Annotated[float, typer.Option("--omega-min", help="Plateaus slower than this "
+                                             "are ignored (standstill) [rad/s].")] = 1.0,
+    channels: Annotated[Path | None, typer.Option("--channels", help="Channel map (TOML) from "
+                                                  "the logger's names to canonical names.",
+                                                  show_default=False)] = None,
+    plot: Annotated[Path | None, typer.Option("--plot", help="Also write the Fig. 6 analogue "
+                                              "(.png, .pdf or .svg).", show_default=False)] = None,
+    json_out: JsonOpt = False,
+    force: ForceOpt = False,
+) -> None:
+    from rptcal.commands.fit_friction import fit_friction  # lazy import keeps --help fast
+
+    summary = fit_friction(logs, setup=setup, output=output, component=component, plot=plot,
+                           channels=channels, robust=robust, f_scale=f_scale, settle=settle,
+                           min_duration=min_duration, omega_min=omega_min, force=force)
+    if json_out:
+        emit_json(summary)
+
+
+@app.command("identify-inertia", help=(
+    "Identify the rotational inertia of each drivetrain from coast-down logs by eq. 11 (SPEC 3.3, "
+    "4.2; paper 4.1, Table 2). Each log holds one coast-down per drivetrain N (omegaN; tau_setN "
+    "or tauN to find the release): held at speed, the drive released at T0, free deceleration "
+    "to standstill (hydraulic) or past --omega-end (emulator, default 35 rad/s). J = integral "
+    "of the friction torque from T0 to T / (omega(T0) - omega(T)), with the friction of the same "
+    "setup from --friction (fit-friction fragments or a bundle; for the emulator the drivetrain "
+    "table, or the im and pmsm fragments, whose tables are summed). A least-squares fit of the "
+    "simulated deceleration gives J_fit as a cross-check (warning above 5 % difference). Writes "
+    "an HDF5 fragment of kind 'inertia'. "
+    "Example: rptcal identify-inertia datasets/coastdown_hydraulic_1.parquet "
+    "datasets/coastdown_hydraulic_2.parquet --friction build/friction_hydraulic.h5 "
+    "--setup hydraulic -o build/inertia_hydraulic.h5"))
+@guarded
+def _identify_inertia(
+    logs: Annotated[list[Path], typer.Argument(help="Coast-down logs (CSV, Parquet, HDF5, .mat), "
+                                               "one test each.", metavar="LOG",
+                                               show_default=False)],
+    friction: Annotated[list[Path], typer.Option(
+        "--friction", help="Friction of the same setup: a friction fragment or a bundle; give it "
+        "twice for the emulator im and pmsm fragments.", show_default=False)],
+    setup: Annotated[str, typer.Option("--setup", callback=_friction_setup,
+                                       metavar="hydraulic|emulator",
+                                       help="Test setup of the logs.", show_default=False)],
+    output: Annotated[Path, typer.Option("-o", "--output", help="Fragment to write (.h5).",
+                                         show_default=False)],
+    omega_end: Annotated[float | None, typer.Option(
+        "--omega-end", help="End speed omega(T) [rad/s] [default: standstill for hydraulic, "
+        "35 for emulator].", show_default=False)] = None,
+    t0: Annotated[list[float] | None, typer.Option(
+        "--t0", help="Start of the free deceleration instead of the detected release [s]; once "
+        "for all logs or once per log in order.", show_default=False)] = None,
+    channels: Annotated[Path | None, typer.Option("--channels", help="Channel map (TOML) from "
+                                                  "the logger's names to canonical names.",
+                                                  show_default=False)] = None,
+    plot: Annotated[Path | None, typer.Option("--plot", help="Also write the coast-down figure "
+                                              "(.png, .pdf or .svg).", show_default=False)] = None,
+    json_out: JsonOpt = False,
+    force: ForceOpt = False,
+) -> None:
+    from rptcal.commands.identify_inertia import identify_inertia  # lazy import keeps --help fast
+
+    summary = identify_inertia(logs, friction=friction, setup=setup, output=output,
+                               omega_end=omega_end, t0=t0 or None, plot=plot, channels=channels,
+                               force=force)
+    if json_out:
+        emit_json(summary)
+
+
+@app.command("synth", help=(
+    "Write the SYNTHETIC reference datasets (simulated, not measured) into OUTDIR: the CFD result "
+    "set, the friction staircases, the coast-downs and the DTC map of a model rig with known "
+    "parameters (paper Table 2, Fig. 6, 8), the rig file rig.toml and the ground truth "
+    "truth.json. The same seed gives identical files. "
+    "Example: rptcal synth datasets --seed 0 --force"))
+@guarded
+def _synth(
+    outdir: Annotated[Path, typer.Argument(help="Output folder.", metavar="OUTDIR",
+                                           show_default=False)],
+    seed: Annotated[int, typer.Option("--seed", min=0, help="Seed of every random stream.")] = 0,
+    json_out: JsonOpt = False,
+    force: ForceOpt = False,
+) -> None:
+    from rptcal.commands.synth import synth  # lazy import keeps --help fast
+
+    result = synth(outdir, seed=seed, force=force)
+    if json_out:
+        emit_json({"files": result["files"], "truth": result["truth"]})
+
+
+bundle_app = typer.Typer(
+    name="bundle",
+    help=("Parameter bundles (SPEC 5): build one immutable, content-hashed HDF5 file per version "
+          "from the stage fragments and the rig, and inspect, validate, compare and export them. "
+          "Example: rptcal bundle build build/*.h5 --rig datasets/rig.toml --name calib "
+          "-o build/bundles"),
+    no_args_is_help=True,
+    add_completion=False,
+    rich_markup_mode=None,
+    context_settings={"help_option_names": ["-h", "--help"]},
+)
+app.add_typer(bundle_app, name="bundle")
+
+
+@bundle_app.command("build", help=(
+    "Merge stage fragments and the rig into a new bundle version DIR/NAME-vNNNN.h5, N the next "
+    "free version in DIR (two builds at once never get the same N; a bundle is never "
+    "overwritten, and parent_sha256 is the content hash of version N-1). Two fragments that set "
+    "the same attribute or dataset of a group to different values are an error unless --prefer "
+    "names the one to keep. The emulator drivetrain friction table (IM + AF-PMSM) and the "
+    "eq. (9) friction term (AF-PMSM only with a 'shaft' DTC map, else the drivetrain) are "
+    "resolved and recorded. Absent stage groups are a warning (an error with "
+    "--require-complete); layout and physics are checked before anything is written. "
+    "Example: rptcal bundle build build/tables.h5 build/friction_hyd.h5 build/dtc.h5 "
+    "--rig datasets/rig.toml --name calib -o build/bundles"))
+@guarded
+def _bundle_build(
+    fragments: Annotated[list[Path], typer.Argument(help="Stage fragments (.h5).",
+                                                    metavar="FRAGMENT", show_default=False)],
+    rig: Annotated[Path, typer.Option("--rig", help="Rig file (TOML, SPEC 2).",
+                                      show_default=False)],
+    name: Annotated[str, typer.Option("--name", help="Bundle name (letters, digits, '._-').",
+                                      show_default=False)],
+    output: Annotated[Path, typer.Option("-o", "--output", help="Folder of the bundle versions.",
+                                         show_default=False)],
+    prefer: Annotated[list[Path] | None, typer.Option(
+        "--prefer", metavar="FRAGMENT", help="Fragment whose values win conflicts (repeatable).",
+        show_default=False)] = None,
+    require_complete: Annotated[bool, typer.Option(
+        "--require-complete", help="Fail unless every stage group is present and resolved.")
+    ] = False,
+    json_out: JsonOpt = False,
+) -> None:
+    from rptcal.commands.bundle import bundle_build  # lazy import keeps --help fast
+
+    summary = bundle_build(fragments, rig=rig, name=name, out_dir=output, prefer=prefer or (),
+                           require_complete=require_complete)
+    if json_out:
+        emit_json(summary)
+
+
+@bundle_app.command("inspect", help=(
+    "Show a bundle: version, hashes, the rig, every parameter with its uncertainty, table sizes "
+    "and ranges, and the provenance of every input (on stderr; --json for the summary). "
+    "Example: rptcal bundle inspect build/bundles/calib-v0003.h5"))
+@guarded
+def _bundle_inspect(
+    bundle: Annotated[Path, typer.Argument(help="Bundle file.", metavar="BUNDLE",
+                                           show_default=False)],
+    json_out: JsonOpt = False,
+) -> None:
+    from rptcal.commands.bundle import bundle_inspect  # lazy import keeps --help fast
+
+    summary = bundle_inspect(bundle)
+    if json_out:
+        emit_json(summary)
+
+
+@bundle_app.command("validate", help=(
+    "Check a bundle: the content hash, the schema name and version, the layout and the physics "
+    "of SPEC 5 (strictly increasing breakpoints, 0 < eta <= 1 where finite, J > 0, alpha, "
+    "beta >= 0, a finite DTC map, consistent shapes, the eq. (9) friction term). Exits 1 with "
+    "the reason on any failure. Example: rptcal bundle validate build/bundles/calib-v0003.h5"))
+@guarded
+def _bundle_validate(
+    bundle: Annotated[Path, typer.Argument(help="Bundle file.", metavar="BUNDLE",
+                                           show_default=False)],
+    require_complete: Annotated[bool, typer.Option(
+        "--require-complete", help="Also fail when a stage group is absent or unresolved.")
+    ] = False,
+    json_out: JsonOpt = False,
+) -> None:
+    from rptcal.commands.bundle import bundle_validate  # lazy import keeps --help fast
+    from rptcal.errors import BundleError
+
+    summary = bundle_validate(bundle, require_complete=require_complete)
+    if json_out:
+        emit_json(summary)
+    if not summary["valid"]:
+        raise BundleError(summary["error"])
+
+
+@bundle_app.command("diff", help=(
+    "Compare two bundles: every changed parameter (old -> new, relative change), every changed "
+    "table by its largest absolute change (and shape changes), added and removed items, and "
+    "changed inputs. Example: rptcal bundle diff build/bundles/calib-v0002.h5 "
+    "build/bundles/calib-v0003.h5"))
+@guarded
+def _bundle_diff(
+    a: Annotated[Path, typer.Argument(help="The old bundle.", metavar="A", show_default=False)],
+    b: Annotated[Path, typer.Argument(help="The new bundle.", metavar="B", show_default=False)],
+    json_out: JsonOpt = False,
+) -> None:
+    from rptcal.commands.bundle import bundle_diff  # lazy import keeps --help fast
+
+    summary = bundle_diff(a, b)
+    if json_out:
+        emit_json(summary)
+
+
+def _export_format(value: str | None) -> str | None:
+    if value is not None and value not in ("mat", "json"):
+        raise typer.BadParameter(f"{value!r} is not one of 'mat', 'json'")
+    return value
+
+
+@bundle_app.command("export", help=(
+    "Export a (valid) bundle as MATLAB .mat (v5, compressed: nested structs tables.pump.runner1 "
+    "etc., each table as the breakpoint vectors and table data of a Simulink n-D Lookup Table, "
+    "rows along Breakpoints 1, with Ch_filled/eta_filled free of NaN; see the 'layout' fields) "
+    "or as JSON (NaN -> null). The format defaults to the output's suffix. "
+    "Example: rptcal bundle export build/bundles/calib-v0003.h5 --format mat -o build/calib.mat"))
+@guarded
+def _bundle_export(
+    bundle: Annotated[Path, typer.Argument(help="Bundle file.", metavar="BUNDLE",
+                                           show_default=False)],
+    output: Annotated[Path, typer.Option("-o", "--output", help="File to write (.mat or .json).",
+                                         show_default=False)],
+    fmt: Annotated[str | None, typer.Option("--format", metavar="mat|json",
+                                            callback=_export_format,
+                                            help="Output format [default: from the suffix].",
+                                            show_default=False)] = None,
+    json_out: JsonOpt = False,
+    force: ForceOpt = False,
+) -> None:
+    from rptcal.commands.bundle import bundle_export  # lazy import keeps --help fast
+
+    summary = bundle_export(bundle, output, fmt, force=force)
+    if json_out:
+        emit_json(summary)
+
+
+
+def _dtc_reference(value: str) -> str:
+    if value not in ("shaft", "airgap"):
+        raise typer.BadParameter(f"{value!r} is not one of 'shaft', 'airgap'")
+    return value
+
+
+@app.command("calibrate-dtc", help=(
+    "Calibrate the drives' direct torque control from DTC-map logs (SPEC 3.3, 4.3; paper 4.2, "
+    "Fig. 8, 10). Each log holds, per drivetrain N, omegaN, tauN and tau_setN: held speeds with a "
+    "staircase of setpoints at each. The command finds the steady segments (dropping --settle s "
+    "after each step, speed changes, missing values and outliers, and says what it dropped), "
+    "forms the error map eps = tau - tau_set on the grid of speeds and setpoints, inverts it per "
+    "speed into a table (desired torque, omega) -> setpoint with linear inter- and extrapolation, "
+    "and validates it by leaving one setpoint out. --reference shaft: the desired torque is the "
+    "sensor torque; airgap: sensor torque + IM friction (needs --friction, a friction fragment "
+    "of the emulator IM or a bundle). Writes an HDF5 fragment of kind 'dtc'. "
+    "Example: rptcal calibrate-dtc datasets/dtc_map.parquet -o build/dtc.h5 --plot build/dtc.png"))
+@guarded
+def _calibrate_dtc(
+    logs: Annotated[list[Path], typer.Argument(help="DTC-map logs (CSV, Parquet, HDF5, .mat).",
+                                               metavar="LOG", show_default=False)],
+    output: Annotated[Path, typer.Option("-o", "--output", help="Fragment to write (.h5).",
+                                         show_default=False)],
+    reference: Annotated[str, typer.Option(
+        "--reference", callback=_dtc_reference, metavar="shaft|airgap",
+        help="Desired torque: the sensor (shaft) torque, or the air-gap torque (sensor torque + "
+        "IM friction).")] = "shaft",
+    friction: Annotated[Path | None, typer.Option(
+        "--friction", help="IM friction of the emulator setup (friction fragment or bundle); "
+        "needed for --reference airgap.", show_default=False)] = None,
+    settle: Annotated[float, typer.Option("--settle", help="Transient dropped after each "
+                                          "setpoint step and each speed change [s].")] = 0.5,
+    channels: Annotated[Path | None, typer.Option("--channels", help="Channel map (TOML) from "
+                                                  "the logger's names to canonical names.",
+                                                  show_default=False)] = None,
+    plot: Annotated[Path | None, typer.Option("--plot", help="Also write the Fig. 8 and Fig. 10 "
+                                              "analogues (.png, .pdf or .svg).",
+                                              show_default=False)] = None,
+    json_out: JsonOpt = False,
+    force: ForceOpt = False,
+) -> None:
+    from rptcal.commands.calibrate_dtc import calibrate_dtc  # lazy import keeps --help fast
+
+    summary = calibrate_dtc(logs, output=output, reference=reference, friction=friction,
+                            channels=channels, settle=settle, plot=plot, force=force)
+    if json_out:
+        emit_json(summary)
+
+
+@app.command("build-tables", help=(
+    "Build the C_h and eta lookup tables and the stability limits, per mode and runner, from "
+    "steady CFD runs (SPEC 3.2, 4.1; paper eq. 1-3, Fig. 4). Each file has a 'mode' column and "
+    "either omega1, omega2, Q, h1, h2, tau1, tau2 (derived with the rig's R, A, rho, g) or "
+    "lambda1, lambda2, zeta, Ch1, Ch2, eta1, eta2; runs with converged = false are excluded. Runs "
+    "are grouped into zeta lines within --zeta-tol; a scattered set is resampled onto zeta lines "
+    "by Delaunay interpolation. Writes an HDF5 fragment of kind 'tables'. "
+    "Example: rptcal build-tables datasets/cfd_runs.parquet --rig datasets/rig.toml "
+    "-o build/tables.h5 --plot build/tables.png"))
+@guarded
+def _build_tables(
+    cfd: Annotated[list[Path], typer.Argument(help="CFD result files (CSV, Parquet, HDF5, .mat).",
+                                              metavar="CFD", show_default=False)],
+    rig: Annotated[Path, typer.Option("--rig", help="Rig file (TOML, SPEC 2).",
+                                      show_default=False)],
+    output: Annotated[Path, typer.Option("-o", "--output", help="Fragment to write (.h5).",
+                                         show_default=False)],
+    zeta_tol: Annotated[float, typer.Option("--zeta-tol", help="Tolerance on zeta within one "
+                                            "zeta line.")] = 0.005,
+    zeta_step: Annotated[float | None, typer.Option(
+        "--zeta-step", help="Zeta step of the lines when a scattered set is resampled "
+        "[default: the data spacing (zeta range)/sqrt(N), rounded down to 1, 2, 2.5, 5 x 10^k].",
+        show_default=False)] = None,
+    channels: Annotated[Path | None, typer.Option("--channels", help="Channel map (TOML) from "
+                                                  "the file's column names to canonical names.",
+                                                  show_default=False)] = None,
+    strict: Annotated[bool, typer.Option("--strict", help="Reject duplicated operating points "
+                                         "instead of averaging them.")] = False,
+    plot: Annotated[Path | None, typer.Option("--plot", help="Also write the Fig. 4 analogue "
+                                              "(.png, .pdf or .svg).", show_default=False)] = None,
+    json_out: JsonOpt = False,
+    force: ForceOpt = False,
+) -> None:
+    from rptcal.commands.build_tables import build_tables  # lazy import keeps --help fast
+
+    summary = build_tables(cfd, rig=rig, output=output, zeta_tol=zeta_tol, zeta_step=zeta_step,
+                           channels=channels, strict=strict, plot=plot, force=force)
+    if json_out:
+        emit_json(summary)
+
+
+@app.command("report", help=(
+    "Write a self-contained HTML report of a bundle and its emulation runs: the identified "
+    "parameters with uncertainties (against the ground truth with --truth), the analogues of the "
+    "paper's Fig. 4, 6, 8, 9 and 10, the coast-down fits, the DTC calibration quality, tracking "
+    "and inertia of each run, and the provenance. Figures are PNG files beside index.html.\n\n"
+    "Example: rptcal report bundles/rig-v0001.h5 build/runs/pump.parquet -o reports/rig"))
+@guarded
+def _report(
+    bundle: Annotated[Path, typer.Argument(help="The bundle (NAME-vNNNN.h5).")],
+    runs: Annotated[list[Path] | None, typer.Argument(help="Run files of rptcal emulate.")] = None,
+    output: Annotated[Path, typer.Option("-o", "--output", help="Report folder.")] = ...,
+    truth: Annotated[Path | None, typer.Option("--truth", help="truth.json of synthetic data: "
+                                                "compare the identified values with it.")] = None,
+    json_out: JsonOpt = False,
+    force: ForceOpt = False,
+) -> None:
+    from rptcal.commands.report import report
+
+    summary = report(bundle, runs or [], output=output, truth=truth, force=force)
+    if json_out:
+        emit_json(summary)
+
+
+@app.command("pipeline", help=(
+    "Run the main job of a project file: build-tables, fit-friction, identify-inertia and "
+    "calibrate-dtc on the named data, the next bundle version, the scenarios and the report. "
+    "A stage whose inputs (by SHA-256) and options are unchanged since its last run is skipped.\n\n"
+    "Example: rptcal pipeline datasets/project.toml"))
+@guarded
+def _pipeline(
+    project: Annotated[Path, typer.Argument(help="The project TOML file.")],
+    json_out: JsonOpt = False,
+    force: Annotated[bool, typer.Option("--force", help="Rerun every stage.")] = False,
+) -> None:
+    from rptcal.pipeline.run import run_pipeline
+
+    summary = run_pipeline(project, force=force)
+    if json_out:
+        emit_json(summary)
+    else:
+        from rptcal.console import info
+
+        info(f"bundle: {summary['bundle']['path']} (version {summary['bundle']['version']})")
+        info(f"report: {summary['report']}")
+
 
 def main() -> None:
     """Console-script entry point."""

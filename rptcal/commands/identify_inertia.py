@@ -145,6 +145,36 @@ def load_friction(paths: Sequence[str | os.PathLike], setup: str) -> dict[int, A
     return models
 
 
+_TRACE_POINTS = 600
+
+
+def _pad(rows: list[np.ndarray]) -> np.ndarray:
+    """Decimate 1-D arrays to at most ``_TRACE_POINTS`` points (keeping the last) and stack them
+    into one NaN-padded 2-D array (n_tests × n)."""
+    rows = [np.asarray(r, dtype=float) for r in rows]
+    rows = [r if r.size <= _TRACE_POINTS else
+            r[np.unique(np.linspace(0, r.size - 1, _TRACE_POINTS).round().astype(int))]
+            for r in rows]
+    n = max(len(r) for r in rows)
+    out = np.full((len(rows), n), np.nan)
+    for i, row in enumerate(rows):
+        out[i, : len(row)] = row
+    return out
+
+
+def _trace_datasets(tests: list[Coastdown]) -> dict[str, np.ndarray]:
+    """Decimated measured and model trajectories per test, so a report can redraw the fits.
+
+    Each is (n_tests × n_points), NaN-padded: ``trace_t``, ``trace_omega`` (measured, decimated)
+    [s], [rad/s]; ``model_t``, ``model_omega`` (eq. 11 J), ``model_omega_fit`` (J_fit) [s], [rad/s].
+    """
+    return {"trace_t": _pad([cd.t_plot for cd in tests]),
+            "trace_omega": _pad([cd.omega_plot for cd in tests]),
+            "model_t": _pad([cd.t_model for cd in tests]),
+            "model_omega": _pad([cd.omega_model for cd in tests]),
+            "model_omega_fit": _pad([cd.omega_model_fit for cd in tests])}
+
+
 def _release_channels(setup: str, r: int) -> tuple[str, ...]:
     """Channels that show the release, best first (module notes)."""
     if setup == "emulator":
@@ -281,7 +311,8 @@ def identify_inertia(logs: Sequence[str | os.PathLike], *,
                    "omega_end": w_end},
             datasets={"J_tests": J, "J_fit_tests": Jf, "T0": T0, "T": T,
                       "omega_T0": np.array([cd.omega_T0 for _, cd in tests]),
-                      "omega_T": np.array([cd.omega_T for _, cd in tests])})
+                      "omega_T": np.array([cd.omega_T for _, cd in tests]),
+                      **_trace_datasets([cd for _, cd in tests])})
         summary[f"runner{r}"] = {"J": J_mean, "J_std": J_std, "n_tests": n, "T0": T0.tolist(),
                                  "T": T.tolist(), "J_fit": J_fit, "J_tests": J.tolist(),
                                  "J_fit_tests": Jf.tolist()}

@@ -1,0 +1,289 @@
+"""``rptcal report``: a self-contained HTML report of a bundle and its emulation runs."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import tempfile
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from rptcal.console import info
+from rptcal.errors import InputError, OutputExistsError
+from rptcal.report import html as H
+
+
+def _save(fig, folder: Path, name: str) -> str:
+    fig.savefig(folder / f"{name}.png", dpi=110)
+    return f"figures/{name}.png"
+
+
+def _truth_value(truth: dict | None, *keys: str) -> float | None:
+    node: Any = truth
+    for k in keys:
+        if not isinstance(node, dict) or k not in node:
+            return None
+        node = node[k]
+    return float(node) if isinstance(node, (int, float)) else None
+
+
+def _param_rows(bundle, truth: dict | None) -> tuple[list[list[Any]], list[str]]:
+    rows: list[list[Any]] = []
+    header = ["quantity", "runner", "identified", "std. error / spread"]
+    if truth is not None:
+        header += ["truth", "error", "within target"]
+
+    def add(label: str, runner: int, value, std, tval, tol, unit: str) -> None:
+        row: list[Any] = [f"{label} [{unit}]", f"runner{runner}", value, std]
+        if truth is not None:
+            if tval is None or value is None:
+                row += [tval, None, H.Raw("–")]
+            else:
+                rel = float(value) / tval - 1.0
+                row += [tval, H.Raw(f"{100 * rel:+.2f} %"),
+                        H.verdict(abs(rel) <= tol, f"(±{100 * tol:g} %)")]
+        rows.append(row)
+
+    for r in (1, 2):
+        g = bundle.tree.get(f"/friction/hydraulic/runner{r}")
+        if g is not None and "alpha" in g.attrs:
+            add("α_a, hydraulic viscous friction", r, g.attrs["alpha"], g.attrs.get("alpha_std"),
+                _truth_value(truth, "friction", "hydraulic", f"runner{r}", "alpha"), 0.02, "N·m·s")
+            add("β_a, hydraulic static friction", r, g.attrs["beta"], g.attrs.get("beta_std"),
+                _truth_value(truth, "friction", "hydraulic", f"runner{r}", "beta"), 0.02, "N·m")
+    for r in (1, 2):
+        g = bundle.tree.get(f"/friction/emulator/runner{r}")
+        if g is not None and "alpha" in g.attrs:
+            add("α_b, emulator drivetrain (information)", r, g.attrs["alpha"], None,
+                _truth_value(truth, "friction", "emulator", f"runner{r}", "alpha"), 0.05, "N·m·s")
+            add("β_b, emulator drivetrain (information)", r, g.attrs["beta"], None,
+                _truth_value(truth, "friction", "emulator", f"runner{r}", "beta"), 0.05, "N·m")
+    for setup, sym in (("hydraulic", "J_a"), ("emulator", "J_b")):
+        for r in (1, 2):
+            g = bundle.tree.get(f"/inertia/{setup}/runner{r}")
+            if g is not None and "J" in g.attrs:
+                add(f"{sym}, {setup} inertia (eq. 11, {g.attrs.get('n_tests', '?')} tests)", r,
+                    g.attrs["J"], g.attrs.get("J_std"),
+                    _truth_value(truth, "inertia", setup, f"runner{r}"), 0.02, "kg·m²")
+                if "J_fit" in g.attrs:
+                    add(f"{sym}, trajectory fit J_fit", r, g.attrs["J_fit"], None,
+                        _truth_value(truth, "inertia", setup, f"runner{r}"), 0.02, "kg·m²")
+    return rows, header
+
+
+def _tables_rows(bundle) -> list[list[Any]]:
+    import numpy as np
+
+    rows = []
+    for mode in ("pump", "turbine"):
+        for r in (1, 2):
+            g = bundle.tree.get(f"/tables/{mode}/runner{r}")
+            if g is None:
+                continue
+            d = g.datasets
+            lam, z = np.asarray(d["lambda"]), np.asarray(d["zeta"])
+            rows.append([f"{mode} runner{r}", f"{len(z)} × {len(lam)}",
+                         H.Raw(f"{lam.min():.3g} – {lam.max():.3g}"),
+                         H.Raw(", ".join(f"{v:.3g}" for v in z)), g.attrs.get("n_runs"),
+                         g.attrs.get("fit_rmse_Ch"), g.attrs.get("fit_rmse_eta")])
+    return rows
+
+
+def _dtc_rows(bundle) -> list[list[Any]]:
+    import numpy as np
+
+    rows = []
+    for r in (1, 2):
+        g = bundle.tree.get(f"/dtc/runner{r}")
+        if g is None:
+            continue
+        w = np.asarray(g.datasets["omega"])
+        tt = np.asarray(g.datasets["tau_target"])
+        raw, cal = g.attrs.get("raw_rmse"), g.attrs.get("calibrated_rmse")
+        rows.append([f"runner{r}", g.attrs.get("reference", "?"),
+                     H.Raw(f"{w.min():.4g} – {w.max():.4g}"), H.Raw(f"{tt.min():.4g} – {tt.max():.4g}"),
+                     raw, cal, H.verdict(None if cal is None else float(cal) < 0.1, "(< 0.1 N·m)")])
+    return rows
+
+
+def _run_section(bundle, path: Path, figdir: Path, idx: int) -> str:
+    from rptcal.friction import LinearFriction
+    from rptcal.report.figures import run_figures
+    from rptcal.runtime.run import Run
+
+    J_a = friction_a = None
+    ga = [bundle.tree.get(f"/inertia/hydraulic/runner{r}") for r in (1, 2)]
+    fa = [bundle.tree.get(f"/friction/hydraulic/runner{r}") for r in (1, 2)]
+    if all(g is not None for g in ga) and all(g is not None for g in fa):
+        J_a = tuple(float(g.attrs["J"]) for g in ga)
+        friction_a = tuple(LinearFriction(float(g.attrs["alpha"]), float(g.attrs["beta"]))
+                           for g in fa)
+    run = Run.read(path, J_a=J_a, friction_a=friction_a)
+    name = path.stem
+    parts = [f"<h3>{H.esc(name)}</h3><p class=\"meta\">{H.esc(path)} — {len(run)} steps</p>"]
+    tr = run.tracking()
+    sel = tr.get("before_release", tr)
+    parts.append(H.table(
+        ["emulated − hydraulic-setup reference", "RMS", "max", "target"],
+        [["ω1 through the speed steps [rad/s]", sel["omega1"]["rms"], sel["omega1"]["max"],
+          H.verdict(sel["omega1"]["rms"] < 1.0, "(RMS < 1 rad/s)")],
+         ["ω2 through the speed steps [rad/s]", sel["omega2"]["rms"], sel["omega2"]["max"],
+          H.verdict(sel["omega2"]["rms"] < 1.0, "(RMS < 1 rad/s)")],
+         ["Q [m³/s]", sel["Q"]["rms"], sel["Q"]["max"], H.Raw("–")]]))
+    inert = run.inertia()
+    if inert:
+        rows = []
+        for r in (1, 2):
+            d = inert[f"runner{r}"]
+            rows.append([f"runner{r}", d["J_a"], d["J_seen"], H.Raw(f"{100 * d['rel_error']:+.1f} %"),
+                         d["J_seen_settled"], H.verdict(abs(d["rel_error"]) <= 0.05, "(±5 %)")])
+        parts.append("<p>Inertia seen in the release (eq. 11 on the emulated run, with τ_fa):</p>")
+        parts.append(H.table(["runner", "J_a [kg·m²]", "J seen [kg·m²]", "error",
+                              "J seen, settled [kg·m²]", "target"], rows))
+    steady = run.steady()
+    if steady:
+        parts.append("<p>Steady segments (means over the settled window):</p>")
+        parts.append(H.table(
+            ["window [s]", "ω1 [rad/s]", "ω2 [rad/s]", "Q [m³/s]", "Q ref. model [m³/s]",
+             "τ_h1 [N·m]", "τ_h2 [N·m]", "τ_r1 [N·m]", "τ_r2 [N·m]"],
+            [[f"{s['t_start']:.2f}–{s['t_end']:.2f}", s["omega1"], s["omega2"], s["Q"],
+              s["Q_ref_model"], s["tau_h1"], s["tau_h2"], s["tau_r1"], s["tau_r2"]] for s in steady]))
+    figs = run_figures(bundle, run, name)
+    for key, caption in (("fig9", "Speeds, hydraulic torques τ_h and runner torque setpoints τ_r, "
+                                  "emulated (solid) against the hydraulic-setup reference model"),
+                         ("fig10", "DTC calibration over the constant-speed segments: setpoint τ_r, "
+                                   "calibrated setpoint τ̂*, measured torque")):
+        if figs.get(key) is not None:
+            parts.append(H.figure(_save(figs[key], figdir, f"run{idx}_{key}"), f"{name}: {caption}"))
+    return "".join(parts)
+
+
+def report(bundle: str | os.PathLike, runs: Sequence[str | os.PathLike] = (), *,
+           output: str | os.PathLike, truth: str | os.PathLike | None = None,
+           force: bool = False) -> dict[str, Any]:
+    """Write the HTML report of a bundle and its runs (``rptcal report``).
+
+    Parameters
+    ----------
+    bundle : path
+        A bundle (verified on load).
+    runs : sequence of path
+        Run files written by ``rptcal emulate`` (CSV, Parquet or HDF5).
+    output : path
+        The report folder; ``index.html`` and ``figures/*.png`` are written there. The folder is
+        assembled beside it and renamed into place, so a failed run leaves nothing behind.
+    truth : path, optional
+        ``truth.json`` of synthetic data: the identified parameters are compared with it.
+    force : bool
+        Replace an existing report folder.
+
+    Returns
+    -------
+    dict
+        ``index`` (path of index.html) and ``figures`` (their paths).
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from rptcal import __version__
+    from rptcal.bundle import load
+    from rptcal.report import figures as F
+
+    out = Path(output)
+    if out.exists() and not force:
+        raise OutputExistsError(f"{out}: output exists (use --force to overwrite)")
+    b = load(bundle)
+    run_paths = [Path(p) for p in runs]
+    for p in run_paths:
+        if not p.exists():
+            raise InputError(f"{p}: file not found")
+    truth_doc = None
+    if truth is not None:
+        try:
+            truth_doc = json.loads(Path(truth).read_text())
+        except FileNotFoundError:
+            raise InputError(f"{truth}: file not found") from None
+        except json.JSONDecodeError as exc:
+            raise InputError(f"{truth}: not valid JSON (line {exc.lineno}: {exc.msg})") from None
+
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", suffix=".tmp", dir=out.parent))
+    try:
+        figdir = tmp / "figures"
+        figdir.mkdir()
+        a = b.attrs
+        sections: list[tuple[str, str, str]] = []
+        intro = ""
+        if truth_doc is not None:
+            intro = ('<p class="synthetic">These inputs are <b>synthetic</b> (the reference rig of '
+                     "<code>rptcal synth</code>): every identified value is compared with its ground "
+                     "truth.</p>")
+        rows, header = _param_rows(b, truth_doc)
+        sections.append(("parameters", "Identified parameters",
+                         intro + (H.table(header, rows) if rows else "<p>No friction or inertia "
+                                  "groups in this bundle.</p>")))
+
+        body = ""
+        if (fig := F.tables_figure(b)) is not None:
+            body += H.table(["table", "ζ × λ", "λ range", "ζ lines", "runs", "RMSE C_h", "RMSE η"],
+                            _tables_rows(b))
+            body += H.figure(_save(fig, figdir, "fig4_tables"),
+                             "Head coefficient C_h and efficiency η against λ, one line per ζ; "
+                             "markers are the table nodes. NaN outside each line's stability limits.")
+        sections.append(("tables", "C_h / η tables (Fig. 4)", body or "<p>No tables.</p>"))
+
+        body = ""
+        if (fig := F.friction_figure(b)) is not None:
+            body += H.figure(_save(fig, figdir, "fig6_friction"),
+                             "Friction torque against speed: plateau means with ±1 std error bars, "
+                             "eq. (10) fits (hydraulic) and 1D tables (emulator).")
+        for setup, fig in F.coastdown_figures(b).items():
+            body += H.figure(_save(fig, figdir, f"coastdown_{setup}"),
+                             f"Coast-downs of the {setup} setup: measured speed and the model "
+                             "trajectories with J of eq. (11) and J_fit.")
+        sections.append(("friction", "Friction and inertia (Fig. 6, eq. 11)",
+                         body or "<p>No friction or inertia groups.</p>"))
+
+        body = ""
+        dtc_rows = _dtc_rows(b)
+        if dtc_rows:
+            body += H.table(["drive", "reference", "ω range [rad/s]", "τ target range [N·m]",
+                             "raw RMS error [N·m]", "calibrated RMS error (CV) [N·m]", "target"],
+                            dtc_rows)
+        if (fig := F.dtc_figure(b)) is not None:
+            body += H.figure(_save(fig, figdir, "fig8_dtc_error"),
+                             "Measured DTC torque error ε = τ − τ̂ against speed, one line per "
+                             "setpoint; motoring and generating panels.")
+        sections.append(("dtc", "DTC calibration (Fig. 8)", body or "<p>No DTC group.</p>"))
+
+        if run_paths:
+            body = "".join(_run_section(b, p, figdir, i) for i, p in enumerate(run_paths, 1))
+            sections.append(("emulation", "Emulation runs (Fig. 9, 10)", body))
+
+        prov = b.provenance
+        sections.append(("provenance", "Provenance", H.table(
+            ["input", "SHA-256", "fragment", "command", "rptcal"],
+            [[r.path, r.sha256[:16] + "…", r.fragment, r.command, r.creator_version] for r in prov],
+            left=5)))
+        meta = (f"bundle <code>{H.esc(b.path.name)}</code> · version {H.esc(a.get('version'))} · "
+                f"content SHA-256 <code>{H.esc(str(a.get('content_sha256', ''))[:16])}…</code> · "
+                f"created {H.esc(a.get('created', ''))} · by rptcal {H.esc(a.get('creator_version', ''))}"
+                f" · report by rptcal {H.esc(__version__)}")
+        title = f"rptcal report — {a.get('name', b.path.stem)} v{a.get('version', '?')}"
+        (tmp / "index.html").write_text(H.page(title, meta, sections), encoding="utf-8")
+        figs = sorted(p.name for p in figdir.iterdir())
+        if out.exists():
+            old = out.with_name(f".{out.name}.old")
+            shutil.rmtree(old, ignore_errors=True)
+            out.rename(old)
+            tmp.rename(out)
+            shutil.rmtree(old, ignore_errors=True)
+        else:
+            tmp.rename(out)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    info(f"report: {out / 'index.html'} ({len(figs)} figures)")
+    return {"index": str(out / "index.html"), "figures": [str(out / "figures" / f) for f in figs]}

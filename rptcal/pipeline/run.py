@@ -1,0 +1,204 @@
+"""Run every stage of a project: tables, friction, inertia, DTC, bundle, scenarios, report.
+
+Each stage writes its output into the project's work folder and records a cache key beside it
+(:mod:`rptcal.pipeline.cache`); a stage whose input files (by SHA-256) and options are unchanged is
+skipped, and the pipeline says so. Stages run in dependency order, and a stage that consumes
+another's fragment lists that fragment among its inputs, so a change propagates downstream.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from rptcal.console import info
+from rptcal.errors import ConfigError
+from rptcal.io.atomic import atomic_write_text
+from rptcal.pipeline.cache import is_fresh, remember, stage_key
+from rptcal.pipeline.project import Project, load_project
+
+
+@dataclass
+class StageResult:
+    """What one stage did."""
+
+    name: str
+    output: Path
+    skipped: bool
+    seconds: float
+
+
+class _Runner:
+    def __init__(self, project: Project, *, force: bool) -> None:
+        self.project = project
+        self.force = force
+        self.results: list[StageResult] = []
+        self.work = project.work
+        self.work.mkdir(parents=True, exist_ok=True)
+
+    def stage(self, name: str, output: Path, inputs: list[Path], options: dict[str, Any],
+              run: Callable[[], Any]) -> Path:
+        key = stage_key(name, inputs, options)
+        if not self.force and is_fresh(output, key):
+            info(f"pipeline: {name}: inputs and options unchanged, skipped ({output.name})")
+            self.results.append(StageResult(name, output, True, 0.0))
+            return output
+        info(f"pipeline: {name} …")
+        t0 = time.perf_counter()
+        run()
+        dt = time.perf_counter() - t0
+        remember(output, key)
+        info(f"pipeline: {name}: done in {dt:.1f} s → {output}")
+        self.results.append(StageResult(name, output, False, dt))
+        return output
+
+
+def _rig_inputs(project: Project) -> list[Path]:
+    return [project.rig] if project.rig else []
+
+
+def run_pipeline(project_file: str | Path, *, force: bool = False) -> dict[str, Any]:
+    """Run the main job of a project file (``rptcal pipeline``).
+
+    Parameters
+    ----------
+    project_file : str or Path
+        The project TOML (see :mod:`rptcal.pipeline.project`).
+    force : bool
+        Rerun every stage even when its inputs are unchanged.
+
+    Returns
+    -------
+    dict
+        ``bundle`` (path, version, content_sha256), ``runs`` (per scenario: path and the
+        emulate summary), ``report`` (index.html path) and ``stages`` (name, skipped, seconds).
+    """
+    from rptcal.bundle import build as build_bundle
+    from rptcal.bundle import load as load_bundle
+    from rptcal.commands.build_tables import build_tables
+    from rptcal.commands.calibrate_dtc import calibrate_dtc
+    from rptcal.commands.emulate import emulate
+    from rptcal.commands.fit_friction import fit_friction
+    from rptcal.commands.identify_inertia import identify_inertia
+    from rptcal.commands.report import report
+
+    project = load_project(project_file)
+    r = _Runner(project, force=force)
+    work = project.work
+    rig = project.rig
+    fragments: list[Path] = []
+
+    if (opt := project.stage("tables")) is not None:
+        out = work / "tables.h5"
+        ins = [*opt["cfd"], *_rig_inputs(project), *([opt["channels"]] if "channels" in opt else [])]
+        o = {k: v for k, v in opt.items() if k != "cfd"}
+        fragments.append(r.stage("build-tables", out, ins, o, lambda: build_tables(
+            opt["cfd"], rig=rig, output=out, zeta_tol=opt.get("zeta_tol", 0.005),
+            channels=opt.get("channels"), strict=opt.get("strict", False), force=True)))
+
+    fric: dict[str, Path] = {}
+    if (opt := project.stage("friction.hydraulic")) is not None:
+        out = work / "friction_hydraulic.h5"
+        o = {k: v for k, v in opt.items() if k != "logs"}
+        fric["hydraulic"] = r.stage("fit-friction hydraulic", out, [*opt["logs"]], o,
+                                    lambda: fit_friction(opt["logs"], setup="hydraulic", output=out,
+                                                         channels=opt.get("channels"),
+                                                         robust="soft_l1" if opt.get("robust") else None,
+                                                         force=True))
+        fragments.append(fric["hydraulic"])
+    if (opt := project.stage("friction.emulator")) is not None:
+        logs = [*opt.get("im", []), *opt.get("pmsm", [])]
+        comps = ["im"] * len(opt.get("im", [])) + ["pmsm"] * len(opt.get("pmsm", []))
+        out = work / "friction_emulator.h5"
+        o = {k: v for k, v in opt.items() if k not in ("im", "pmsm")} | {"components": comps}
+        fric["emulator"] = r.stage("fit-friction emulator", out, logs, o,
+                                   lambda: fit_friction(logs, setup="emulator", component=comps,
+                                                        output=out, channels=opt.get("channels"),
+                                                        robust="soft_l1" if opt.get("robust") else None,
+                                                        force=True))
+        fragments.append(fric["emulator"])
+
+    for setup in ("hydraulic", "emulator"):
+        if (opt := project.stage(f"inertia.{setup}")) is None:
+            continue
+        if setup not in fric:
+            raise ConfigError(f"{project.path}: [inertia.{setup}] needs [friction.{setup}] "
+                              "(eq. 11 uses the friction of the same setup)")
+        out = work / f"inertia_{setup}.h5"
+        o = {k: v for k, v in opt.items() if k != "logs"}
+        fragments.append(r.stage(
+            f"identify-inertia {setup}", out, [*opt["logs"], fric[setup]], o,
+            lambda setup=setup, opt=opt, out=out: identify_inertia(
+                opt["logs"], friction=fric[setup], setup=setup, output=out,
+                omega_end=opt.get("omega_end"), channels=opt.get("channels"), force=True)))
+
+    if (opt := project.stage("dtc")) is not None:
+        reference = opt.get("reference", "shaft")
+        friction = fric.get("emulator") if reference == "airgap" else None
+        if reference == "airgap" and friction is None:
+            raise ConfigError(f"{project.path}: dtc.reference = 'airgap' needs [friction.emulator] "
+                              "(the IM friction)")
+        out = work / "dtc.h5"
+        o = {k: v for k, v in opt.items() if k != "logs"}
+        fragments.append(r.stage("calibrate-dtc", out, [*opt["logs"], *([friction] if friction else [])],
+                                 o, lambda: calibrate_dtc(opt["logs"], output=out, reference=reference,
+                                                          friction=friction,
+                                                          channels=opt.get("channels"), force=True)))
+
+    # the bundle: a new version only when a fragment or the rig changed
+    if rig is None:
+        raise ConfigError(f"{project.path}: 'project.rig' is required to build a bundle")
+    pointer = work / "bundle.json"
+    latest: dict[str, Any] = {}
+
+    def _build() -> None:
+        res = build_bundle(fragments, rig, project.name, project.bundles)
+        latest.update(res.summary())
+        atomic_write_text(pointer, json.dumps({k: str(v) for k, v in res.summary().items()}) + "\n",
+                          force=True)
+
+    r.stage("bundle build", pointer, [*fragments, rig], {"name": project.name,
+                                                          "bundles": str(project.bundles)}, _build)
+    meta = json.loads(pointer.read_text())
+    bundle_path = Path(meta["path"])
+    if not bundle_path.exists():  # the bundle was removed by hand: build again
+        r.force, saved = True, r.force
+        r.stage("bundle build", pointer, [*fragments, rig], {"name": project.name}, _build)
+        r.force = saved
+        meta = json.loads(pointer.read_text())
+        bundle_path = Path(meta["path"])
+    load_bundle(bundle_path)  # verifies hash and schema
+
+    runs: dict[str, dict[str, Any]] = {}
+    run_paths: list[Path] = []
+    if (opt := project.stage("emulate")) is not None:
+        (work / "runs").mkdir(exist_ok=True)
+        for scen in opt["scenarios"]:
+            out = work / "runs" / f"{scen.stem}.parquet"
+            summary_path = out.with_suffix(".json")
+
+            def _emulate(scen=scen, out=out, summary_path=summary_path) -> None:
+                summary = emulate(bundle_path, scenario=scen, output=out, force=True, progress=True)
+                atomic_write_text(summary_path, json.dumps(summary, default=str, indent=1) + "\n",
+                                  force=True)
+
+            r.stage(f"emulate {scen.stem}", out, [bundle_path, scen], {}, _emulate)
+            runs[scen.stem] = {"path": str(out), **json.loads(summary_path.read_text())}
+            run_paths.append(out)
+
+    report_dir = project.reports / project.name
+    t0 = time.perf_counter()
+    rep = report(bundle_path, run_paths, output=report_dir, truth=project.truth, force=True)
+    info(f"pipeline: report: done in {time.perf_counter() - t0:.1f} s → {rep['index']}")
+    return {
+        "bundle": {"path": str(bundle_path), "version": int(meta["version"]),
+                   "content_sha256": meta["content_sha256"]},
+        "runs": runs,
+        "report": rep["index"],
+        "stages": [{"name": s.name, "skipped": s.skipped, "seconds": round(s.seconds, 3)}
+                   for s in r.results],
+    }

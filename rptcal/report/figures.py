@@ -1,0 +1,120 @@
+"""Figures of a bundle and of emulation runs, built from the bundle's groups alone.
+
+Each function takes a :class:`rptcal.bundle.Bundle` (or a run) and returns a matplotlib
+:class:`~matplotlib.figure.Figure`, or ``None`` when the bundle lacks the groups it needs. The
+drawing itself lives in the concept modules (``tables_plot``, ``friction_plot``, ``dtc_plot``,
+``emulate_plot``); this module only maps bundle groups onto their arguments.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from matplotlib.figure import Figure
+
+from rptcal.friction import FrictionTable, LinearFriction
+
+
+def tables_figure(bundle) -> Figure | None:
+    """Fig. 4 analogue: C_h and η against λ, one line per ζ, both modes."""
+    from rptcal.report.tables_plot import plot_tables
+    from rptcal.tables import TableSet
+
+    if not any(k.startswith("/tables/") for k in bundle.tree):
+        return None
+    tables = TableSet.from_fragment_tree(
+        {k: v for k, v in bundle.tree.items() if k.startswith("/tables/")}, source=str(bundle.path))
+    return plot_tables(tables, title="C_h and η tables (Fig. 4 analogue)")
+
+
+def friction_figure(bundle) -> Figure | None:
+    """Fig. 6 analogue: plateau means with error bars and the friction models of both setups."""
+    from rptcal.report.friction_plot import FrictionSeries
+    from rptcal.report.friction_plot import friction_figure as draw
+
+    series = []
+    for r in (1, 2):
+        g = bundle.tree.get(f"/friction/hydraulic/runner{r}")
+        if g is not None and "alpha" in g.attrs:
+            d = g.datasets
+            series.append(FrictionSeries(
+                f"hydraulic (α={g.attrs['alpha']:.3g}, β={g.attrs['beta']:.3g})",
+                d.get("plateau_omega"), d.get("plateau_tau"), d.get("plateau_std"),
+                LinearFriction(float(g.attrs["alpha"]), float(g.attrs["beta"])),
+                setup="hydraulic", panel=f"runner{r}"))
+        g = bundle.tree.get(f"/friction/emulator/runner{r}")
+        if g is not None:
+            d = g.datasets
+            for c in ("im", "pmsm"):
+                if f"omega_{c}" in d:
+                    series.append(FrictionSeries(
+                        f"emulator {c.upper()}", d.get(f"plateau_omega_{c}"),
+                        d.get(f"plateau_tau_{c}"), d.get(f"plateau_std_{c}"),
+                        FrictionTable(d[f"omega_{c}"], d[f"tau_{c}"]), setup="emulator",
+                        panel=f"runner{r}"))
+            if "omega" in d:
+                w = np.asarray(d["omega"], dtype=float)
+                series.append(FrictionSeries("emulator drivetrain (IM + PMSM)", model=FrictionTable(
+                    w, d["tau"]), setup="emulator", omega_range=(float(w.min()), float(w.max())),
+                    panel=f"runner{r}"))
+    if not series:
+        return None
+    return draw(series, title="Friction characterisation (Fig. 6 analogue)")
+
+
+def coastdown_figures(bundle) -> dict[str, Figure]:
+    """Coast-down fits per setup: measured ω(t) (decimated) with the eq. (11) and J_fit models."""
+    from rptcal.report.friction_plot import CoastdownSeries, coastdown_figure
+
+    out = {}
+    for setup in ("hydraulic", "emulator"):
+        tests = []
+        for r in (1, 2):
+            g = bundle.tree.get(f"/inertia/{setup}/runner{r}")
+            if g is None or "trace_t" not in g.datasets:
+                continue
+            d = g.datasets
+            for k in range(np.asarray(d["trace_t"]).shape[0]):
+                def row(name, k=k):
+                    v = np.asarray(d[name][k], dtype=float)
+                    return v[np.isfinite(v)]
+                tests.append(CoastdownSeries(
+                    f"runner{r} test {k + 1}", row("trace_t"), row("trace_omega"), row("model_t"),
+                    row("model_omega"), row("model_omega_fit"), float(d["T0"][k]),
+                    float(d["T"][k]), float(d["J_tests"][k]), float(d["J_fit_tests"][k])))
+        if tests:
+            out[setup] = coastdown_figure(tests, title=f"Coast-downs, {setup} setup (eq. 11)")
+    return out
+
+
+def dtc_figure(bundle) -> Figure | None:
+    """Fig. 8 analogue: the measured torque error ε = τ − τ̂ of each drive."""
+    from rptcal.report.dtc_plot import plot_torque_error
+
+    groups = [(r, bundle.tree.get(f"/dtc/runner{r}")) for r in (1, 2)]
+    groups = [(r, g) for r, g in groups if g is not None and "error" in g.datasets]
+    if not groups:
+        return None
+    fig = Figure(figsize=(11, 4.0 * len(groups)), layout="constrained")
+    axes = fig.subplots(len(groups), 2, sharey="row", squeeze=False)
+    for (r, g), ax in zip(groups, axes, strict=True):
+        d = g.datasets
+        plot_torque_error(d["omega_meas"], d["tau_set_meas"], d["error"], axes=list(ax),
+                          title=f"runner{r}")
+    fig.suptitle("DTC torque error ε = τ − τ̂ (Fig. 8 analogue)")
+    return fig
+
+
+def run_figures(bundle, run, name: str) -> dict[str, Figure]:
+    """Fig. 9 and Fig. 10 analogues of one emulation run."""
+    from rptcal.commands.emulate import _measured_offsets
+    from rptcal.report.emulate_plot import plot_dtc_check, plot_emulation_run
+
+    figs = {"fig9": plot_emulation_run(run, title=f"{name}: emulated vs hydraulic setup "
+                                                  "(Fig. 9 analogue)")}
+    try:
+        offsets = _measured_offsets(bundle, run)
+    except Exception:  # a bundle without emulator friction: compare the sensor torque as is
+        offsets = None
+    figs["fig10"] = plot_dtc_check(run, measured_offset=offsets,
+                                   title=f"{name}: DTC calibration check (Fig. 10 analogue)")
+    return figs
