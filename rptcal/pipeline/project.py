@@ -96,7 +96,8 @@ def _flatten(doc: dict[str, Any], src: str) -> dict[str, dict[str, Any]]:
         subs = {k: v for k, v in value.items() if isinstance(v, dict)}
         known_subs = [s.split(".", 1)[1] for s in _SCHEMA if s.startswith(top + ".")]
         if not known_subs:
-            raise ConfigError(f"{src}: unknown table '[{top}]'{_suggest(top, sorted({s.split('.')[0] for s in _SCHEMA}))}")
+            tops = sorted({s.split(".")[0] for s in _SCHEMA})
+            raise ConfigError(f"{src}: unknown table '[{top}]'{_suggest(top, tops)}")
         extra = [k for k in value if k not in subs]
         if extra:
             raise ConfigError(f"{src}: unknown key '{top}.{extra[0]}'"

@@ -74,7 +74,7 @@ def coastdown_figures(bundle) -> dict[str, Figure]:
                 continue
             d = g.datasets
             for k in range(np.asarray(d["trace_t"]).shape[0]):
-                def row(name, k=k):
+                def row(name, k=k, d=d):
                     v = np.asarray(d[name][k], dtype=float)
                     return v[np.isfinite(v)]
                 tests.append(CoastdownSeries(
