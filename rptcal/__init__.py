@@ -18,7 +18,46 @@ from rptcal.errors import (  # noqa: E402
     RptcalError,
 )
 
+# The Python API: every command is a function with the command's arguments (lazy imports keep
+# ``import rptcal`` and ``rptcal --help`` fast).
+_API = {
+    "synth": "rptcal.commands.synth",
+    "build_tables": "rptcal.commands.build_tables",
+    "fit_friction": "rptcal.commands.fit_friction",
+    "identify_inertia": "rptcal.commands.identify_inertia",
+    "calibrate_dtc": "rptcal.commands.calibrate_dtc",
+    "bundle_build": "rptcal.commands.bundle",
+    "bundle_inspect": "rptcal.commands.bundle",
+    "bundle_validate": "rptcal.commands.bundle",
+    "bundle_diff": "rptcal.commands.bundle",
+    "bundle_export": "rptcal.commands.bundle",
+    "emulate": "rptcal.commands.emulate",
+    "report": "rptcal.commands.report",
+    "run_pipeline": "rptcal.pipeline.run",
+    "load_bundle": ("rptcal.bundle", "load"),
+    "Emulator": "rptcal.runtime.emulator",
+    "read_table": "rptcal.io.tables",
+    "read_log": "rptcal.io.logs",
+    "load_rig": "rptcal.rig",
+}
+
+
+def __getattr__(name: str):
+    target = _API.get(name)
+    if target is None:
+        raise AttributeError(f"module 'rptcal' has no attribute {name!r}")
+    from importlib import import_module
+
+    module, attr = target if isinstance(target, tuple) else (target, name)
+    return getattr(import_module(module), attr)
+
+
+def __dir__() -> list[str]:
+    return sorted([*globals(), *_API])
+
+
 __all__ = [
+    *_API,
     "__version__",
     "RptcalError",
     "InputError",

@@ -230,8 +230,8 @@ def report(bundle: str | os.PathLike, runs: Sequence[str | os.PathLike] = (), *,
             body += H.table(["table", "ζ × λ", "λ range", "ζ lines", "runs", "RMSE C_h", "RMSE η"],
                             _tables_rows(b))
             body += H.figure(_save(fig, figdir, "fig4_tables"),
-                             "Head coefficient C_h and efficiency η against λ, one line per ζ; "
-                             "markers are the table nodes. NaN outside each line's stability limits.")
+                             "Head coefficient C_h and efficiency η against λ (each runner on its "
+                             "own λ), one line per ζ; each line ends at its stability limits.")
         sections.append(("tables", "C_h / η tables (Fig. 4)", body or "<p>No tables.</p>"))
 
         body = ""
