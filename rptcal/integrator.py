@@ -164,7 +164,8 @@ def kernel(fn):
     if cache_dir is not None:
         config.CACHE_DIR = cache_dir     # read once, when the dispatcher is made
     try:
-        return njit(cache=True, nogil=True)(fn)
+        # no writable cache folder: compile in memory (numba would refuse cache=True)
+        return njit(cache=cache_dir is not None, nogil=True)(fn)
     finally:
         config.CACHE_DIR = saved
 

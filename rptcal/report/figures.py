@@ -105,16 +105,18 @@ def dtc_figure(bundle) -> Figure | None:
 
 
 def run_figures(bundle, run, name: str) -> dict[str, Figure]:
-    """Fig. 9 and Fig. 10 analogues of one emulation run."""
-    from rptcal.commands.emulate import _measured_offsets
+    """Fig. 9 and Fig. 10 analogues of one emulation run.
+
+    For Fig. 10 the delivered torque is the run's sensor torque when the run holds it, else the
+    drive's steady response to the logged setpoints through the bundle's measured DTC error map
+    (:func:`rptcal.commands.emulate.delivered_torque`).
+    """
+    from rptcal.commands.emulate import delivered_torque
     from rptcal.report.emulate_plot import plot_dtc_check, plot_emulation_run
 
     figs = {"fig9": plot_emulation_run(run, title=f"{name}: emulated vs hydraulic setup "
                                                   "(Fig. 9 analogue)")}
-    try:
-        offsets = _measured_offsets(bundle, run)
-    except Exception:  # a bundle without emulator friction: compare the sensor torque as is
-        offsets = None
-    figs["fig10"] = plot_dtc_check(run, measured_offset=offsets,
+    delivered = delivered_torque(bundle, run) if bundle.has("/dtc/runner1") else None
+    figs["fig10"] = plot_dtc_check(run, delivered=delivered,
                                    title=f"{name}: DTC calibration check (Fig. 10 analogue)")
     return figs

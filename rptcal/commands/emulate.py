@@ -1,0 +1,203 @@
+"""``rptcal emulate``: a closed-loop test case offline (SPEC §6; paper §5, Fig. 9, 10).
+
+Reads the bundle (SPEC §5) and the scenario (:mod:`rptcal.runtime.scenario`), builds the emulator
+(:class:`rptcal.runtime.emulator.EmulatorParams`), the emulator-rig plant and the hydraulic-setup
+reference model (:mod:`rptcal.runtime.plant`), runs the loop (:func:`rptcal.runtime.simulate.
+simulate`) and writes the run (CSV, Parquet or HDF5 by the suffix of ``-o``) and optionally a
+figure (the Fig. 9 and Fig. 10 analogues). Everything is checked and computed before anything is
+written, so a failed run leaves no file.
+"""
+
+from __future__ import annotations
+
+import io
+import os
+from pathlib import Path
+
+import numpy as np
+
+from rptcal.console import info, warn
+from rptcal.errors import InputError, OutputExistsError
+from rptcal.io.atomic import atomic_write_bytes
+from rptcal.io.tables import HDF5_SUFFIXES, PARQUET_SUFFIXES
+
+__all__ = ["emulate", "delivered_torque", "RUN_SUFFIXES"]
+
+#: Suffixes of the run output.
+RUN_SUFFIXES = (".csv", *PARQUET_SUFFIXES, *HDF5_SUFFIXES)
+
+
+def _check_output(path: Path, force: bool, what: str) -> None:
+    if path.is_dir():
+        raise InputError(f"{path}: {what} is a folder, expected a file name")
+    if (path.exists() or path.is_symlink()) and not force:
+        raise OutputExistsError(f"{path}: output exists (use --force to overwrite)")
+
+
+def _plot_format(path: Path) -> str:
+    from matplotlib.figure import Figure
+
+    fmt = path.suffix.lower().lstrip(".")
+    supported = Figure().canvas.get_supported_filetypes()
+    if fmt not in supported:
+        raise InputError(f"{path}: unsupported figure format '{path.suffix}' (use one of "
+                         f"{', '.join('.' + k for k in sorted(supported))})")
+    return fmt
+
+
+def _measured_offsets(bundle, run) -> dict[str, np.ndarray]:
+    """What to add to the sensor torque to compare it with τ_r (the eq. 9 torque).
+
+    With τ_fb = the whole drivetrain (DTC reference ``airgap`` or none) τ_r is an air-gap torque,
+    which the sensor reads minus the IM friction; with τ_fb = the AF-PMSM (``shaft``) τ_r is the
+    sensor torque itself.
+    """
+    from rptcal.friction import FrictionTable
+
+    out = {}
+    for i in (1, 2):
+        node = bundle.group(f"/friction/emulator/runner{i}")
+        ds = node.datasets
+        w = run[f"omega{i}"]
+        if node.attrs.get("eq9_friction") == "drivetrain" and "omega_im" in ds:
+            out[f"runner{i}"] = FrictionTable(ds["omega_im"], ds["tau_im"])(w)
+        else:
+            out[f"runner{i}"] = np.zeros_like(w)
+    return out
+
+
+def delivered_torque(bundle, run) -> dict[str, np.ndarray]:
+    """The torque each drive delivered, in the terms of eq. (9)'s τ_r, per sample (Fig. 10).
+
+    From the run's sensor torques ``tau1``, ``tau2`` when it has them (a run in memory); for a run
+    read from a file, the drive's steady response to the logged setpoints, τ̂* + ε(τ̂*, ω), with
+    the bundle's measured error map (what the sensor reads once the drive's lag has settled, so
+    valid in the constant-speed windows of Fig. 10). Plus the IM friction when τ_r is an air-gap
+    torque (see :func:`_measured_offsets`).
+
+    Parameters
+    ----------
+    bundle : rptcal.bundle.Bundle
+        The run's bundle.
+    run : rptcal.runtime.run.Run
+        The run.
+
+    Returns
+    -------
+    dict
+        ``{"runner1": array, "runner2": array}`` [N·m].
+    """
+    from rptcal.runtime.plant import EmulatorRig
+
+    offsets = _measured_offsets(bundle, run)
+    plant = None
+    out = {}
+    for i in (1, 2):
+        if f"tau{i}" in run.data:
+            sensor = np.asarray(run[f"tau{i}"], dtype=float)
+        else:
+            plant = plant or EmulatorRig.from_bundle(bundle)
+            tau, w = run[f"tau_set{i}"], run[f"omega{i}"]
+            emap, im = plant.error_map[i - 1], plant.friction_im[i - 1]
+            if emap is not None:
+                sensor = tau + emap.evaluate(tau, w)
+            else:
+                sensor = tau - (im(w) if im is not None else 0.0)
+        out[f"runner{i}"] = sensor + offsets[f"runner{i}"]
+    return out
+
+
+def emulate(bundle: str | os.PathLike, *, scenario: str | os.PathLike,
+            output: str | os.PathLike, plot: str | os.PathLike | None = None,
+            force: bool = False, progress: bool = True) -> dict:
+    """Run a scenario in closed loop against the emulator-rig plant and the hydraulic setup.
+
+    Parameters
+    ----------
+    bundle : path
+        The parameter bundle (SPEC §5), loaded and verified.
+    scenario : path
+        The scenario TOML (SPEC §6).
+    output : path
+        The run, ``.csv``, ``.parquet`` or ``.h5`` (one row per sample, SPEC §6's columns).
+    plot : path, optional
+        A figure (``.png``, ``.pdf``, ``.svg``…): Fig. 9 and Fig. 10 analogues.
+    force : bool
+        Overwrite existing outputs.
+    progress : bool
+        Show progress on stderr.
+
+    Returns
+    -------
+    dict
+        ``steady``, ``tracking``, ``inertia``, ``timing`` (see :meth:`rptcal.runtime.run.Run.
+        summary`).
+
+    Raises
+    ------
+    InputError, ConfigError, BundleError, ComputationError, OutputExistsError
+        One line naming the file and what is wrong; nothing is written.
+    """
+    from rptcal.bundle import load
+    from rptcal.runtime.emulator import EmulatorParams
+    from rptcal.runtime.plant import EmulatorRig
+    from rptcal.runtime.scenario import load_scenario
+    from rptcal.runtime.simulate import simulate
+
+    out_path = Path(output)
+    if out_path.suffix.lower() not in RUN_SUFFIXES:
+        raise InputError(f"{out_path}: unknown run format '{out_path.suffix}' (use .csv, "
+                         ".parquet or .h5)")
+    _check_output(out_path, force, "output")
+    plot_path = Path(plot) if plot is not None else None
+    plot_fmt = None
+    if plot_path is not None:
+        plot_fmt = _plot_format(plot_path)
+        _check_output(plot_path, force, "--plot")
+        if plot_path.resolve() == out_path.resolve():
+            raise InputError(f"{plot_path}: --plot and -o name the same file")
+
+    sc = load_scenario(scenario)
+    b = load(bundle)
+    params = EmulatorParams.from_bundle(b, sc.mode, sc.fallhead)
+    plant = EmulatorRig.from_bundle(b, drive_lag=sc.plant.drive_lag)
+    info(f"{sc.source}: {sc.mode} mode, fallhead {sc.fallhead:g} m, {sc.duration:g} s at "
+         f"dt = {sc.dt * 1e3:g} ms ({sc.n_steps} steps)"
+         + (f", release at {sc.release_at:g} s" if sc.release_at is not None else ""))
+    run = simulate(sc, params, plant, progress=progress)
+    run.meta["bundle"] = str(bundle)
+
+    figure_bytes = None
+    if plot_path is not None:
+        from rptcal.report.emulate_plot import plot_emulation
+
+        fig = plot_emulation(run, delivered=delivered_torque(b, run),
+                             title=f"{sc.mode} mode, fallhead {sc.fallhead:g} m "
+                                   f"({Path(sc.source).name})")
+        buf = io.BytesIO()
+        fig.savefig(buf, format=plot_fmt)
+        figure_bytes = buf.getvalue()
+
+    run.save(out_path, force=force)
+    if figure_bytes is not None:
+        atomic_write_bytes(plot_path, figure_bytes, force=force)
+
+    summary = run.summary()
+    tr, tm = summary["tracking"], summary["timing"]
+    info(f"wrote {out_path} ({len(run)} rows)" + (f" and {plot_path}" if plot_path else ""))
+    info(f"tracking vs the hydraulic-setup model: ω1 RMS {tr['omega1']['rms']:.3g} rad/s "
+         f"(max {tr['omega1']['max']:.3g}), ω2 RMS {tr['omega2']['rms']:.3g} rad/s (max "
+         f"{tr['omega2']['max']:.3g}), Q RMS {tr['Q']['rms']:.3g} m³/s")
+    if summary["inertia"]:
+        for r, v in summary["inertia"].items():
+            info(f"{r}: inertia seen in the release {v['J_seen']:.4g} kg·m² vs J_a "
+                 f"{v['J_a']:.4g} kg·m² ({100 * v['rel_error']:+.2f} %)")
+    info(f"{tm['us_per_step']:.3g} µs per step ({tm['realtime_factor']:.3g}× real time, "
+         f"{tm['backend']} kernels)")
+    fault = run.first_fault()
+    if fault is not None:
+        from rptcal.runtime.safety import fault_names
+
+        warn(f"the emulator tripped at t = {fault[0]:.4g} s ({', '.join(fault_names(fault[1]))}); "
+             "its setpoints ramped to zero from there")
+    return summary

@@ -1,0 +1,584 @@
+"""Models for closed-loop tests: the emulator-rig plant and the hydraulic-setup reference.
+
+``rptcal emulate`` (SPEC §6) runs a test case offline twice, under the same speed references and
+the same AF-PMSM speed controllers:
+
+**The emulator rig** (subscript b, the plant the emulator drives): per drivetrain one rigid body of
+inertia J_b (induction machine, torque sensor and AF-PMSM)::
+
+    J_b·dω/dt = τ_s − τ_f,PMSM(ω) − τ_m
+
+where τ_s is the torque the induction machine delivers at the torque sensor and τ_f,PMSM the
+friction beyond the sensor (the bundle's AF-PMSM friction table). The drive answers the setpoint
+τ̂* with its measured steady response τ̂* + ε(τ̂*, ω) (the bundle's DTC error map, paper Fig. 8;
+without a map, an ideal air-gap torque τ̂* − τ_f,IM(ω)) reached through a first-order lag of time
+constant ``drive_lag``. The lag is integrated exactly over each sample (zero-order hold of the
+setpoint and of ε at the sample's speed).
+
+**The hydraulic setup** (subscript a, the reference the emulation must follow): the RPT in its
+conduit with the same QSS model and water column as the emulator, and per runner::
+
+    J_a·dω/dt = τ_h − τ_m − τ_fa(ω)          (eq. 7)
+
+with τ_h the hydraulic torque (eq. 3) directly and τ_fa eq. (10).
+
+**The AF-PMSMs** of both setups hold the speed references with a PI controller with clamping
+anti-windup: ``u = k_p·e + I`` with e = ω_ref − ω_meas, u clamped to ±``torque_max``, and I
+integrates k_i·e only while u is not saturated or e drives it back (I itself is kept within
+±``torque_max``); the PMSM torque is τ_m = −u (SPEC §1: τ_m brakes when positive). Optional encoder
+quantisation: the speed each controller and the emulator see is the count difference of a
+quadrature encoder (4·``encoder_ppr`` counts per revolution) over one sample.
+
+After the release (``release_at``) τ_m = 0 in both setups and τ_h = 0 in the reference (the
+emulator zeroes its own τ_h), so both drivetrains coast down under friction alone (paper §5).
+
+Both models advance with the project's one integrator (:func:`rptcal.integrator.rk4_kernel`) at
+the emulator's sample time; all per-step functions are kernels.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from rptcal.dtc import DTCErrorMap, interp_linear
+from rptcal.errors import BundleError, InputError
+from rptcal.friction import FrictionTable, LinearFriction
+from rptcal.integrator import kernel, rk4_kernel
+from rptcal.runtime.conduit import C_INERTANCE, C_WATER_INERTIA, CON_BASE, head_loss, quasi_static_flow
+from rptcal.runtime.correction import friction_table_torque, linear_friction
+from rptcal.runtime.emulator import EMULATOR_SIZE, ES_SIZE, _friction_table
+from rptcal.runtime.lookup import Pack, lookup2d, pack_table2d
+from rptcal.runtime.rpt import R_TURBINE, RPT_BASE, operating_point
+
+__all__ = [
+    "SpeedController",
+    "EmulatorRig",
+    "HydraulicSetup",
+    "PLANT_BASE",
+    "REF_BASE",
+    "SIM_SIZE",
+    "PS_BASE",
+    "RS_BASE",
+    "STATE_SIZE",
+    "pack_plant",
+    "pack_reference",
+    "pi_control",
+    "encoder_speed",
+    "plant_measure",
+    "plant_control",
+    "plant_advance",
+    "reference_measure",
+    "reference_control",
+    "reference_advance",
+]
+
+# --- parameter blocks -----------------------------------------------------------------------------
+PLANT_BASE = EMULATOR_SIZE
+PL_J1 = 0            # J_b [kg·m²]
+PL_J2 = 1
+PL_FP1 = 2           # offsets of the AF-PMSM friction tables
+PL_FP2 = 3
+PL_ERR1 = 4          # offsets of the DTC error maps (−1: none)
+PL_ERR2 = 5
+PL_IM1 = 6           # offsets of the IM friction tables (−1: none; used without an error map)
+PL_IM2 = 7
+PL_LAG1 = 8          # drive torque lag [s]
+PL_LAG2 = 9
+PL_QUANTUM = 10      # encoder angle quantum [rad] (0: exact speed)
+PL_KP1 = 11          # PI gains [N·m·s/rad], [N·m/rad] and torque limit [N·m] of each AF-PMSM
+PL_KI1 = 12
+PL_TMAX1 = 13
+PL_KP2 = 14
+PL_KI2 = 15
+PL_TMAX2 = 16
+PL_DT = 17           # sample time [s]
+PLANT_SIZE = 20
+
+REF_BASE = PLANT_BASE + PLANT_SIZE
+RF_J1 = 0            # J_a [kg·m²]
+RF_J2 = 1
+RF_ALPHA1 = 2        # eq. (10) α [N·m·s], β [N·m]
+RF_BETA1 = 3
+RF_ALPHA2 = 4
+RF_BETA2 = 5
+REF_SIZE = 8
+#: Fixed size of a closed-loop parameter buffer (hydraulics, emulator, plant, reference).
+SIM_SIZE = REF_BASE + REF_SIZE
+
+# --- state blocks (after the emulator's state) ------------------------------------------------------
+PS_BASE = ES_SIZE
+PS_X = 0             # [θ1, ω1, θ2, ω2]
+PS_SCR = 4           # 20 scratch slots
+PS_T0 = 24           # start of the current sample [s]
+PS_TS1 = 25          # sensor torque at the start of the sample [N·m]
+PS_TS2 = 26
+PS_TT1 = 27          # its target (steady drive response) over the sample [N·m]
+PS_TT2 = 28
+PS_TM1 = 29          # AF-PMSM torque over the sample [N·m]
+PS_TM2 = 30
+PS_I1 = 31           # PI integrators [N·m]
+PS_I2 = 32
+PS_C1 = 33           # encoder counts at the previous sample
+PS_C2 = 34
+PS_WM1 = 35          # measured speeds [rad/s]
+PS_WM2 = 36
+PS_RELEASED = 37
+PS_SIZE = 40
+
+RS_BASE = PS_BASE + PS_SIZE
+RS_X = 0             # [θ1, ω1, θ2, ω2, Q]
+RS_SCR = 5           # 25 scratch slots
+RS_TM1 = 30
+RS_TM2 = 31
+RS_I1 = 32
+RS_I2 = 33
+RS_C1 = 34
+RS_C2 = 35
+RS_WM1 = 36
+RS_WM2 = 37
+RS_RELEASED = 38
+RS_QGUESS = 39       # warm start of the quasi-static solve [m³/s]
+RS_SIZE = 42
+#: Size of a closed-loop state buffer (emulator, plant, reference).
+STATE_SIZE = RS_BASE + RS_SIZE
+
+
+# --- parameter objects -------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class SpeedController:
+    """An AF-PMSM in speed control: PI with clamping anti-windup and a torque limit.
+
+    Parameters
+    ----------
+    kp : float
+        Proportional gain, ≥ 0 [N·m·s/rad].
+    ki : float
+        Integral gain, ≥ 0 [N·m/rad].
+    torque_max : float
+        |τ_m| limit, > 0 [N·m].
+    """
+
+    kp: float
+    ki: float
+    torque_max: float
+
+    def __post_init__(self) -> None:
+        for name in ("kp", "ki"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= 0.0):
+                raise InputError(f"speed controller: {name} = {v!r} must be a finite number ≥ 0")
+        if not (math.isfinite(self.torque_max) and self.torque_max > 0.0):
+            raise InputError(f"speed controller: torque_max = {self.torque_max!r} must be > 0 N·m")
+
+
+def _filled_error_map(node, where: str) -> DTCErrorMap:
+    """The bundle's measured error map with unmeasured (NaN) cells filled along the torque axis.
+
+    Each speed column is linearly inter- and extrapolated over its measured setpoints (columns
+    with fewer than two take the nearest column that has them).
+    """
+    d = node.datasets
+    omega = np.asarray(d["omega_meas"], dtype=float)
+    tau = np.asarray(d["tau_set_meas"], dtype=float)
+    err = np.array(d["error"], dtype=float)
+    good = [j for j in range(omega.size) if np.isfinite(err[:, j]).sum() >= 2]
+    if not good:
+        raise BundleError(f"{where}: the DTC error map has no speed with two measured setpoints")
+    filled = np.empty_like(err)
+    for j in range(omega.size):
+        src = j if j in good else min(good, key=lambda g: abs(omega[g] - omega[j]))
+        col = err[:, src]
+        fin = np.isfinite(col)
+        filled[:, j] = interp_linear(tau, tau[fin], col[fin])
+    return DTCErrorMap(omega, tau, filled)
+
+
+@dataclass(frozen=True)
+class EmulatorRig:
+    """The emulator-rig plant (see the module notes).
+
+    Parameters
+    ----------
+    J_b : (float, float)
+        Drivetrain inertia [kg·m²].
+    friction_pmsm : (FrictionTable, FrictionTable)
+        Friction beyond the torque sensor (the AF-PMSM) [N·m] over ω [rad/s].
+    error_map : (DTCErrorMap or None, DTCErrorMap or None)
+        The drive's measured torque error ε(τ̂, ω): sensor torque τ = τ̂ + ε.
+    friction_im : (FrictionTable or None, FrictionTable or None)
+        IM friction, used only without an error map (then τ = τ̂ − τ_f,IM).
+    drive_lag : float
+        Time constant of the drive's torque response, ≥ 0 [s].
+    """
+
+    J_b: tuple[float, float]
+    friction_pmsm: tuple[FrictionTable, FrictionTable]
+    error_map: tuple[DTCErrorMap | None, DTCErrorMap | None] = (None, None)
+    friction_im: tuple[FrictionTable | None, FrictionTable | None] = (None, None)
+    drive_lag: float = 3e-3
+
+    def __post_init__(self) -> None:
+        for i, j in enumerate(self.J_b):
+            if not (math.isfinite(j) and j > 0.0):
+                raise InputError(f"emulator rig: J_b of runner{i + 1} = {j!r} must be > 0 kg·m²")
+        if not (math.isfinite(self.drive_lag) and self.drive_lag >= 0.0):
+            raise InputError(f"emulator rig: drive_lag = {self.drive_lag!r} must be ≥ 0 s")
+
+    @classmethod
+    def from_bundle(cls, bundle, drive_lag: float = 3e-3) -> EmulatorRig:
+        """The plant from a bundle: J_b, the AF-PMSM (and IM) friction, the measured error map.
+
+        Parameters
+        ----------
+        bundle : rptcal.bundle.Bundle
+            A loaded bundle.
+        drive_lag : float
+            Drive torque lag [s] (not part of the bundle).
+
+        Raises
+        ------
+        BundleError
+            A group the plant needs is missing (named in the message).
+        """
+        where = str(bundle.path)
+        J, fp, em, fi = [], [], [], []
+        for r in ("runner1", "runner2"):
+            gp = f"/inertia/emulator/{r}"
+            if not bundle.has(gp) or "J" not in bundle.group(gp).attrs:
+                raise BundleError(f"{where}: no {gp} attribute 'J' (the plant needs J_b)")
+            J.append(float(bundle.group(gp).attrs["J"]))
+            gp = f"/friction/emulator/{r}"
+            if not bundle.has(gp):
+                raise BundleError(f"{where}: no group {gp} (the plant needs the AF-PMSM friction)")
+            ds = bundle.group(gp).datasets
+            attrs = bundle.group(gp).attrs
+            if "omega_pmsm" in ds and "tau_pmsm" in ds:
+                fp.append(FrictionTable(ds["omega_pmsm"], ds["tau_pmsm"]))
+            elif attrs.get("eq9_friction") == "pmsm" and "omega_fb" in ds:
+                fp.append(FrictionTable(ds["omega_fb"], ds["tau_fb"]))
+            else:
+                raise BundleError(f"{where}: {gp} has no 'omega_pmsm', 'tau_pmsm' (the plant needs "
+                                  "the AF-PMSM friction table)")
+            fi.append(FrictionTable(ds["omega_im"], ds["tau_im"])
+                      if "omega_im" in ds and "tau_im" in ds else None)
+            gp = f"/dtc/{r}"
+            if bundle.has(gp) and "error" in bundle.group(gp).datasets:
+                em.append(_filled_error_map(bundle.group(gp), f"{where}: {gp}"))
+            else:
+                em.append(None)
+        return cls(J_b=tuple(J), friction_pmsm=tuple(fp), error_map=tuple(em),
+                   friction_im=tuple(fi), drive_lag=float(drive_lag))
+
+
+@dataclass(frozen=True)
+class HydraulicSetup:
+    """The hydraulic-setup reference model's drivetrains (eq. 7, 10).
+
+    Parameters
+    ----------
+    J_a : (float, float)
+        Inertia [kg·m²].
+    friction_a : (LinearFriction, LinearFriction)
+        τ_fa, eq. (10).
+    """
+
+    J_a: tuple[float, float]
+    friction_a: tuple[LinearFriction, LinearFriction]
+
+
+# --- packing -------------------------------------------------------------------------------------------
+
+def pack_plant(pack: Pack, rig: EmulatorRig, controllers: tuple[SpeedController, SpeedController],
+               dt: float, encoder_ppr: int = 0) -> None:
+    """Fill the plant block (at :data:`PLANT_BASE`).
+
+    Parameters
+    ----------
+    pack : Pack
+        Buffer with at least :data:`SIM_SIZE` fixed slots.
+    rig : EmulatorRig
+        The plant.
+    controllers : (SpeedController, SpeedController)
+        The AF-PMSM speed controllers (used by both setups).
+    dt : float
+        Sample time [s].
+    encoder_ppr : int
+        Encoder pulses per revolution (quadrature: 4·ppr counts); 0 for exact speeds.
+    """
+    b = PLANT_BASE
+    pack.set(b + PL_DT, dt)
+    pack.set(b + PL_J1, rig.J_b[0])
+    pack.set(b + PL_J2, rig.J_b[1])
+    for i, (sp, se, si) in enumerate(((PL_FP1, PL_ERR1, PL_IM1), (PL_FP2, PL_ERR2, PL_IM2))):
+        r = f"runner{i + 1}"
+        pack.set(b + sp, _friction_table(pack, rig.friction_pmsm[i], f"{r} AF-PMSM friction"))
+        emap = rig.error_map[i]
+        pack.set(b + se, -1.0 if emap is None else
+                 pack_table2d(pack, emap.tau_set_meas, emap.omega_meas, emap.error,
+                              f"{r} DTC error map"))
+        im = rig.friction_im[i]
+        pack.set(b + si, -1.0 if im is None else _friction_table(pack, im, f"{r} IM friction"))
+    pack.set(b + PL_LAG1, rig.drive_lag)
+    pack.set(b + PL_LAG2, rig.drive_lag)
+    if encoder_ppr < 0:
+        raise InputError(f"encoder_ppr = {encoder_ppr!r}: must be ≥ 0")
+    pack.set(b + PL_QUANTUM, 2.0 * math.pi / (4.0 * encoder_ppr) if encoder_ppr else 0.0)
+    for (kp, ki, tm), c in zip(((PL_KP1, PL_KI1, PL_TMAX1), (PL_KP2, PL_KI2, PL_TMAX2)),
+                               controllers, strict=True):
+        pack.set(b + kp, c.kp)
+        pack.set(b + ki, c.ki)
+        pack.set(b + tm, c.torque_max)
+
+
+def pack_reference(pack: Pack, setup: HydraulicSetup) -> None:
+    """Fill the reference block (at :data:`REF_BASE`)."""
+    b = REF_BASE
+    pack.set(b + RF_J1, setup.J_a[0])
+    pack.set(b + RF_J2, setup.J_a[1])
+    pack.set(b + RF_ALPHA1, setup.friction_a[0].alpha)
+    pack.set(b + RF_BETA1, setup.friction_a[0].beta)
+    pack.set(b + RF_ALPHA2, setup.friction_a[1].alpha)
+    pack.set(b + RF_BETA2, setup.friction_a[1].beta)
+
+
+# --- kernels ---------------------------------------------------------------------------------------------
+
+@kernel
+def pi_control(kp, ki, tmax, error, integ, dt):
+    """PI speed control with clamping anti-windup.
+
+    Parameters
+    ----------
+    kp, ki : float
+        Gains [N·m·s/rad], [N·m/rad].
+    tmax : float
+        Output limit [N·m].
+    error : float
+        ω_ref − ω_meas [rad/s].
+    integ : float
+        Integrator state [N·m].
+    dt : float
+        Sample time [s].
+
+    Returns
+    -------
+    (float, float)
+        The motoring torque u (τ_m = −u) [N·m] and the new integrator state [N·m].
+    """
+    u = kp * error + integ
+    integrate = True
+    if u > tmax:
+        u = tmax
+        integrate = error < 0.0
+    elif u < -tmax:
+        u = -tmax
+        integrate = error > 0.0
+    if integrate:
+        integ = integ + ki * error * dt
+        if integ > tmax:
+            integ = tmax
+        elif integ < -tmax:
+            integ = -tmax
+    return u, integ
+
+
+@kernel
+def encoder_speed(theta, omega, count_prev, quantum, dt):
+    """Speed measured by a quadrature encoder over one sample.
+
+    Parameters
+    ----------
+    theta : float
+        Shaft angle now [rad].
+    omega : float
+        True speed (returned as is when ``quantum`` is 0) [rad/s].
+    count_prev : float
+        Encoder count at the previous sample.
+    quantum : float
+        Angle per count [rad]; 0 for an exact measurement.
+    dt : float
+        Sample time [s].
+
+    Returns
+    -------
+    (float, float)
+        Measured speed [rad/s] and the count now.
+    """
+    if quantum <= 0.0:
+        return omega, 0.0
+    count = math.floor(theta / quantum)
+    return (count - count_prev) * quantum / dt, count
+
+
+@kernel
+def drive_response(P, o_err, o_im, tau_set, omega):
+    """Steady sensor torque of a drive for the setpoint τ̂ at ω: τ̂ + ε(τ̂, ω) [N·m]."""
+    if o_err >= 0:
+        return tau_set + lookup2d(P, o_err, tau_set, omega)
+    if o_im >= 0:
+        return tau_set - friction_table_torque(P, o_im, omega)
+    return tau_set
+
+
+@kernel
+def _lagged(target, start, lag, s):
+    """First-order lag from ``start`` towards ``target`` after time ``s`` (exact)."""
+    if lag <= 0.0:
+        return target
+    return target + (start - target) * math.exp(-s / lag)
+
+
+@kernel
+def plant_derivative(t, S, xo, P, do):
+    """Emulator rig: ``[θ1, ω1, θ2, ω2]``, J_b·dω/dt = τ_s(t) − τ_f,PMSM(ω) − τ_m."""
+    b = PLANT_BASE
+    s = t - S[PS_BASE + PS_T0]
+    ts1 = _lagged(S[PS_BASE + PS_TT1], S[PS_BASE + PS_TS1], P[b + PL_LAG1], s)
+    ts2 = _lagged(S[PS_BASE + PS_TT2], S[PS_BASE + PS_TS2], P[b + PL_LAG2], s)
+    w1 = S[xo + 1]
+    w2 = S[xo + 3]
+    S[do] = w1
+    S[do + 1] = (ts1 - friction_table_torque(P, int(P[b + PL_FP1]), w1)
+                 - S[PS_BASE + PS_TM1]) / P[b + PL_J1]
+    S[do + 2] = w2
+    S[do + 3] = (ts2 - friction_table_torque(P, int(P[b + PL_FP2]), w2)
+                 - S[PS_BASE + PS_TM2]) / P[b + PL_J2]
+
+
+@kernel
+def reference_derivative(t, S, xo, P, do):
+    """Hydraulic setup: ``[θ1, ω1, θ2, ω2, Q]``, eq. (7) per runner and the water column."""
+    r = REF_BASE
+    w1 = S[xo + 1]
+    w2 = S[xo + 3]
+    q = S[xo + 4]
+    water = P[CON_BASE + C_WATER_INERTIA] > 0.5
+    if not water:
+        q, ok = quasi_static_flow(P, w1, w2, S[RS_BASE + RS_QGUESS])
+    op = operating_point(P, q, w1, w2)
+    th1 = op[9]
+    th2 = op[10]
+    if S[RS_BASE + RS_RELEASED] > 0.5:
+        th1 = 0.0
+        th2 = 0.0
+    S[do] = w1
+    S[do + 1] = (th1 - S[RS_BASE + RS_TM1]
+                 - linear_friction(P[r + RF_ALPHA1], P[r + RF_BETA1], w1)) / P[r + RF_J1]
+    S[do + 2] = w2
+    S[do + 3] = (th2 - S[RS_BASE + RS_TM2]
+                 - linear_friction(P[r + RF_ALPHA2], P[r + RF_BETA2], w2)) / P[r + RF_J2]
+    if water:
+        if P[RPT_BASE + R_TURBINE] > 0.5:
+            drive = P[CON_BASE] - op[7] - op[8]
+        else:
+            drive = op[7] + op[8] - P[CON_BASE]
+        S[do + 4] = (drive - head_loss(P, q)) / P[CON_BASE + C_INERTANCE]
+    else:
+        S[do + 4] = 0.0
+
+
+_plant_step = rk4_kernel(plant_derivative)
+_reference_step = rk4_kernel(reference_derivative)
+
+
+@kernel
+def plant_measure(P, S):
+    """Encoder speeds of the emulator rig now (stored and returned) [rad/s]."""
+    b = PLANT_BASE
+    x = PS_BASE + PS_X
+    q = P[b + PL_QUANTUM]
+    dt = P[b + PL_DT]
+    wm1, c1 = encoder_speed(S[x], S[x + 1], S[PS_BASE + PS_C1], q, dt)
+    wm2, c2 = encoder_speed(S[x + 2], S[x + 3], S[PS_BASE + PS_C2], q, dt)
+    S[PS_BASE + PS_C1] = c1
+    S[PS_BASE + PS_C2] = c2
+    S[PS_BASE + PS_WM1] = wm1
+    S[PS_BASE + PS_WM2] = wm2
+    return wm1, wm2
+
+
+@kernel
+def _control(P, S, so, ref1, ref2, wm1, wm2):
+    """Both PI controllers on the setup whose integrators are at S[so], S[so+1]."""
+    b = PLANT_BASE
+    dt = P[b + PL_DT]
+    u1, i1 = pi_control(P[b + PL_KP1], P[b + PL_KI1], P[b + PL_TMAX1], ref1 - wm1, S[so], dt)
+    u2, i2 = pi_control(P[b + PL_KP2], P[b + PL_KI2], P[b + PL_TMAX2], ref2 - wm2, S[so + 1], dt)
+    S[so] = i1
+    S[so + 1] = i2
+    return -u1, -u2
+
+
+@kernel
+def plant_control(P, S, ref1, ref2):
+    """AF-PMSM torques τ_m of the emulator rig for this sample (0 after the release) [N·m]."""
+    if S[PS_BASE + PS_RELEASED] > 0.5:
+        tm1 = 0.0
+        tm2 = 0.0
+    else:
+        tm1, tm2 = _control(P, S, PS_BASE + PS_I1, ref1, ref2, S[PS_BASE + PS_WM1],
+                            S[PS_BASE + PS_WM2])
+    S[PS_BASE + PS_TM1] = tm1
+    S[PS_BASE + PS_TM2] = tm2
+    return tm1, tm2
+
+
+@kernel
+def plant_advance(P, S, t, tau_set1, tau_set2):
+    """Advance the emulator rig over one sample with the setpoints τ̂* held."""
+    b = PLANT_BASE
+    dt = P[b + PL_DT]
+    x = PS_BASE + PS_X
+    S[PS_BASE + PS_TT1] = drive_response(P, int(P[b + PL_ERR1]), int(P[b + PL_IM1]), tau_set1,
+                                         S[x + 1])
+    S[PS_BASE + PS_TT2] = drive_response(P, int(P[b + PL_ERR2]), int(P[b + PL_IM2]), tau_set2,
+                                         S[x + 3])
+    S[PS_BASE + PS_T0] = t
+    _plant_step(t, dt, P, S, x, 4, PS_BASE + PS_SCR)
+    S[PS_BASE + PS_TS1] = _lagged(S[PS_BASE + PS_TT1], S[PS_BASE + PS_TS1], P[b + PL_LAG1], dt)
+    S[PS_BASE + PS_TS2] = _lagged(S[PS_BASE + PS_TT2], S[PS_BASE + PS_TS2], P[b + PL_LAG2], dt)
+
+
+@kernel
+def reference_measure(P, S):
+    """Encoder speeds of the hydraulic setup now [rad/s]."""
+    b = PLANT_BASE
+    x = RS_BASE + RS_X
+    q = P[b + PL_QUANTUM]
+    dt = P[b + PL_DT]
+    wm1, c1 = encoder_speed(S[x], S[x + 1], S[RS_BASE + RS_C1], q, dt)
+    wm2, c2 = encoder_speed(S[x + 2], S[x + 3], S[RS_BASE + RS_C2], q, dt)
+    S[RS_BASE + RS_C1] = c1
+    S[RS_BASE + RS_C2] = c2
+    S[RS_BASE + RS_WM1] = wm1
+    S[RS_BASE + RS_WM2] = wm2
+    return wm1, wm2
+
+
+@kernel
+def reference_control(P, S, ref1, ref2):
+    """AF-PMSM torques τ_m of the hydraulic setup for this sample (0 after the release)."""
+    if S[RS_BASE + RS_RELEASED] > 0.5:
+        tm1 = 0.0
+        tm2 = 0.0
+    else:
+        tm1, tm2 = _control(P, S, RS_BASE + RS_I1, ref1, ref2, S[RS_BASE + RS_WM1],
+                            S[RS_BASE + RS_WM2])
+    S[RS_BASE + RS_TM1] = tm1
+    S[RS_BASE + RS_TM2] = tm2
+    return tm1, tm2
+
+
+@kernel
+def reference_advance(P, S, t):
+    """Advance the hydraulic setup over one sample with τ_m held."""
+    x = RS_BASE + RS_X
+    _reference_step(t, P[PLANT_BASE + PL_DT], P, S, x, 5, RS_BASE + RS_SCR)
+    if P[CON_BASE + C_WATER_INERTIA] < 0.5:
+        q, ok = quasi_static_flow(P, S[x + 1], S[x + 3], S[RS_BASE + RS_QGUESS])
+        S[x + 4] = q
+        S[RS_BASE + RS_QGUESS] = q

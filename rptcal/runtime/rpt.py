@@ -1,0 +1,390 @@
+"""The quasi-steady-state (QSS) RPT model of the runtime: λ, ζ → C_h, η → h, τ_h (paper §3.1).
+
+Per step the emulator knows the runner speeds ω1, ω2 and the flow rate Q; this module turns them
+into the tip speed ratios (eq. 2) and the speed ratio ζ = ω2/ω1, looks up each runner's head
+coefficient C_h and efficiency η in the bundle's 2-D tables (SPEC §4.1; the tables of
+:mod:`rptcal.tables`, each runner on its own λ_i axis), and returns the heads (eq. 1 inverted) and
+the hydraulic torques (eq. 3) with the signs of SPEC §1::
+
+    turbine:  τ_h = +ρ·g·Q·h·η/ω        (the water drives the runner)
+    pump:     τ_h = −ρ·g·Q·h/(η·ω)      (the water loads the runner)
+
+Lookups and stability limits
+----------------------------
+Inside the stability limits the lookup is the bilinear interpolation of :class:`rptcal.tables.
+Table2D` (the same nodes and weights): between two ζ lines the usable λ range is the intersection
+of both lines' ranges, on a line it is that line's range. Outside them the runtime must still
+produce finite values until its safety layer acts (SPEC §6), so the lookup *holds* the boundary:
+ζ is clamped to the table's ζ range and λ to the usable range at that ζ, and the lookup reports
+``inside = False``. The emulator counts how long the point stays outside
+(:mod:`rptcal.runtime.safety`). For the clamped lookups the NaN nodes of each line (outside its
+measured range) are filled with the linear extension of the line's end segments; inside the limits
+they carry zero weight, so the values there are exactly the table's.
+
+The per-step functions are kernels (:func:`rptcal.integrator.kernel`) on the flat parameter buffer
+of :mod:`rptcal.runtime.lookup`; :class:`rptcal.runtime.conduit.HydraulicSystem` is the
+Python-level object that packs and calls them.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from rptcal.dtc import interp_linear
+from rptcal.errors import InputError
+from rptcal.hydraulics import MODES
+from rptcal.integrator import kernel
+from rptcal.runtime.lookup import A_INV, A_N, A_XS, Pack, locate, pack_axis
+
+__all__ = [
+    "RPT_BASE",
+    "RPT_SIZE",
+    "pack_rpt",
+    "pack_runner_table",
+    "runner_coefficients",
+    "usable_range",
+    "heads",
+    "operating_point",
+    "hydraulic_torque",
+]
+
+# --- the RPT block of the parameter buffer (at RPT_BASE) ------------------------------------------
+RPT_BASE = 0
+R_RHO = 0          # ρ [kg/m³]
+R_G = 1            # g [m/s²]
+R_RADIUS = 2       # R [m]
+R_AREA = 3         # A [m²]
+R_TURBINE = 4      # 1.0 in turbine mode, 0.0 in pump mode
+R_TAB1 = 5         # offset of runner 1's table block
+R_TAB2 = 6         # offset of runner 2's table block
+R_OMEGA_MIN = 7    # |ω| below which ω is replaced by ±R_OMEGA_MIN in divisions [rad/s]
+R_ETA_MIN = 8      # lower bound of η in eq. (3) [-]
+R_Q_MIN = 9        # lower bound of Q in eq. (2) [m³/s]
+RPT_SIZE = 10
+
+#: |ω| floor of the divisions ω2/ω1 and ρgQhη/ω [rad/s]; far below any operating speed.
+OMEGA_FLOOR = 1e-3
+#: η floor of the pump-mode eq. (3) [-]; only reached on a corrupt table.
+ETA_FLOOR = 1e-3
+#: Q floor of λ = R·ω·A/Q [m³/s]; a smaller or negative flow is outside every table anyway.
+Q_FLOOR = 1e-6
+
+# runner table block
+T_AXIS_L = 0
+T_AXIS_Z = 1
+T_CH = 2
+T_ETA = 3
+T_LO = 4
+T_HI = 5
+T_NL = 6
+T_SIZE = 7
+
+
+def _filled_row(lam: np.ndarray, row: np.ndarray) -> np.ndarray:
+    """A table line with its NaN nodes replaced by the linear continuation of its finite part."""
+    fin = np.isfinite(row)
+    if fin.sum() == 1:
+        return np.full(lam.size, row[fin][0])
+    return interp_linear(lam, lam[fin], row[fin])
+
+
+def pack_runner_table(pack: Pack, runner_tables, name: str = "runner") -> int:
+    """Append one runner's C_h and η tables (SPEC §4.1) to a parameter buffer.
+
+    Parameters
+    ----------
+    pack : Pack
+        The buffer under construction.
+    runner_tables : rptcal.tables.RunnerTables
+        The runner's tables (``.Ch`` and ``.eta``, :class:`rptcal.tables.Table2D` on the same
+        breakpoints and stability limits).
+    name : str
+        For error messages.
+
+    Returns
+    -------
+    int
+        Offset of the table block.
+    """
+    ch, eta = runner_tables.Ch, runner_tables.eta
+    if not ch.same_grid(eta):
+        raise InputError(f"{name}: the C_h and η tables must share breakpoints and limits")
+    lam = np.asarray(ch.lambda_, dtype=float)
+    zeta = np.asarray(ch.zeta, dtype=float)
+    lo = np.asarray(ch.lambda_min, dtype=float)
+    hi = np.asarray(ch.lambda_max, dtype=float)
+    values = {}
+    for q, tab in (("Ch", ch), ("eta", eta)):
+        v = np.asarray(tab.values, dtype=float)
+        rows = []
+        for j in range(zeta.size):
+            if not np.isfinite(v[j]).any():
+                raise InputError(f"{name}: {q} line ζ = {zeta[j]:g} has no finite value")
+            rows.append(_filled_row(lam, v[j]))
+        values[q] = np.array(rows)
+    o = pack.append(np.zeros(T_SIZE))
+    pack.set(o + T_AXIS_L, pack_axis(pack, lam, f"{name} lambda"))
+    pack.set(o + T_AXIS_Z, pack_axis(pack, zeta, f"{name} zeta"))
+    pack.set(o + T_CH, pack.append(values["Ch"]))
+    pack.set(o + T_ETA, pack.append(values["eta"]))
+    pack.set(o + T_LO, pack.append(lo))
+    pack.set(o + T_HI, pack.append(hi))
+    pack.set(o + T_NL, lam.size)
+    return o
+
+
+def pack_rpt(pack: Pack, machine, mode: str, mode_tables) -> None:
+    """Fill the RPT block (at :data:`RPT_BASE`) and append both runners' tables.
+
+    Parameters
+    ----------
+    pack : Pack
+        The buffer under construction, with at least ``RPT_BASE + RPT_SIZE`` fixed slots.
+    machine : rptcal.rig.Machine
+        R [m], A [m²], ρ [kg/m³], g [m/s²].
+    mode : {"pump", "turbine"}
+        Operating mode.
+    mode_tables : rptcal.tables.ModeTables
+        The tables of this mode (``.runner1``, ``.runner2``).
+    """
+    if mode not in MODES:
+        raise InputError(f"mode {mode!r}: unknown mode, expected 'pump' or 'turbine'")
+    b = RPT_BASE
+    pack.set(b + R_RHO, machine.rho)
+    pack.set(b + R_G, machine.g)
+    pack.set(b + R_RADIUS, machine.runner_radius)
+    pack.set(b + R_AREA, machine.runner_area)
+    pack.set(b + R_TURBINE, 1.0 if mode == "turbine" else 0.0)
+    pack.set(b + R_OMEGA_MIN, OMEGA_FLOOR)
+    pack.set(b + R_ETA_MIN, ETA_FLOOR)
+    pack.set(b + R_Q_MIN, Q_FLOOR)
+    pack.set(b + R_TAB1, pack_runner_table(pack, mode_tables.runner1, f"{mode} runner1"))
+    pack.set(b + R_TAB2, pack_runner_table(pack, mode_tables.runner2, f"{mode} runner2"))
+
+
+@kernel
+def usable_range(P, ot, zeta):
+    """The usable λ range of a runner table at ζ (the stability limits, SPEC §4.1).
+
+    Parameters
+    ----------
+    P : buffer
+        Parameter buffer.
+    ot : int
+        Offset of the runner's table block.
+    zeta : float
+        Speed ratio ω2/ω1 [-].
+
+    Returns
+    -------
+    (float, float, int, float, bool)
+        ``lo``, ``hi`` [-] (on a line that line's range, between lines the intersection of both
+        ranges), the line index j, the weight w ∈ [0, 1] of line j + 1, and whether ζ lies in
+        the table's ζ range. ζ outside is clamped to the nearest line.
+    """
+    az = int(P[ot + T_AXIS_Z])
+    nz = int(P[az + A_N])
+    zs = int(P[az + A_XS])
+    z_ok = True
+    zc = zeta
+    if not zc >= P[zs]:
+        zc = P[zs]
+        z_ok = False
+    elif zc > P[zs + nz - 1]:
+        zc = P[zs + nz - 1]
+        z_ok = False
+    j = locate(P, az, zc)
+    w = (zc - P[zs + j]) * P[int(P[az + A_INV]) + j]
+    olo = int(P[ot + T_LO])
+    ohi = int(P[ot + T_HI])
+    if w <= 0.0:
+        w = 0.0
+        lo = P[olo + j]
+        hi = P[ohi + j]
+    elif w >= 1.0:
+        w = 1.0
+        lo = P[olo + j + 1]
+        hi = P[ohi + j + 1]
+    else:
+        lo = max(P[olo + j], P[olo + j + 1])
+        hi = min(P[ohi + j], P[ohi + j + 1])
+        if lo > hi:   # lines whose ranges do not overlap: no usable λ, hold the blend
+            lo = P[olo + j] + w * (P[olo + j + 1] - P[olo + j])
+            hi = P[ohi + j] + w * (P[ohi + j + 1] - P[ohi + j])
+            z_ok = False
+    return lo, hi, j, w, z_ok
+
+
+@kernel
+def runner_coefficients(P, ot, lam, zeta):
+    """C_h and η of one runner at (λ, ζ), held at the boundary outside the stability limits.
+
+    Parameters
+    ----------
+    P : buffer
+        Parameter buffer.
+    ot : int
+        Offset of the runner's table block.
+    lam : float
+        The runner's tip speed ratio λ_i, eq. (2) [-].
+    zeta : float
+        Speed ratio ω2/ω1 [-].
+
+    Returns
+    -------
+    (float, float, bool)
+        C_h [-], η [-], and whether (λ, ζ) lies inside the stability limits.
+    """
+    lo, hi, j, w, inside = usable_range(P, ot, zeta)
+    lc = lam
+    if not lc >= lo:
+        lc = lo
+        inside = False
+    elif lc > hi:
+        lc = hi
+        inside = False
+    al = int(P[ot + T_AXIS_L])
+    k = locate(P, al, lc)
+    u = (lc - P[int(P[al + A_XS]) + k]) * P[int(P[al + A_INV]) + k]
+    nl = int(P[ot + T_NL])
+    c = int(P[ot + T_CH]) + j * nl + k
+    e = int(P[ot + T_ETA]) + j * nl + k
+    c0 = P[c] + u * (P[c + 1] - P[c])
+    e0 = P[e] + u * (P[e + 1] - P[e])
+    if w == 0.0:
+        return c0, e0, inside
+    c1 = P[c + nl] + u * (P[c + nl + 1] - P[c + nl])
+    e1 = P[e + nl] + u * (P[e + nl + 1] - P[e + nl])
+    return c0 + w * (c1 - c0), e0 + w * (e1 - e0), inside
+
+
+@kernel
+def hydraulic_torque(P, Q, h, eta, omega):
+    """Eq. (3) with the signs of SPEC §1, guarded against ω → 0 and η → 0.
+
+    Parameters
+    ----------
+    P : buffer
+        Parameter buffer (RPT block: ρ, g, mode).
+    Q : float
+        Flow rate [m³/s].
+    h : float
+        Net head of the runner [m].
+    eta : float
+        Hydraulic efficiency [-].
+    omega : float
+        Runner speed [rad/s].
+
+    Returns
+    -------
+    float
+        τ_h [N·m]: turbine ``+ρgQhη/ω``, pump ``−ρgQh/(ηω)``.
+    """
+    b = RPT_BASE
+    wmin = P[b + R_OMEGA_MIN]
+    w = omega
+    if abs(w) < wmin:
+        w = wmin if w >= 0.0 else -wmin
+    power = P[b + R_RHO] * P[b + R_G] * Q * h
+    if P[b + R_TURBINE] > 0.5:
+        return power * eta / w
+    e = eta if eta > P[b + R_ETA_MIN] else P[b + R_ETA_MIN]
+    return -power / (e * w)
+
+
+@kernel
+def heads(P, Q, omega1, omega2):
+    """Net heads of both runners at (Q, ω1, ω2): eq. (2) → tables → eq. (1) inverted.
+
+    Parameters
+    ----------
+    P : buffer
+        Parameter buffer (RPT block and tables).
+    Q : float
+        Flow rate (floored at a tiny positive value) [m³/s].
+    omega1, omega2 : float
+        Runner speeds [rad/s].
+
+    Returns
+    -------
+    (float, float, bool)
+        h1, h2 [m] and whether both runners are inside their stability limits.
+    """
+    b = RPT_BASE
+    q = Q if Q > P[b + R_Q_MIN] else P[b + R_Q_MIN]
+    cm = q / P[b + R_AREA]
+    wmin = P[b + R_OMEGA_MIN]
+    w1 = omega1
+    if abs(w1) < wmin:
+        w1 = wmin if w1 >= 0.0 else -wmin
+    zeta = omega2 / w1
+    rc = P[b + R_RADIUS] / cm
+    ch1, eta1, in1 = runner_coefficients(P, int(P[b + R_TAB1]), rc * omega1, zeta)
+    ch2, eta2, in2 = runner_coefficients(P, int(P[b + R_TAB2]), rc * omega2, zeta)
+    dyn = 0.5 * cm * cm / P[b + R_G]
+    return ch1 * dyn, ch2 * dyn, in1 and in2
+
+
+@kernel
+def operating_point(P, Q, omega1, omega2):
+    """The QSS RPT model at one instant: λ, ζ → C_h, η → h, τ_h of both runners.
+
+    Parameters
+    ----------
+    P : buffer
+        Parameter buffer (RPT block and tables).
+    Q : float
+        Flow rate, > 0 in the direction of the mode; floored at a tiny positive value [m³/s].
+    omega1, omega2 : float
+        Runner speeds [rad/s].
+
+    Returns
+    -------
+    tuple
+        ``(lambda1, lambda2, zeta, Ch1, Ch2, eta1, eta2, h1, h2, tau_h1, tau_h2, inside)``:
+        λ [-], ζ [-], C_h [-], η [-], h [m] (eq. 1), τ_h [N·m] (eq. 3), and whether both runners
+        are inside their stability limits.
+    """
+    b = RPT_BASE
+    q = Q if Q > P[b + R_Q_MIN] else P[b + R_Q_MIN]
+    area = P[b + R_AREA]
+    cm = q / area
+    wmin = P[b + R_OMEGA_MIN]
+    w1 = omega1
+    if abs(w1) < wmin:
+        w1 = wmin if w1 >= 0.0 else -wmin
+    zeta = omega2 / w1
+    rc = P[b + R_RADIUS] / cm
+    lam1 = rc * omega1
+    lam2 = rc * omega2
+    ch1, eta1, in1 = runner_coefficients(P, int(P[b + R_TAB1]), lam1, zeta)
+    ch2, eta2, in2 = runner_coefficients(P, int(P[b + R_TAB2]), lam2, zeta)
+    dyn = 0.5 * cm * cm / P[b + R_G]
+    h1 = ch1 * dyn
+    h2 = ch2 * dyn
+    t1 = hydraulic_torque(P, q, h1, eta1, omega1)
+    t2 = hydraulic_torque(P, q, h2, eta2, omega2)
+    return lam1, lam2, zeta, ch1, ch2, eta1, eta2, h1, h2, t1, t2, in1 and in2
+
+
+@kernel
+def _flow_limits(P, omega1, omega2):
+    """The flow range ``(Q_low, Q_high)`` [m³/s] in which both runners are inside their
+    stability limits at these speeds; NaN, NaN when the two runners' ranges do not overlap."""
+    b = RPT_BASE
+    wmin = P[b + R_OMEGA_MIN]
+    w1 = omega1
+    if abs(w1) < wmin:
+        w1 = wmin if w1 >= 0.0 else -wmin
+    zeta = omega2 / w1
+    lo1, hi1, j1, v1, ok1 = usable_range(P, int(P[b + R_TAB1]), zeta)
+    lo2, hi2, j2, v2, ok2 = usable_range(P, int(P[b + R_TAB2]), zeta)
+    ar = P[b + R_AREA] * P[b + R_RADIUS]
+    # λ_i = A·R·ω_i/Q, so λ_max gives the lowest flow
+    q_lo = max(ar * omega1 / hi1, ar * omega2 / hi2)
+    q_hi = min(ar * omega1 / lo1, ar * omega2 / lo2)
+    if not q_lo <= q_hi:
+        return math.nan, math.nan
+    return q_lo, q_hi

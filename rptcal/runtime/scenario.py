@@ -1,0 +1,444 @@
+"""Scenario files of ``rptcal emulate`` (SPEC §6): a closed-loop test case in TOML.
+
+::
+
+    description = "pump mode, Fig. 9a"   # optional free text
+    mode = "pump"                 # "pump" or "turbine"
+    fallhead = 5.0                # Δh [m]
+    duration = 20.0               # [s]
+    dt = 0.001                    # sample time of the emulator and the models [s]
+    release_at = 15.0             # optional: τ_m and τ_h are zero from here on (coast-down) [s]
+    interp = "step"               # default of the profile points: "step" or "ramp"
+
+    [[profile]]                   # speed references of the AF-PMSMs, the first point at t = 0
+    t = 0.0                       # [s]
+    omega1 = 120.0                # [rad/s]
+    omega2 = 114.0                # [rad/s]
+
+    [[profile]]
+    t = 3.0
+    omega1 = 105.0
+    omega2 = 100.0
+    interp = "ramp"               # how the reference gets to this point: "step" jumps at t,
+                                  # "ramp" runs linearly from the previous point
+
+    [pmsm1]                       # AF-PMSM 1 in speed control (PI, clamping anti-windup)
+    kp = 10.0                     # [N·m·s/rad]
+    ki = 100.0                    # [N·m/rad]
+    torque_max = 200.0            # [N·m]
+
+    [pmsm2]
+    kp = 20.0
+    ki = 200.0
+    torque_max = 200.0
+
+    [plant]                       # optional; every key optional
+    encoder_ppr = 1024            # encoder pulses per revolution (quadrature), 0: exact speed
+    drive_lag = 0.003             # torque lag of the emulating drives [s]
+    derivative_filter = 0.02      # time constant of the emulator's dω/dt filter [s]
+    lambda_fault_time = 0.5       # time outside the stability limits before the emulator trips [s]
+    fault_ramp_time = 0.5         # time to ramp torque_max to zero after a trip [s]
+
+Unknown keys are an error that suggests the closest known key; every value is checked against its
+range; every error is one line naming the file and the key.
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+import numbers
+import os
+import tomllib
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from rptcal.errors import ConfigError
+from rptcal.runtime.emulator import EmulatorOptions
+from rptcal.runtime.plant import SpeedController
+
+__all__ = ["ProfilePoint", "PlantOptions", "Scenario", "load_scenario", "INTERPS"]
+
+INTERPS = ("step", "ramp")
+_TOP_KEYS = ("mode", "fallhead", "duration", "dt", "release_at", "interp", "profile", "pmsm1",
+             "pmsm2", "plant", "description")
+_POINT_KEYS = ("t", "omega1", "omega2", "interp")
+_PMSM_KEYS = ("kp", "ki", "torque_max")
+_PLANT_KEYS = ("encoder_ppr", "drive_lag", "derivative_filter", "lambda_fault_time",
+               "fault_ramp_time")
+#: Largest number of steps of a scenario (duration/dt).
+MAX_STEPS = 20_000_000
+#: Longest constant-reference window averaged for the steady values [s].
+STEADY_WINDOW = 1.0
+
+
+@dataclass(frozen=True)
+class ProfilePoint:
+    """One point of the speed reference.
+
+    Parameters
+    ----------
+    t : float
+        Time [s].
+    omega1, omega2 : float
+        Speed references [rad/s].
+    interp : {"step", "ramp"}
+        How the reference reaches this point from the previous one.
+    """
+
+    t: float
+    omega1: float
+    omega2: float
+    interp: str = "step"
+
+
+@dataclass(frozen=True)
+class PlantOptions:
+    """Options of the closed-loop models and of the emulator (SPEC §6 ``[plant]``).
+
+    Parameters
+    ----------
+    encoder_ppr : int
+        Encoder pulses per revolution (4 counts each), 0 for exact speeds [-].
+    drive_lag : float
+        Torque lag of the emulating drives [s].
+    derivative_filter : float
+        Time constant of the emulator's dω/dt filter [s].
+    lambda_fault_time : float
+        Time outside the stability limits before the emulator trips [s].
+    fault_ramp_time : float
+        Time to ramp ``torque_max`` to zero after a trip [s].
+    """
+
+    encoder_ppr: int = 0
+    drive_lag: float = 3e-3
+    derivative_filter: float = 0.02
+    lambda_fault_time: float = 0.5
+    fault_ramp_time: float = 0.5
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A closed-loop test case (see the module documentation).
+
+    Attributes
+    ----------
+    mode : str
+        ``pump`` or ``turbine``.
+    fallhead : float
+        Δh [m].
+    duration : float
+        [s].
+    dt : float
+        Sample time [s].
+    profile : tuple of ProfilePoint
+        The speed references.
+    pmsm : (SpeedController, SpeedController)
+        The AF-PMSM controllers.
+    release_at : float or None
+        Start of the coast-down [s].
+    plant : PlantOptions
+        Model and emulator options.
+    description : str
+        Free text.
+    source : str
+        The file it came from (for messages).
+    """
+
+    mode: str
+    fallhead: float
+    duration: float
+    dt: float
+    profile: tuple[ProfilePoint, ...]
+    pmsm: tuple[SpeedController, SpeedController]
+    release_at: float | None = None
+    plant: PlantOptions = field(default_factory=PlantOptions)
+    description: str = ""
+    source: str = "<scenario>"
+
+    @property
+    def n_steps(self) -> int:
+        """Number of samples, ``round(duration/dt) + 1`` (t = 0 … duration)."""
+        return int(round(self.duration / self.dt)) + 1
+
+    def time(self) -> np.ndarray:
+        """The sample times [s]."""
+        return np.arange(self.n_steps) * self.dt
+
+    def reference(self, t) -> tuple[np.ndarray, np.ndarray]:
+        """Speed references at times ``t`` [s] → (ω1_ref, ω2_ref) [rad/s]."""
+        t = np.asarray(t, dtype=float)
+        out = []
+        for name in ("omega1", "omega2"):
+            w = np.full(t.shape, getattr(self.profile[0], name))
+            for prev, pt in zip(self.profile[:-1], self.profile[1:], strict=True):
+                a, b = getattr(prev, name), getattr(pt, name)
+                if pt.interp == "ramp":
+                    sel = (t >= prev.t) & (t < pt.t)
+                    w[sel] = a + (b - a) * (t[sel] - prev.t) / (pt.t - prev.t)
+                w[t >= pt.t] = b
+            out.append(w)
+        return out[0], out[1]
+
+    def constant_segments(self) -> list[tuple[float, float]]:
+        """Intervals with a constant reference (before the release), as (start, end) [s]."""
+        end_all = self.release_at if self.release_at is not None else self.duration
+        segs = []
+        pts = self.profile
+        for i, pt in enumerate(pts):
+            start = pt.t
+            if i + 1 < len(pts):
+                if pts[i + 1].interp == "ramp":
+                    continue                   # the reference ramps towards the next point
+                end = pts[i + 1].t
+            else:
+                end = self.duration
+            end = min(end, end_all)
+            if end > start:
+                segs.append((start, end))
+        return segs
+
+    def steady_windows(self) -> list[tuple[float, float]]:
+        """The settled part of each constant segment: its last ``min(1 s, half its length)``."""
+        out = []
+        for start, end in self.constant_segments():
+            length = end - start
+            if length < 10 * self.dt:
+                continue
+            out.append((end - min(STEADY_WINDOW, 0.5 * length), end))
+        return out
+
+    def emulator_options(self) -> EmulatorOptions:
+        """The emulator's runtime options of this scenario."""
+        p = self.plant
+        return EmulatorOptions(dt=self.dt, derivative_filter=p.derivative_filter,
+                               lambda_fault_time=p.lambda_fault_time,
+                               fault_ramp_time=p.fault_ramp_time)
+
+    def check_rig(self, rig) -> None:
+        """Check the profile against the rig's limits (``omega_max``).
+
+        Raises
+        ------
+        ConfigError
+            A reference speed above ``omega_max``, naming the point.
+        """
+        wmax = float(rig.limits.omega_max)
+        for i, pt in enumerate(self.profile, start=1):
+            for name in ("omega1", "omega2"):
+                v = getattr(pt, name)
+                if v > wmax:
+                    raise ConfigError(f"{self.source}: 'profile[{i}].{name}' = {v:g} rad/s exceeds "
+                                      f"the rig's omega_max = {wmax:g} rad/s")
+
+    def to_dict(self) -> dict[str, Any]:
+        """The scenario as plain values (JSON), in the file's layout."""
+        d: dict[str, Any] = {"mode": self.mode, "fallhead": self.fallhead,
+                             "duration": self.duration, "dt": self.dt}
+        if self.release_at is not None:
+            d["release_at"] = self.release_at
+        d["profile"] = [{"t": p.t, "omega1": p.omega1, "omega2": p.omega2, "interp": p.interp}
+                        for p in self.profile]
+        for i, c in enumerate(self.pmsm, start=1):
+            d[f"pmsm{i}"] = {"kp": c.kp, "ki": c.ki, "torque_max": c.torque_max}
+        d["plant"] = dict(self.plant.__dict__)
+        if self.description:
+            d["description"] = self.description
+        return d
+
+
+# --- reading ---------------------------------------------------------------------------------------
+
+def _unknown(where: str, table: str, keys, allowed) -> None:
+    for key in keys:
+        if key in allowed:
+            continue
+        path = f"{table}.{key}" if table else str(key)
+        close = difflib.get_close_matches(str(key), allowed, n=1)
+        if close:
+            hint = f" (did you mean '{table + '.' if table else ''}{close[0]}'?)"
+        else:
+            hint = " (known keys: " + ", ".join(allowed) + ")"
+        raise ConfigError(f"{where}: unknown key '{path}'{hint}")
+
+
+def _number(where: str, key: str, value: Any, lo: float | None, hi: float | None, unit: str,
+            *, lo_open: bool = False) -> float:
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        raise ConfigError(f"{where}: '{key}' must be a number, got {value!r}")
+    x = float(value)
+    ok = math.isfinite(x)
+    if ok and lo is not None:
+        ok = x > lo if lo_open else x >= lo
+    if ok and hi is not None:
+        ok = x <= hi
+    if not ok:
+        op = ">" if lo_open else "≥"
+        rng = f"{op} {lo:g}" if hi is None else f"in {'(' if lo_open else '['}{lo:g}, {hi:g}]"
+        raise ConfigError(f"{where}: '{key}' = {value!r} is out of range (allowed: {rng} {unit})"
+                          .rstrip())
+    return x
+
+
+def _table(where: str, key: str, value: Any) -> Mapping:
+    if not isinstance(value, Mapping):
+        raise ConfigError(f"{where}: '{key}' must be a table [{key}], got {value!r}")
+    return value
+
+
+def _interp(where: str, key: str, value: Any) -> str:
+    if value not in INTERPS:
+        close = difflib.get_close_matches(str(value), INTERPS, n=1)
+        hint = f" (did you mean '{close[0]}'?)" if close else ""
+        raise ConfigError(f"{where}: '{key}' must be 'step' or 'ramp', got {value!r}{hint}")
+    return str(value)
+
+
+def _require(where: str, table: Mapping, key: str, path: str) -> Any:
+    if key not in table:
+        raise ConfigError(f"{where}: missing key '{path}'")
+    return table[key]
+
+
+def scenario_from_dict(data: Mapping[str, Any], source: str = "<scenario>") -> Scenario:
+    """Build and check a scenario from parsed TOML (see the module documentation).
+
+    Parameters
+    ----------
+    data : mapping
+        The parsed file.
+    source : str
+        File name for the messages.
+
+    Returns
+    -------
+    Scenario
+
+    Raises
+    ------
+    ConfigError
+        Unknown key (with a suggestion), missing key, wrong type, value out of range, profile
+        times not increasing; one line naming the file and the key.
+    """
+    w = source
+    _unknown(w, "", data.keys(), _TOP_KEYS)
+    mode = _require(w, data, "mode", "mode")
+    if mode not in ("pump", "turbine"):
+        close = difflib.get_close_matches(str(mode), ("pump", "turbine"), n=1)
+        hint = f" (did you mean '{close[0]}'?)" if close else ""
+        raise ConfigError(f"{w}: 'mode' must be 'pump' or 'turbine', got {mode!r}{hint}")
+    fallhead = _number(w, "fallhead", _require(w, data, "fallhead", "fallhead"), 0.0, 1000.0, "m",
+                       lo_open=True)
+    duration = _number(w, "duration", _require(w, data, "duration", "duration"), 0.0, 1e5, "s",
+                       lo_open=True)
+    dt = _number(w, "dt", data.get("dt", 1e-3), 1e-6, 0.1, "s")
+    if duration / dt > MAX_STEPS:
+        raise ConfigError(f"{w}: 'duration'/'dt' = {duration / dt:.3g} steps, more than "
+                          f"{MAX_STEPS:d}")
+    release = data.get("release_at")
+    if release is not None:
+        release = _number(w, "release_at", release, 0.0, duration, "s", lo_open=True)
+        if release >= duration:
+            raise ConfigError(f"{w}: 'release_at' = {release:g} s must be before the end of the "
+                              f"run (duration = {duration:g} s)")
+    default_interp = _interp(w, "interp", data.get("interp", "step"))
+    raw = _require(w, data, "profile", "profile")
+    if isinstance(raw, Mapping) or not isinstance(raw, list) or not raw:
+        raise ConfigError(f"{w}: 'profile' must be one or more [[profile]] tables with t, "
+                          "omega1, omega2")
+    points = []
+    for i, item in enumerate(raw, start=1):
+        key = f"profile[{i}]"
+        item = _table(w, key, item)
+        _unknown(w, key, item.keys(), _POINT_KEYS)
+        t = _number(w, f"{key}.t", _require(w, item, "t", f"{key}.t"), 0.0, duration, "s")
+        w1 = _number(w, f"{key}.omega1", _require(w, item, "omega1", f"{key}.omega1"), 0.0,
+                     1e4, "rad/s", lo_open=True)
+        w2 = _number(w, f"{key}.omega2", _require(w, item, "omega2", f"{key}.omega2"), 0.0,
+                     1e4, "rad/s", lo_open=True)
+        interp = _interp(w, f"{key}.interp", item.get("interp", default_interp))
+        if i == 1 and t != 0.0:
+            raise ConfigError(f"{w}: '{key}.t' = {t:g} s: the first profile point must be at "
+                              "t = 0")
+        if points and not t > points[-1].t:
+            raise ConfigError(f"{w}: '{key}.t' = {t:g} s must be after the previous point "
+                              f"(t = {points[-1].t:g} s)")
+        points.append(ProfilePoint(t, w1, w2, interp))
+    ctrl = []
+    for name in ("pmsm1", "pmsm2"):
+        table = _table(w, name, _require(w, data, name, name))
+        _unknown(w, name, table.keys(), _PMSM_KEYS)
+        kp = _number(w, f"{name}.kp", _require(w, table, "kp", f"{name}.kp"), 0.0, 1e5,
+                     "N·m·s/rad")
+        ki = _number(w, f"{name}.ki", _require(w, table, "ki", f"{name}.ki"), 0.0, 1e7,
+                     "N·m/rad")
+        tmax = _number(w, f"{name}.torque_max",
+                       _require(w, table, "torque_max", f"{name}.torque_max"), 0.0, 1e5, "N·m",
+                       lo_open=True)
+        ctrl.append(SpeedController(kp, ki, tmax))
+    plant_raw = _table(w, "plant", data.get("plant", {}))
+    _unknown(w, "plant", plant_raw.keys(), _PLANT_KEYS)
+    d = PlantOptions()
+    ppr = plant_raw.get("encoder_ppr", d.encoder_ppr)
+    if isinstance(ppr, bool) or not isinstance(ppr, numbers.Integral) or not 0 <= ppr <= 10**7:
+        raise ConfigError(f"{w}: 'plant.encoder_ppr' must be a whole number in [0, 10000000] "
+                          f"(0: no quantisation), got {ppr!r}")
+    plant = PlantOptions(
+        encoder_ppr=int(ppr),
+        drive_lag=_number(w, "plant.drive_lag", plant_raw.get("drive_lag", d.drive_lag), 0.0,
+                          1.0, "s"),
+        derivative_filter=_number(w, "plant.derivative_filter",
+                                  plant_raw.get("derivative_filter", d.derivative_filter), 0.0,
+                                  1.0, "s"),
+        lambda_fault_time=_number(w, "plant.lambda_fault_time",
+                                  plant_raw.get("lambda_fault_time", d.lambda_fault_time), 0.0,
+                                  1e5, "s"),
+        fault_ramp_time=_number(w, "plant.fault_ramp_time",
+                                plant_raw.get("fault_ramp_time", d.fault_ramp_time), 0.0, 1e3,
+                                "s"),
+    )
+    description = data.get("description", "")
+    if not isinstance(description, str):
+        raise ConfigError(f"{w}: 'description' must be a string")
+    return Scenario(mode=str(mode), fallhead=fallhead, duration=duration, dt=dt,
+                    profile=tuple(points), pmsm=(ctrl[0], ctrl[1]), release_at=release,
+                    plant=plant, description=description, source=source)
+
+
+def load_scenario(path: str | os.PathLike) -> Scenario:
+    """Read a scenario file (TOML, see the module documentation).
+
+    Parameters
+    ----------
+    path : path
+        The file.
+
+    Returns
+    -------
+    Scenario
+
+    Raises
+    ------
+    ConfigError
+        Missing or unreadable file, TOML syntax error (with the line), or an invalid scenario.
+    """
+    name = os.fspath(path)
+    try:
+        with open(name, "rb") as fh:
+            raw = fh.read()
+    except FileNotFoundError:
+        raise ConfigError(f"{name}: file not found") from None
+    except IsADirectoryError:
+        raise ConfigError(f"{name}: is a folder, expected a scenario file") from None
+    except OSError as exc:
+        raise ConfigError(f"{name}: cannot read file ({exc.strerror or exc})") from None
+    try:
+        data = tomllib.loads(raw.decode("utf-8"))
+    except UnicodeDecodeError:
+        raise ConfigError(f"{name}: not valid UTF-8 text") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{name}: TOML syntax error: {exc}") from None
+    return scenario_from_dict(data, source=name)

@@ -1,0 +1,311 @@
+"""The closed loop offline (SPEC §6): emulator + emulator-rig plant, beside the hydraulic setup.
+
+Each sample k (t = k·Δt) of :func:`closed_loop`:
+
+1. the encoders of the emulator rig give the measured speeds (:func:`rptcal.runtime.plant.
+   plant_measure`);
+2. the emulator (the same kernel as :meth:`rptcal.runtime.emulator.Emulator.step`) turns them
+   into the setpoints τ̂*;
+3. the AF-PMSM PI controllers of the emulator rig give τ_m for the speed references;
+4. the same for the hydraulic-setup reference model (its own encoders and controllers, same gains);
+5. the row k is recorded;
+6. both models advance over the sample with their inputs held (the project's one integrator).
+
+At ``release_at`` the emulator zeroes τ_h, both setups' AF-PMSMs zero τ_m and the reference
+model zeroes its τ_h (the coast-down of the paper's Fig. 9 at 15 s).
+
+The run starts in steady state at the first profile point: the flow at its quasi-static value,
+the drive torques and the PI integrators at the values that hold the speeds (a bumpless start).
+The loop is a kernel (compiled with numba when present), run in chunks for a progress display.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+
+from rptcal.console import Progress
+from rptcal.errors import ComputationError
+from rptcal.integrator import kernel, kernel_backend, kernel_buffer
+from rptcal.runtime.conduit import HydraulicSystem
+from rptcal.runtime.correction import friction_table_torque, linear_friction
+from rptcal.runtime.emulator import (
+    S_Q,
+    S_RELEASED,
+    EmulatorParams,
+    emulator_step,
+    pack_emulator,
+    reset_emulator_state,
+)
+from rptcal.runtime.lookup import Pack
+from rptcal.runtime.plant import (
+    PL_DT,
+    PL_ERR1,
+    PL_ERR2,
+    PL_FP1,
+    PL_FP2,
+    PL_IM1,
+    PL_IM2,
+    PL_QUANTUM,
+    PL_TMAX1,
+    PL_TMAX2,
+    PLANT_BASE,
+    PS_BASE,
+    PS_C1,
+    PS_C2,
+    PS_I1,
+    PS_I2,
+    PS_RELEASED,
+    PS_TS1,
+    PS_TS2,
+    PS_TT1,
+    PS_TT2,
+    PS_X,
+    REF_BASE,
+    RF_ALPHA1,
+    RF_ALPHA2,
+    RF_BETA1,
+    RF_BETA2,
+    RS_BASE,
+    RS_C1,
+    RS_C2,
+    RS_I1,
+    RS_I2,
+    RS_QGUESS,
+    RS_RELEASED,
+    RS_X,
+    SIM_SIZE,
+    STATE_SIZE,
+    EmulatorRig,
+    HydraulicSetup,
+    drive_response,
+    pack_plant,
+    pack_reference,
+    plant_advance,
+    plant_control,
+    plant_measure,
+    reference_advance,
+    reference_control,
+    reference_measure,
+)
+from rptcal.runtime.rpt import operating_point
+from rptcal.runtime.run import EXTRA_COLUMNS, RUN_COLUMNS, Run
+from rptcal.runtime.scenario import Scenario
+
+__all__ = ["COLUMNS", "closed_loop", "closed_loop_init", "simulate"]
+
+#: Column order of the loop's output buffer: SPEC §6's columns, then the sensor torques.
+COLUMNS = RUN_COLUMNS + EXTRA_COLUMNS
+NCOL = len(COLUMNS)
+_CHUNK = 2000
+
+
+@kernel
+def _clamp(x, lim):
+    """``x`` clamped to ±``lim``."""
+    if x > lim:
+        return lim
+    if x < -lim:
+        return -lim
+    return x
+
+
+@kernel
+def closed_loop_init(P, S, omega1, omega2):
+    """Put the plant and the reference model in steady state at the start speeds.
+
+    The emulator state must be reset (bumpless) at these speeds first; one emulator step then
+    gives its steady setpoints. Returns those setpoints.
+    """
+    b = PLANT_BASE
+    dt = P[b + PL_DT]
+    r = emulator_step(P, S, omega1, omega2)
+    x = PS_BASE + PS_X
+    S[x] = 0.0
+    S[x + 1] = omega1
+    S[x + 2] = 0.0
+    S[x + 3] = omega2
+    ts1 = drive_response(P, int(P[b + PL_ERR1]), int(P[b + PL_IM1]), r[0], omega1)
+    ts2 = drive_response(P, int(P[b + PL_ERR2]), int(P[b + PL_IM2]), r[1], omega2)
+    S[PS_BASE + PS_TS1] = ts1
+    S[PS_BASE + PS_TT1] = ts1
+    S[PS_BASE + PS_TS2] = ts2
+    S[PS_BASE + PS_TT2] = ts2
+    # τ_m = τ_s − τ_f,PMSM holds the speed; the PI integrator is u = −τ_m at zero error
+    tm1 = ts1 - friction_table_torque(P, int(P[b + PL_FP1]), omega1)
+    tm2 = ts2 - friction_table_torque(P, int(P[b + PL_FP2]), omega2)
+    S[PS_BASE + PS_I1] = _clamp(-tm1, P[b + PL_TMAX1])
+    S[PS_BASE + PS_I2] = _clamp(-tm2, P[b + PL_TMAX2])
+    q = P[b + PL_QUANTUM]
+    if q > 0.0:
+        S[PS_BASE + PS_C1] = math.floor(-omega1 * dt / q)
+        S[PS_BASE + PS_C2] = math.floor(-omega2 * dt / q)
+        S[RS_BASE + RS_C1] = math.floor(-omega1 * dt / q)
+        S[RS_BASE + RS_C2] = math.floor(-omega2 * dt / q)
+    # the hydraulic setup: same flow, τ_m = τ_h − τ_fa
+    y = RS_BASE + RS_X
+    flow = S[S_Q]
+    S[y] = 0.0
+    S[y + 1] = omega1
+    S[y + 2] = 0.0
+    S[y + 3] = omega2
+    S[y + 4] = flow
+    S[RS_BASE + RS_QGUESS] = flow
+    op = operating_point(P, flow, omega1, omega2)
+    rb = REF_BASE
+    S[RS_BASE + RS_I1] = _clamp(-(op[9] - linear_friction(P[rb + RF_ALPHA1], P[rb + RF_BETA1],
+                                                          omega1)), P[b + PL_TMAX1])
+    S[RS_BASE + RS_I2] = _clamp(-(op[10] - linear_friction(P[rb + RF_ALPHA2], P[rb + RF_BETA2],
+                                                           omega2)), P[b + PL_TMAX2])
+    return r[0], r[1]
+
+
+@kernel
+def closed_loop(P, S, ref1, ref2, k0, k1, release_step, out):
+    """Run samples k0 … k1 − 1 of the closed loop, writing rows into ``out``.
+
+    Parameters
+    ----------
+    P, S : buffer
+        Closed-loop parameter and state buffers.
+    ref1, ref2 : buffer
+        Speed references per sample [rad/s].
+    k0, k1 : int
+        First and one-past-last sample.
+    release_step : int
+        Sample of the release (−1: none).
+    out : buffer
+        Flat output, :data:`NCOL` values per sample (column order :data:`COLUMNS`).
+    """
+    dt = P[PLANT_BASE + PL_DT]
+    for k in range(k0, k1):
+        t = k * dt
+        if k == release_step:
+            S[S_RELEASED] = 1.0
+            S[PS_BASE + PS_RELEASED] = 1.0
+            S[RS_BASE + RS_RELEASED] = 1.0
+        wm1, wm2 = plant_measure(P, S)
+        r = emulator_step(P, S, wm1, wm2)
+        tm1, tm2 = plant_control(P, S, ref1[k], ref2[k])
+        reference_measure(P, S)
+        reference_control(P, S, ref1[k], ref2[k])
+        o = k * NCOL
+        x = PS_BASE + PS_X
+        y = RS_BASE + RS_X
+        out[o] = t
+        out[o + 1] = ref1[k]
+        out[o + 2] = ref2[k]
+        out[o + 3] = S[x + 1]
+        out[o + 4] = S[x + 3]
+        out[o + 5] = r[16]
+        out[o + 6] = r[17]
+        out[o + 7] = r[2]               # Q
+        out[o + 8] = r[3]               # lambda1
+        out[o + 9] = r[4]               # lambda2
+        out[o + 10] = r[5]              # zeta
+        out[o + 11] = r[6]              # Ch1
+        out[o + 12] = r[7]              # Ch2
+        out[o + 13] = r[8]              # eta1
+        out[o + 14] = r[9]              # eta2
+        out[o + 15] = r[10]             # h1
+        out[o + 16] = r[11]             # h2
+        out[o + 17] = r[12]             # tau_h1
+        out[o + 18] = r[13]             # tau_h2
+        out[o + 19] = r[14]             # tau_r1
+        out[o + 20] = r[15]             # tau_r2
+        out[o + 21] = r[0]
+        out[o + 22] = r[1]
+        out[o + 23] = tm1
+        out[o + 24] = tm2
+        out[o + 25] = r[19]
+        out[o + 26] = S[y + 1]
+        out[o + 27] = S[y + 3]
+        out[o + 28] = S[y + 4]
+        out[o + 29] = S[PS_BASE + PS_TS1]
+        out[o + 30] = S[PS_BASE + PS_TS2]
+        plant_advance(P, S, t, r[0], r[1])
+        reference_advance(P, S, t)
+
+
+def simulate(scenario: Scenario, params: EmulatorParams, plant: EmulatorRig, *,
+             progress: bool = True) -> Run:
+    """Run a scenario in closed loop against the emulator-rig plant and the hydraulic setup.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The test case (mode and fallhead must match ``params``).
+    params : EmulatorParams
+        The emulator's parameters (the hydraulic setup's J_a, τ_fa are taken from them too).
+    plant : EmulatorRig
+        The emulator-rig plant.
+    progress : bool
+        Show progress on stderr.
+
+    Returns
+    -------
+    Run
+
+    Raises
+    ------
+    ComputationError
+        The start point has no steady flow inside the stability limits (the run could not start
+        in steady state), naming the scenario file.
+    """
+    if (params.mode, params.fallhead) != (scenario.mode, scenario.fallhead):
+        raise ComputationError(f"{scenario.source}: the emulator parameters are for "
+                               f"{params.mode} mode at {params.fallhead:g} m, the scenario is "
+                               f"{scenario.mode} mode at {scenario.fallhead:g} m")
+    scenario.check_rig(params.rig)
+    w10, w20 = scenario.profile[0].omega1, scenario.profile[0].omega2
+    hyd = HydraulicSystem(params.rig, params.mode, params.fallhead, params.tables)
+    try:
+        hyd.steady_flow(w10, w20)
+    except ComputationError:
+        lo, hi = hyd.flow_limits(w10, w20)
+        raise ComputationError(
+            f"{scenario.source}: 'profile[1]' (omega1 = {w10:g}, omega2 = {w20:g} rad/s) has no "
+            f"steady flow inside the stability limits at fallhead {scenario.fallhead:g} m in "
+            f"{scenario.mode} mode (flow range inside the limits {lo:.4g} to {hi:.4g} m³/s); "
+            "choose other speeds or another fallhead") from None
+
+    options = scenario.emulator_options()
+    pack = Pack(SIM_SIZE)
+    pack_emulator(pack, params, options)
+    pack_plant(pack, plant, scenario.pmsm, scenario.dt, scenario.plant.encoder_ppr)
+    pack_reference(pack, HydraulicSetup(params.J_a, params.friction_a))
+    P = pack.buffer()
+    S = kernel_buffer(np.zeros(STATE_SIZE))
+    reset_emulator_state(P, S, w10, w20, bumpless=True)
+    closed_loop_init(P, S, float(w10), float(w20))
+
+    n = scenario.n_steps
+    t = scenario.time()
+    r1, r2 = scenario.reference(t)
+    ref1, ref2 = kernel_buffer(r1), kernel_buffer(r2)
+    out = kernel_buffer(np.zeros(n * NCOL))
+    release_step = -1
+    if scenario.release_at is not None:
+        release_step = int(np.searchsorted(t, scenario.release_at - 1e-9 * scenario.dt))
+
+    closed_loop(P, S, ref1, ref2, 0, 0, release_step, out)     # compile (if numba) untimed
+    wall = 0.0
+    bar = Progress(f"emulate {scenario.mode}", n) if progress else None
+    for k0 in range(0, n, _CHUNK):
+        k1 = min(n, k0 + _CHUNK)
+        start = time.perf_counter()
+        closed_loop(P, S, ref1, ref2, k0, k1, release_step, out)
+        wall += time.perf_counter() - start
+        if bar is not None:
+            bar.advance(k1 - k0)
+    if bar is not None:
+        bar.close()
+    table = np.asarray(out, dtype=float).reshape(n, NCOL)
+    data = {name: table[:, i].copy() for i, name in enumerate(COLUMNS)}
+    data["fault"] = data["fault"].astype(np.int64)
+    return Run(data, release_at=scenario.release_at, steady_windows=scenario.steady_windows(),
+               J_a=params.J_a, friction_a=params.friction_a, wall_time=wall,
+               backend=kernel_backend(),
+               meta={"scenario": scenario.to_dict(), "source": scenario.source})

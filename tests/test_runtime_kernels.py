@@ -1,0 +1,267 @@
+"""The runtime's per-step physics against hand values and independent implementations.
+
+eq. (1)–(3) (QSS RPT model, signs of SPEC §1), eq. (4)–(6) (conduit), eq. (9), eq. (10), the DTC
+lookups, the derivative filter, and the steady flow against an independent scipy solve.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from test_runtime_helpers import (
+    dtc_maps,
+    friction_tables,
+    independent_steady_flow,
+    truth_tables,
+)
+
+from rptcal import hydraulics
+from rptcal.friction import FrictionTable, friction_torque
+from rptcal.rig import Conduit, ConduitSegment, Rig
+from rptcal.runtime.conduit import HydraulicSystem, head_loss
+from rptcal.runtime.correction import (
+    calibrated_setpoint,
+    friction_table_torque,
+    linear_friction,
+    runner_torque,
+)
+from rptcal.runtime.derivative import filter_coefficient, filter_delay, filtered_derivative
+from rptcal.runtime.lookup import Pack, lookup2d, pack_table1d, pack_table2d
+from rptcal.runtime.rpt import (
+    R_ETA_MIN,
+    R_G,
+    R_OMEGA_MIN,
+    R_RHO,
+    R_TAB1,
+    R_TAB2,
+    R_TURBINE,
+    RPT_SIZE,
+    hydraulic_torque,
+    runner_coefficients,
+)
+
+
+@pytest.fixture(scope="module")
+def tables(truth):
+    return truth_tables(truth)
+
+
+@pytest.fixture(scope="module", params=["pump", "turbine"])
+def system(request, tables):
+    fallhead = 5.0 if request.param == "pump" else 7.0
+    return HydraulicSystem(Rig(), request.param, fallhead, tables[request.param])
+
+
+# --- eq. (3): signs and hand values -----------------------------------------------------------
+
+def test_eq3_hand_values_and_signs():
+    m = Rig().machine
+    for mode, sign in (("turbine", 1.0), ("pump", -1.0)):
+        pack = Pack(RPT_SIZE)        # the RPT block alone is enough for eq. (3)
+        pack.set(R_RHO, m.rho)
+        pack.set(R_G, m.g)
+        pack.set(R_TURBINE, 1.0 if mode == "turbine" else 0.0)
+        pack.set(R_OMEGA_MIN, 1e-3)
+        pack.set(R_ETA_MIN, 1e-3)
+        P = pack.buffer()
+        Q, h, eta, w = 0.29, 3.0, 0.9, 100.0
+        # hand values: ρgQh = 998·9.81·0.29·3 = 8517.6306 W per (m³/s·m) …
+        # turbine ρgQhη/ω = 8517.6306·0.9/100 = 76.658675 N·m;
+        # pump −ρgQh/(ηω) = −8517.6306/(0.9·100) = −94.640340 N·m
+        expected = 76.658675 if mode == "turbine" else -94.640340
+        tau = hydraulic_torque(P, Q, h, eta, w)
+        assert tau == pytest.approx(expected, abs=1e-6)
+        assert math.copysign(1.0, tau) == sign
+        assert tau == pytest.approx(hydraulics.hydraulic_torque(mode, Q, h, eta, w, m.rho, m.g),
+                                    rel=1e-14)
+
+
+def test_operating_point_is_eq1_to_3_on_the_tables(system, tables):
+    """λ (eq. 2), C_h, η from the tables, h (eq. 1), τ_h (eq. 3) at a point inside the limits."""
+    rig = system.rig
+    m = rig.machine
+    w1, w2 = (120.0, 114.0) if system.mode == "pump" else (100.0, 85.0)
+    q = system.steady_flow(w1, w2)
+    op = system.operating_point(q, w1, w2)
+    lam1 = hydraulics.tip_speed_ratio(w1, q, m.runner_radius, m.runner_area)
+    lam2 = hydraulics.tip_speed_ratio(w2, q, m.runner_radius, m.runner_area)
+    zeta = w2 / w1
+    mt = tables[system.mode]
+    ch1, eta1 = mt.runner1(lam1, zeta)
+    ch2, eta2 = mt.runner2(lam2, zeta)
+    h1 = hydraulics.head_from_coefficient(ch1, q, m.runner_area, m.g)
+    h2 = hydraulics.head_from_coefficient(ch2, q, m.runner_area, m.g)
+    # the same formulas in another order: agreement to rounding
+    assert op["inside"]
+    for key, ref in (("lambda1", lam1), ("lambda2", lam2), ("zeta", zeta), ("Ch1", ch1),
+                     ("Ch2", ch2), ("eta1", eta1), ("eta2", eta2), ("h1", h1), ("h2", h2)):
+        assert op[key] == pytest.approx(ref, rel=1e-12), key
+    t1 = hydraulics.hydraulic_torque(system.mode, q, h1, eta1, w1, m.rho, m.g)
+    t2 = hydraulics.hydraulic_torque(system.mode, q, h2, eta2, w2, m.rho, m.g)
+    assert op["tau_h1"] == pytest.approx(t1, rel=1e-12)
+    assert op["tau_h2"] == pytest.approx(t2, rel=1e-12)
+    # SPEC §1: turbine τ_h > 0 (the water drives), pump τ_h < 0 (the water loads)
+    assert (op["tau_h1"] > 0) == (system.mode == "turbine")
+    assert (op["tau_h2"] > 0) == (system.mode == "turbine")
+
+
+# --- the table lookups ---------------------------------------------------------------------------
+
+@settings(max_examples=300, deadline=None)
+@given(u=st.floats(-0.2, 1.2), v=st.floats(-0.2, 1.2), mode=st.sampled_from(["pump", "turbine"]),
+       runner=st.sampled_from([1, 2]), on_line=st.booleans())
+def test_lookup_equals_table2d_inside_and_holds_the_boundary_outside(truth, u, v, mode, runner,
+                                                                     on_line):
+    tables = truth_tables(truth)
+    system = HydraulicSystem(Rig(), mode, 5.0, tables[mode])
+    rt = tables[mode].runner(runner)
+    z = rt.Ch.zeta
+    zeta = z[0] + v * (z[-1] - z[0])
+    if on_line:
+        zeta = float(z[int(np.clip(round(v * (z.size - 1)), 0, z.size - 1))])
+    lo, hi = rt.Ch.lambda_[0], rt.Ch.lambda_[-1]
+    lam = lo + u * (hi - lo)
+    ot = int(system.P[R_TAB1 if runner == 1 else R_TAB2])
+    ch, eta, inside = runner_coefficients(system.P, ot, float(lam), float(zeta))
+    assert inside == rt.Ch.inside(lam, zeta)
+    assert math.isfinite(ch) and math.isfinite(eta)
+    if inside:
+        # the same bilinear formula on the same nodes: equal to rounding
+        ref_ch, ref_eta = rt(lam, zeta)
+        assert ch == pytest.approx(ref_ch, rel=1e-12, abs=1e-14)
+        assert eta == pytest.approx(ref_eta, rel=1e-12, abs=1e-14)
+    else:
+        # outside: the values at the nearest usable point (ζ clamped, then λ clamped)
+        zc = float(np.clip(zeta, z[0], z[-1]))
+        lo_z, hi_z = rt.Ch.limits(zc)
+        j = int(np.clip(np.searchsorted(z, zc, side="right") - 1, 0, z.size - 2))
+        if zc not in (z[j], z[j + 1]):
+            lo_z = max(rt.Ch.lambda_min[j], rt.Ch.lambda_min[j + 1])
+            hi_z = min(rt.Ch.lambda_max[j], rt.Ch.lambda_max[j + 1])
+        lc = float(np.clip(lam, lo_z, hi_z))
+        ref_ch, ref_eta = rt(lc, zc)
+        assert ch == pytest.approx(ref_ch, rel=1e-9)
+        assert eta == pytest.approx(ref_eta, rel=1e-9)
+
+
+def test_friction_and_dtc_lookups(truth):
+    pack = Pack(0)
+    w = np.array([10.0, 30.0, 70.0, 150.0])
+    tau = np.array([1.2, 1.6, 2.1, 3.4])
+    o1 = pack_table1d(pack, w, tau, odd=True)
+    cals, emaps, _ = dtc_maps(truth, "shaft")
+    o2 = pack_table2d(pack, cals[0].tau_target, cals[0].omega, cals[0].tau_setpoint)
+    o3 = pack_table2d(pack, emaps[1].tau_set_meas, emaps[1].omega_meas, emaps[1].error)
+    P = pack.buffer()
+    ref = FrictionTable(w, tau)
+    for x in (10.0, 12.5, 30.0, 149.0, 200.0, 3.0):    # inside, on nodes, extrapolated
+        assert friction_table_torque(P, o1, x) == pytest.approx(ref(x), rel=1e-13)
+    # an odd extension brakes in both directions
+    assert friction_table_torque(P, o1, -50.0) == pytest.approx(-ref(50.0), rel=1e-13)
+    assert friction_table_torque(P, o1, 0.0) == 0.0
+    rng = np.random.default_rng(3)
+    for t_, w_ in zip(rng.uniform(-260, 260, 200), rng.uniform(-5, 180, 200), strict=True):
+        assert calibrated_setpoint(P, o2, t_, w_) == pytest.approx(cals[0](t_, w_), rel=1e-12,
+                                                                    abs=1e-10)
+        assert lookup2d(P, o3, t_, w_) == pytest.approx(emaps[1](t_, w_), rel=1e-12, abs=1e-12)
+    assert calibrated_setpoint(P, -1, 12.5, 80.0) == 12.5       # no calibration: identity
+
+
+def test_eq9_and_eq10_hand_values():
+    # eq. (9): τ_r = τ_h + (J_b − J_a)·dω/dt + (τ_fb − τ_fa)
+    #         = −120 + (1.46 − 0.51)·(−8) + (2.9 − 5.06) = −129.76 N·m
+    assert runner_torque(-120.0, 0.51, 1.46, -8.0, 2.9, 5.06) == pytest.approx(-129.76,
+                                                                               abs=1e-12)
+    # eq. (10): α·ω + sign(ω)·β = 0.0257·100 + 2.49 = 5.06 N·m; sign(0) = 0
+    assert linear_friction(0.0257, 2.49, 100.0) == pytest.approx(5.06, abs=1e-12)
+    assert linear_friction(0.0257, 2.49, -100.0) == pytest.approx(-5.06, abs=1e-12)
+    assert linear_friction(0.0257, 2.49, 0.0) == 0.0
+    for x in (-30.0, 0.0, 42.0):
+        assert linear_friction(0.03, 3.59, x) == friction_torque(x, 0.03, 3.59)
+
+
+# --- eq. (4)–(6) -------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("friction_factor", ["rough", "colebrook"])
+def test_head_loss_equals_hydraulics(tables, friction_factor):
+    """Both friction-factor options, several segments, laminar to turbulent Reynolds numbers."""
+    conduit = Conduit(segments=(ConduitSegment(8.0, 0.5), ConduitSegment(4.05, 0.4),
+                                ConduitSegment(4.0, 0.6)),
+                      friction_factor=friction_factor)
+    rig = Rig(conduit=conduit)
+    system = HydraulicSystem(rig, "pump", 5.0, tables["pump"])
+    # Q = 1e-4 m³/s gives Re ≈ 250 (laminar branch), 0.4 m³/s Re ≈ 1e6
+    for q in (0.0, 1e-4, 2e-3, 0.05, 0.3, 0.4, -0.3):
+        ref = float(hydraulics.conduit_head_loss(q, rig))
+        assert head_loss(system.P, q) == pytest.approx(ref, rel=1e-12, abs=1e-15)
+
+
+# --- steady flow against an independent solve ---------------------------------------------------
+
+@pytest.mark.parametrize("colebrook", [False, True])
+def test_quasi_static_flow_equals_independent_solve(tables, colebrook):
+    rig = Rig(conduit=Conduit(friction_factor="colebrook")) if colebrook else Rig()
+    for mode, dh, pts in (("pump", 5.0, [(120.0, 114.0), (110.0, 104.5), (125.0, 118.75)]),
+                          ("turbine", 7.0, [(100.0, 85.0), (90.0, 85.0), (105.0, 85.0)])):
+        system = HydraulicSystem(rig, mode, dh, tables[mode])
+        for w1, w2 in pts:
+            q = system.steady_flow(w1, w2)
+            ref = independent_steady_flow(mode, w1, w2, dh, rig, tables[mode])
+            # both converge to machine precision on the same piecewise-linear heads
+            assert q == pytest.approx(ref, rel=1e-9)
+
+
+def test_quasi_static_flow_never_fails(tables):
+    """No steady point inside the limits: a finite flow at the edge of the range, flagged."""
+    system = HydraulicSystem(Rig(), "pump", 40.0, tables["pump"])   # far too high a fallhead
+    q = system.steady_flow(120.0, 114.0, strict=False)
+    lo, hi = system.flow_limits(120.0, 114.0)
+    assert q in (lo, hi)
+    from rptcal.errors import ComputationError
+
+    with pytest.raises(ComputationError, match="no steady flow inside the stability limits"):
+        system.steady_flow(120.0, 114.0)
+
+
+# --- the derivative filter ------------------------------------------------------------------------
+
+@pytest.mark.parametrize("tf", [0.0, 0.01, 0.02])
+def test_derivative_filter_follows_a_quadratic_with_its_stated_delay(tf):
+    """ω = ½·c·t²: the estimate settles to c·(t − delay) with delay = filter_delay(dt, T_f)."""
+    dt, c = 1e-3, 12.0
+    a = filter_coefficient(dt, tf)
+    s = d = 0.0
+    w_prev = 0.0
+    n = 2000
+    for k in range(1, n + 1):
+        w = 0.5 * c * (k * dt) ** 2
+        s, d = filtered_derivative(s, d, w, w_prev, dt, a)
+        w_prev = w
+    delay = filter_delay(dt, tf)
+    # after 2 s (≥ 100 filter time constants) the transient is below 1e-12 of the value
+    assert d == pytest.approx(c * (n * dt - delay), rel=1e-10)
+    # the stated delay: Δt/2 for the plain backward difference, ≈ T_f with the filter
+    # (2a/(1−a) = T_f/Δt − 1 + Δt/(3T_f) + O((Δt/T_f)³), so delay = T_f − Δt/2 + Δt²/(3T_f))
+    expected = dt / 2 if tf == 0.0 else tf - dt / 2 + dt**2 / (3 * tf)
+    assert delay == pytest.approx(expected, abs=1e-3 * dt)
+
+
+def test_derivative_filter_never_amplifies():
+    """|D(e^{iθ})| ≤ |θ|/Δt for every frequency: the inertia correction cannot over-compensate."""
+    dt = 1e-3
+    a = filter_coefficient(dt, 0.02)
+    theta = np.linspace(1e-3, np.pi, 500)
+    z = np.exp(1j * theta)
+    D = (1 - 1 / z) / dt * ((1 - a) / (1 - a / z)) ** 2
+    assert np.all(np.abs(D) <= theta / dt * (1 + 1e-12))
+
+
+def test_friction_tables_of_the_truth_are_consistent(truth):
+    """The helper's drivetrain table is the sum of the machine tables (what the bundle stores)."""
+    im, pm, dt_ = (friction_tables(truth, c) for c in ("im", "pmsm", "drivetrain"))
+    for i in (0, 1):
+        np.testing.assert_allclose(dt_[i].tau, im[i].tau + pm[i].tau, rtol=1e-12)
