@@ -19,13 +19,27 @@ from typing import Annotated, Any
 
 import numpy as np
 import typer
+from typer.core import TyperGroup
 
 from rptcal import __version__
 from rptcal.console import set_quiet
 from rptcal.errors import RptcalError
 
+# commands in the order of the workflow in `rptcal --help`
+_WORKFLOW = ("synth", "build-tables", "fit-friction", "identify-inertia", "calibrate-dtc", "bundle",
+             "emulate", "report", "pipeline")
+
+
+class _WorkflowGroup(TyperGroup):
+    def list_commands(self, ctx) -> list[str]:
+        names = super().list_commands(ctx)
+        rank = {n: i for i, n in enumerate(_WORKFLOW)}
+        return sorted(names, key=lambda n: (rank.get(n, len(rank)), n))
+
+
 app = typer.Typer(
     name="rptcal",
+    cls=_WorkflowGroup,
     help="Calibrate and run HIL emulators of contra-rotating reversible pump-turbines.",
     no_args_is_help=True,
     add_completion=False,

@@ -51,8 +51,9 @@ def file_sha256(path: str | Path, chunk: int = 1 << 20) -> str:
 
 def command_line(default: str | None = None) -> str:
     """The command line of this process when it is the ``rptcal`` CLI, else ``default``."""
-    argv0 = Path(sys.argv[0]).name if sys.argv else ""
-    if argv0 in ("rptcal", "rptcal.exe", "__main__.py"):
+    exe = Path(sys.argv[0]) if sys.argv and sys.argv[0] else Path("")
+    if exe.name in ("rptcal", "rptcal.exe") or (exe.name == "__main__.py"
+                                                 and exe.parent.name == "rptcal"):
         return shlex.join(["rptcal", *sys.argv[1:]])
     return default if default is not None else shlex.join(["python", *sys.argv])
 

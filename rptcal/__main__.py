@@ -1,0 +1,3 @@
+from rptcal.cli import main
+
+main()
