@@ -173,7 +173,13 @@ def generate(outdir: str | os.PathLike, *, seed: int = 0, force: bool = False,
     root = np.random.SeedSequence(seed)
     cfd_seed, log_seed = root.spawn(2)
     cfd = _cfd()
-    cfd_frame = cfd.cfd_result_set(np.random.default_rng(cfd_seed))
+    # the CFD set is made with the machine constants of the rig file written beside it, so that
+    # build-tables with that rig file recovers the model's λ and C_h exactly
+    from rptcal.synth.meanline import MeanlineRPT
+
+    m = load_rig(None).machine
+    cfd_model = MeanlineRPT(R=m.runner_radius, A=m.runner_area, rho=m.rho, g=m.g)
+    cfd_frame = cfd.cfd_result_set(np.random.default_rng(cfd_seed), model=cfd_model)
 
     def sim_progress(done: int, total: int) -> None:
         if progress is not None:
@@ -186,7 +192,7 @@ def generate(outdir: str | os.PathLike, *, seed: int = 0, force: bool = False,
         "generator": __version__,
         "rig_model": rig.to_truth(),
         **ground_truth(rig, plan),
-        "cfd": _plain(cfd.cfd_truth(frame=cfd_frame)),
+        "cfd": _plain(cfd.cfd_truth(model=cfd_model, frame=cfd_frame)),
         "measurement": _plain(measured),
         "logs": {"cfd_runs.parquet": {"kind": "cfd", "rows": int(len(cfd_frame)),
                                       "channels": [str(c) for c in cfd_frame.columns]},

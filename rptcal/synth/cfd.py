@@ -88,6 +88,8 @@ def cfd_result_set(rng: np.random.Generator, *, model: MeanlineRPT | None = None
     """
     if model is None:
         model = MeanlineRPT(R=R, A=A, rho=rho, g=g)
+    else:  # the model's own machine constants, so the set is consistent with it
+        R, A, rho, g = model.R, model.A, model.rho, model.g
     w_lo, w_hi = OMEGA1_RANGE
     parts = []
     for mode in ("pump", "turbine"):
