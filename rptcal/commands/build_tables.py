@@ -36,8 +36,9 @@ from typing import Any
 import numpy as np
 
 from rptcal import hydraulics
+from rptcal.commands.outputs import check_output
 from rptcal.console import info, warn
-from rptcal.errors import InputError, OutputExistsError
+from rptcal.errors import InputError
 from rptcal.io.atomic import atomic_write
 from rptcal.io.channels import load_channel_map
 from rptcal.io.fragment import make_fragment, write_fragment
@@ -300,17 +301,6 @@ def _concat(parts: Sequence[OperatingPoints]) -> OperatingPoints:
                            labels=tuple(lab for p in parts for lab in p.labels))
 
 
-def _check_output(path: Path, force: bool, inputs: Sequence[Path]) -> None:
-    if path.is_dir():
-        raise InputError(f"{path}: output is a folder, expected a file name")
-    resolved = path.resolve()
-    for p in inputs:
-        if Path(p).resolve() == resolved:
-            raise InputError(f"{path}: the output is also an input")
-    if (path.exists() or path.is_symlink()) and not force:
-        raise OutputExistsError(f"{path}: output exists (use --force to overwrite)")
-
-
 def _equivalent_command(files, rig, output, zeta_tol, zeta_step, channels, strict, plot) -> str:
     """The CLI command equivalent to a Python call (recorded when not run from the CLI)."""
     words = ["rptcal", "build-tables", *map(str, files)]
@@ -429,9 +419,9 @@ def build_tables(cfd: Sequence[str | os.PathLike], *, rig: str | os.PathLike | R
     if channels is not None:
         cmap = load_channel_map(channels)
         inputs.append(Path(channels))
-    _check_output(out_path, force, inputs)
+    check_output(out_path, force, inputs=inputs)
     if plot_path is not None:
-        _check_output(plot_path, force, inputs)
+        check_output(plot_path, force, "figure", inputs=inputs)
 
     per_mode: dict[str, _ModeRuns] = {}
     for path in files:

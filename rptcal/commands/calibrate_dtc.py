@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
+from rptcal.commands.outputs import check_output, plot_format
 from rptcal.console import info, warn
 from rptcal.dtc import (
     DEFAULT_OMEGA_TOL,
@@ -27,7 +28,7 @@ from rptcal.dtc import (
     fit_dtc,
     steady_segments,
 )
-from rptcal.errors import BundleError, InputError, OutputExistsError
+from rptcal.errors import BundleError, InputError
 from rptcal.friction import FrictionTable
 from rptcal.io.atomic import atomic_write_bytes
 from rptcal.io.fragment import make_fragment, read_fragment, write_fragment
@@ -85,24 +86,6 @@ def read_im_friction(path: str | os.PathLike) -> dict[int, FrictionTable]:
                          f"datasets omega_im, tau_im); make one with rptcal fit-friction LOG "
                          f"--setup emulator --component im")
     return tables
-
-
-def _check_output(path: Path, force: bool, what: str) -> None:
-    if path.is_dir():
-        raise InputError(f"{path}: {what} is a folder, expected a file name")
-    if path.exists() and not force:
-        raise OutputExistsError(f"{path}: output exists (use --force to overwrite)")
-
-
-def _plot_format(path: Path) -> str:
-    from matplotlib.figure import Figure
-
-    fmt = path.suffix.lower().lstrip(".")
-    supported = Figure().canvas.get_supported_filetypes()
-    if fmt not in supported:
-        raise InputError(f"{path}: unsupported figure format '{path.suffix}' (use one of "
-                         f"{', '.join('.' + k for k in sorted(supported))})")
-    return fmt
 
 
 def _dtc_runners(log: RigLog) -> list[int]:
@@ -174,14 +157,14 @@ def calibrate_dtc(logs: list[str | os.PathLike], *, output: str | os.PathLike,
     if not (math.isfinite(settle) and settle >= 0.0):
         raise InputError(f"--settle {settle!r}: must be a finite time >= 0 s")
     output = Path(output)
-    _check_output(output, force, "output")
+    check_output(output, force, "output")
     plot_path = Path(plot) if plot is not None else None
     plot_fmt = None
     if plot_path is not None:
         if plot_path.resolve() == output.resolve():
             raise InputError(f"{plot_path}: --plot and -o name the same file")
-        _check_output(plot_path, force, "--plot")
-        plot_fmt = _plot_format(plot_path)
+        check_output(plot_path, force, "--plot")
+        plot_fmt = plot_format(plot_path)
 
     fric_tables: dict[int, FrictionTable] = {}
     if reference == "airgap":

@@ -16,8 +16,9 @@ from pathlib import Path
 
 import numpy as np
 
+from rptcal.commands.outputs import check_output, plot_format
 from rptcal.console import info, warn
-from rptcal.errors import InputError, OutputExistsError
+from rptcal.errors import InputError
 from rptcal.io.atomic import atomic_write_bytes
 from rptcal.io.tables import HDF5_SUFFIXES, PARQUET_SUFFIXES
 
@@ -25,24 +26,6 @@ __all__ = ["emulate", "delivered_torque", "RUN_SUFFIXES"]
 
 #: Suffixes of the run output.
 RUN_SUFFIXES = (".csv", *PARQUET_SUFFIXES, *HDF5_SUFFIXES)
-
-
-def _check_output(path: Path, force: bool, what: str) -> None:
-    if path.is_dir():
-        raise InputError(f"{path}: {what} is a folder, expected a file name")
-    if (path.exists() or path.is_symlink()) and not force:
-        raise OutputExistsError(f"{path}: output exists (use --force to overwrite)")
-
-
-def _plot_format(path: Path) -> str:
-    from matplotlib.figure import Figure
-
-    fmt = path.suffix.lower().lstrip(".")
-    supported = Figure().canvas.get_supported_filetypes()
-    if fmt not in supported:
-        raise InputError(f"{path}: unsupported figure format '{path.suffix}' (use one of "
-                         f"{', '.join('.' + k for k in sorted(supported))})")
-    return fmt
 
 
 def _measured_offsets(bundle, run) -> dict[str, np.ndarray]:
@@ -148,12 +131,12 @@ def emulate(bundle: str | os.PathLike, *, scenario: str | os.PathLike,
     if out_path.suffix.lower() not in RUN_SUFFIXES:
         raise InputError(f"{out_path}: unknown run format '{out_path.suffix}' (use .csv, "
                          ".parquet or .h5)")
-    _check_output(out_path, force, "output")
+    check_output(out_path, force, "output")
     plot_path = Path(plot) if plot is not None else None
     plot_fmt = None
     if plot_path is not None:
-        plot_fmt = _plot_format(plot_path)
-        _check_output(plot_path, force, "--plot")
+        plot_fmt = plot_format(plot_path)
+        check_output(plot_path, force, "--plot")
         if plot_path.resolve() == out_path.resolve():
             raise InputError(f"{plot_path}: --plot and -o name the same file")
 
