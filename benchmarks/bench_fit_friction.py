@@ -9,12 +9,17 @@ both drivetrains, with its encoder quantisation, noise, outliers and gap) tiled 
 3.6 M rows and written to a temporary Parquet file with rptcal's own writer.
 
 Timing: both are run in this process after one warm-up each, then the median of ``--repeat`` runs
-(default 5) is taken, alternating the two. Memory: two fresh subprocesses run the command once
-after importing everything: one reads the peak resident set size (``ru_maxrss``) and subtracts the
-resident size just before the call, the other the peak of ``tracemalloc`` (Python and numpy
-allocations only); the same is done for ``rptcal.io.logs.read_log`` alone, to show how much of
-the time and memory is the reading of the log. The data size is
-``DataFrame.memory_usage(deep=True)`` of the file read by pandas.
+(default 5) is taken, alternating the two. Each timed ``pandas.read_parquet`` follows an untimed
+one: the first pandas read after the command is some 30 % slower (the allocator and cache state
+the command leaves behind), which would flatter the ratio; the one after it is not. Memory: two
+fresh subprocesses run the command once after importing everything: one reads the peak resident
+set size of its own address space (``VmHWM`` of /proc/self/status, reset through
+/proc/self/clear_refs just before the call) and subtracts the resident size just before the
+call, the other the peak of ``tracemalloc`` (Python and numpy allocations only); the same is done
+for ``rptcal.io.logs.read_log`` alone, to show how much of the time and memory is the reading of
+the log. (``ru_maxrss`` is no measure here: Linux
+carries the parent's peak over into a spawned child, so it reported this benchmark's own size.)
+The data size is ``DataFrame.memory_usage(deep=True)`` of the file read by pandas.
 
 Usage: ``python benchmarks/bench_fit_friction.py [--rows N] [--repeat K] [--source LOG] [--check]``;
 ``--check`` exits with status 1 when a target is missed.
@@ -37,7 +42,7 @@ TIME_TARGET = 2.0
 MEMORY_TARGET = 3.0
 
 _CHILD = r"""
-import json, os, resource, sys, tracemalloc
+import json, os, sys, tracemalloc
 from rptcal.console import set_quiet
 from rptcal.commands.fit_friction import fit_friction
 import rptcal.report.friction_plot, matplotlib.backends.backend_agg  # noqa: F401 (imports first)
@@ -46,14 +51,22 @@ log, out, mode = sys.argv[1], sys.argv[2], sys.argv[3]
 def rss():
     with open("/proc/self/statm") as fh:
         return int(fh.read().split()[1]) * os.sysconf("SC_PAGE_SIZE")
+def hwm():
+    with open("/proc/self/status") as fh:
+        line = next(x for x in fh if x.startswith("VmHWM:"))
+    return int(line.split()[1]) * 1024
 from rptcal.io.logs import read_log
 run = (lambda: read_log(log)) if mode.startswith("log") else \
     (lambda: fit_friction([log], setup="hydraulic", output=out, force=True))
 if mode.endswith("rss"):
     before = rss()
+    try:  # reset the peak to the current size (Linux >= 4.0)
+        with open("/proc/self/clear_refs", "w") as fh:
+            fh.write("5")
+    except OSError:
+        pass
     run()
-    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
-    print(json.dumps({"before": before, "peak": peak}))
+    print(json.dumps({"before": before, "peak": hwm()}))
 else:
     tracemalloc.start()
     run()
@@ -111,6 +124,7 @@ def main() -> int:
         fit_friction([log], setup="hydraulic", output=out, force=True)
         t_read, t_fit, t_log = [], [], []
         for _ in range(repeat):
+            pd.read_parquet(log)  # untimed: settles the state the previous command left
             t = time.perf_counter()
             pd.read_parquet(log)
             t_read.append(time.perf_counter() - t)

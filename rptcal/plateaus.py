@@ -207,8 +207,49 @@ def resolution(x, pairs: int = 10_000) -> float:
     return float(np.median(d)) if d.size else 0.0
 
 
+def _running_median5(x: np.ndarray) -> np.ndarray:
+    """``ndimage.median_filter(x, size=5, mode="nearest")`` of a 1-D array, by min/max.
+
+    For finite values the median of 5 is the median of the middle one and the two middle values
+    of the other four, ``max(min(a, b), min(d, e))`` and ``min(max(a, b), max(d, e))``: ten
+    vectorised min/max passes instead of a selection per sample. Other input goes to ndimage.
+    """
+    if x.ndim != 1 or x.size == 0 or not np.isfinite(x).all():
+        return ndimage.median_filter(x, size=5, mode="nearest")
+    n = x.size
+    p = np.concatenate((x[:1], x[:1], x, x[-1:], x[-1:]))
+    a, b, c, d, e = (p[k:k + n] for k in range(5))
+    lo, tmp, hi = np.minimum(a, b), np.minimum(d, e), np.maximum(a, b)  # three work arrays
+    np.maximum(lo, tmp, out=lo)            # the larger of the two pair minima
+    np.maximum(d, e, out=tmp)
+    np.minimum(hi, tmp, out=hi)            # the smaller of the two pair maxima
+    np.minimum(lo, hi, out=tmp)            # median of (c, lo, hi) =
+    np.maximum(lo, hi, out=lo)             #   max(min(lo, hi), min(max(lo, hi), c))
+    np.minimum(lo, c, out=lo)
+    return np.maximum(tmp, lo, out=tmp)
+
+
+def _running_range(x: np.ndarray, w: int) -> np.ndarray:
+    """Max − min over ``w`` samples around each one, with ndimage's window and ``nearest`` edges.
+
+    Short windows of finite values by ``w − 1`` vectorised max/min passes over shifted views;
+    otherwise ``ndimage.maximum_filter1d − ndimage.minimum_filter1d``.
+    """
+    if w > 9 or x.size == 0 or not np.isfinite(x).all():
+        return (ndimage.maximum_filter1d(x, size=w, mode="nearest")
+                - ndimage.minimum_filter1d(x, size=w, mode="nearest"))
+    n, left = x.size, w // 2  # ndimage centres a window of w on its element w // 2
+    p = np.concatenate((np.full(left, x[0]), x, np.full(w - 1 - left, x[-1])))
+    hi, lo = p[:n].copy(), p[:n].copy()
+    for k in range(1, w):
+        np.maximum(hi, p[k:k + n], out=hi)
+        np.minimum(lo, p[k:k + n], out=lo)
+    return np.subtract(hi, lo, out=hi)
+
+
 def _spikes(x: np.ndarray, floor: float, factor: float, valid) -> tuple[np.ndarray, np.ndarray]:
-    med = ndimage.median_filter(x, size=_MEDIAN_BLOCKS, mode="nearest")
+    med = (_running_median5(x) if _MEDIAN_BLOCKS == 5
+           else ndimage.median_filter(x, size=_MEDIAN_BLOCKS, mode="nearest"))
     dev = np.abs(x - med)
     sel = dev if valid is None else dev[valid]
     scale = 1.4826 * _median(sel) if sel.size else 0.0
@@ -337,8 +378,11 @@ def _detect(t, signal, *, tol, min_tol, tol_factor, window, block, min_duration,
 
     # A block whose span (to the first sample of the next block) exceeds its nominal length by
     # more than a gap can never be steady; nor can one whose time does not increase.
-    first_of = np.arange(nb) * b
-    span = t[np.minimum(first_of + b, n - 1)] - t[first_of]
+    ends = np.empty(nb)
+    ends[:-1] = t[b: nb * b: b]
+    ends[-1] = t[min(nb * b, n - 1)]
+    span = ends - t[: nb * b: b]
+    del ends
     if not span[:-1].min() > 0.0:
         i = int(np.flatnonzero(~(span[:-1] > 0.0))[0]) * b
         raise InputError(f"find_plateaus: near row {i + 1}: time not increasing")
@@ -360,8 +404,7 @@ def _detect(t, signal, *, tol, min_tol, tol_factor, window, block, min_duration,
             xb = np.where(finite, xb, 0.0)
         xb = despike(xb, floor=2.0 * res / b, valid=valid)
         xs = ndimage.uniform_filter1d(xb, size=w, mode="nearest")
-        rng = (ndimage.maximum_filter1d(xs, size=w, mode="nearest")
-               - ndimage.minimum_filter1d(xs, size=w, mode="nearest"))
+        rng = _running_range(xs, w)
         if tol_c is None and nb > 2 * w:
             # second differences of non-overlapping windows: blind to a constant slope, so a
             # ramp does not pass for noise; for noise their variance is 6·σ̄².

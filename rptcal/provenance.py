@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import shlex
 import subprocess
@@ -58,8 +59,13 @@ def command_line(default: str | None = None) -> str:
     return default if default is not None else shlex.join(["python", *sys.argv])
 
 
+@functools.lru_cache(maxsize=1)
 def git_revision() -> str:
-    """The git revision of the rptcal source tree (``<sha>`` or ``<sha>-dirty``), or ``""``."""
+    """The git revision of the rptcal source tree (``<sha>`` or ``<sha>-dirty``), or ``""``.
+
+    Found once per process (three ``git`` calls) and cached: every output of a run names the same
+    revision.
+    """
     here = Path(__file__).resolve().parent
     try:
         top = subprocess.run(["git", "-C", str(here), "rev-parse", "--show-toplevel"],

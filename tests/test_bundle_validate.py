@@ -286,3 +286,37 @@ def test_unknown_groups_warn(good_tree):
     assert any(w.startswith("/extras: unknown group") for w in rep.warnings)
     assert any(w.startswith("/tables/axial: unknown group") for w in rep.warnings)
     assert not any("runner1/tests" in w for w in rep.warnings)
+
+
+@pytest.mark.parametrize("n_tests", [1, np.int64(1)])
+def test_inertia_of_a_single_test_may_have_no_spread(good_tree, n_tests):
+    # identify-inertia writes J_std = NaN for one coast-down (no sample standard deviation)
+    tree = copy.deepcopy(good_tree)
+    tree["/inertia/hydraulic/runner1"].attrs.update(J_std=np.nan, n_tests=n_tests)
+    assert check_content(tree).errors == []
+
+
+def test_inertia_of_several_tests_needs_a_spread(good_tree):
+    tree = copy.deepcopy(good_tree)
+    tree["/inertia/emulator/runner2"].attrs.update(J_std=np.nan, n_tests=3)
+    errors = check_content(tree).errors
+    assert errors == ["/inertia/emulator/runner2: J_std = nan with n_tests = 3: the spread of 3 "
+                      "tests must be finite and ≥ 0 (NaN only for a single test)"]
+    tree["/inertia/emulator/runner2"].attrs.update(J_std=-0.1, n_tests=1)  # NaN, not negative
+    assert any("J_std = -0.1 must be finite and ≥ 0" in e for e in check_content(tree).errors)
+
+
+def test_single_test_inertia_fragment_builds_a_valid_bundle(tmp_path, datasets_dir):
+    # end to end: a real one-test identify-inertia fragment (J_std NaN) passes build + validate
+    from rptcal.commands.fit_friction import fit_friction
+    from rptcal.commands.identify_inertia import identify_inertia
+
+    friction = tmp_path / "friction.h5"
+    fit_friction([datasets_dir / "friction_hydraulic.parquet"], setup="hydraulic",
+                 output=friction)
+    inertia = tmp_path / "inertia.h5"
+    summary = identify_inertia([datasets_dir / "coastdown_hydraulic_1.parquet"],
+                               friction=[friction], setup="hydraulic", output=inertia)
+    assert summary["runner1"]["n_tests"] == 1 and np.isnan(summary["runner1"]["J_std"])
+    res = B.build([friction, inertia], write_rig(tmp_path), "one", tmp_path / "out")
+    assert B.validate(res.path)["valid"]

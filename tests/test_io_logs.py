@@ -7,12 +7,17 @@ import math
 import h5py
 import numpy as np
 import pandas as pd
+import pyarrow as pa
+import pyarrow.parquet as pq
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 from numpy.testing import assert_allclose, assert_array_equal
 
+import rptcal.io.logs as logs_module
 from rptcal.errors import InputError
 from rptcal.io.logs import GAP_FACTOR, RigLog, log_from_frame, read_log
-from rptcal.io.tables import write_table
+from rptcal.io.tables import read_numeric_columns, write_table
 
 
 def _log_frame(n=1000, dt=1e-3):
@@ -152,3 +157,251 @@ def test_runners_from_torque_only():
     log = RigLog(path="x", t=t, channels={"tau2": t, "tau_set1": t}, notes=[])
     assert log.runners() == [2]  # tau_set alone does not make a drivetrain
     assert_array_equal(log["t"], t)
+
+
+# ------------------------------------------------------------------ lean path (issue 4)
+# read_log reads all-numeric Parquet / HDF5 / MATLAB logs without a DataFrame
+# (rptcal.io.tables.read_numeric_columns). It must give exactly what the general path
+# (read_table + log_from_frame) gives: the same arrays bit for bit, the same notes, the same
+# errors. The general path is forced by making the lean reader decline.
+
+
+def _general(monkeypatch, path, **kw):
+    with monkeypatch.context() as m:
+        m.setattr(logs_module, "read_numeric_columns", lambda *a, **k: None)
+        return _outcome(path, **kw)
+
+
+def _outcome(path, **kw):
+    """The log as comparable data, or the error message."""
+    try:
+        log = read_log(path, **kw)
+    except InputError as exc:
+        return ("error", str(exc))
+    arrays = {name: (log[name].dtype.str, log[name].tobytes()) for name in log.names}
+    return ("log", log.path, log.names, arrays, log.notes)
+
+
+def _assert_same(monkeypatch, path, **kw):
+    lean = _outcome(path, **kw)
+    assert lean == _general(monkeypatch, path, **kw)
+    return lean
+
+
+def test_lean_path_is_taken_and_read_only(tmp_path):
+    path = tmp_path / "log.parquet"
+    frame = _log_frame(5000)
+    frame["omega1"] = frame["omega1"].astype(np.float32)
+    write_table(frame, path)
+    cols = read_numeric_columns(path, required=("t",), booleans=())
+    assert cols is not None and list(cols.columns) == ["t", "omega1", "tau1", "tau_set1", "temp"]
+    assert all(v.dtype == np.float64 and not v.flags.writeable for v in cols.columns.values())
+    log = read_log(path)
+    assert not log["omega1"].flags.writeable  # as the general path (pandas copy-on-write)
+    assert_array_equal(log["omega1"], frame["omega1"].to_numpy().astype(np.float64))
+
+
+def test_lean_parquet_row_groups_units_and_channel_map(tmp_path, monkeypatch):
+    # several row groups (and chunks) of unequal size, non-SI units, nulls in an int column,
+    # a bool column and a channel map: every conversion must match the general path bit for bit
+    n = 10_007
+    rng = np.random.default_rng(3)
+    enc = pa.array(rng.integers(1400, 1600, n), type=pa.int32(),
+                   mask=rng.uniform(size=n) < 0.01)
+    table = pa.table({"Time [ms]": np.arange(n) * 1.0 + rng.uniform(0, 0.3, n),
+                      "Enc2 [rpm]": enc,
+                      "T2 [kN·m]": rng.normal(0.1, 0.01, n).astype(np.float32),
+                      "flag": rng.uniform(size=n) < 0.5,
+                      "temp [degC]": rng.normal(20, 1, n)})
+    path = tmp_path / "raw.parquet"
+    pq.write_table(table, path, row_group_size=3000)
+    cmap = {"t": "Time", "omega2": "Enc2", "tau2": "T2"}
+    assert read_numeric_columns(path, channels=cmap, required=("t",), booleans=()) is not None
+    kind, _, names, arrays, notes = _assert_same(monkeypatch, path, channels=cmap)
+    assert kind == "log" and names == ["t", "omega2", "tau2", "flag", "temp"]
+    log = read_log(path, channels=cmap)
+    assert_allclose(log["temp"][:3], table["temp [degC]"].to_numpy()[:3] + 273.15, rtol=1e-15)
+    assert any(n.startswith("channel 'omega2'") for n in notes)  # the nulls are NaN
+
+
+@pytest.mark.parametrize("case", ["text", "named_index", "null_bool", "run_id", "csv"])
+def test_lean_path_declines_and_general_path_reads(tmp_path, monkeypatch, case):
+    frame = _log_frame(50)
+    suffix = ".csv" if case == "csv" else ".parquet"
+    path = tmp_path / f"log{suffix}"
+    if case == "text":
+        frame["comment"] = "x"
+    if case == "run_id":
+        frame["run_id"] = np.arange(50)  # numbers, but a text column by name
+    if case == "null_bool":
+        frame["flag"] = pd.array([True, None] * 25, dtype="boolean")
+    if case == "named_index":
+        frame.set_index("t").to_parquet(path)
+    elif case == "csv":
+        write_table(frame, path)
+    else:
+        frame.to_parquet(path)
+    assert read_numeric_columns(path, required=("t",), booleans=()) is None
+    kind, *_ = _assert_same(monkeypatch, path)
+    assert kind == "log"
+
+
+def test_lean_hdf5_and_mat_match_general_path(tmp_path, monkeypatch):
+    import scipy.io
+
+    t = np.arange(2000) * 1e-3
+    h5 = tmp_path / "log.h5"
+    with h5py.File(h5, "w") as f:
+        g = f.create_group("daq")
+        g["t"] = t
+        g["omega1"] = np.linspace(0, 10, 2000).astype(np.float32)
+        g["omega1"].attrs["unit"] = "rpm"
+        g["tau1"] = np.where(np.arange(2000) % 97 == 0, np.nan, 1.5)
+        g["count"] = np.arange(2000, dtype=np.uint16)
+    mat = tmp_path / "log.mat"
+    scipy.io.savemat(mat, {"t": t, "tau1": np.ones(2000), "ok": np.ones(2000, dtype=bool),
+                           "gain": 2.0})
+    for path, kw in ((h5, {"group": "daq"}), (h5, {}), (mat, {})):
+        assert read_numeric_columns(path, required=("t",), booleans=(), **kw) is not None
+        assert _assert_same(monkeypatch, path, **kw)[0] == "log"
+
+
+@pytest.mark.parametrize("defect", ["nan_t", "inf_t", "decreasing", "no_t", "unknown_unit",
+                                    "duplicate", "empty", "truncated", "missing_channel"])
+def test_lean_path_errors_are_the_general_ones(tmp_path, monkeypatch, defect):
+    frame = _log_frame(100)
+    t = frame["t"].to_numpy().copy()
+    kw = {}
+    if defect == "nan_t":
+        t[[7, 30]] = np.nan
+    elif defect == "inf_t":
+        t[9] = np.inf
+    elif defect == "decreasing":
+        t[[40, 60]] = 0.0
+    frame["t"] = t
+    if defect == "no_t":
+        frame = frame.drop(columns="t")
+    elif defect == "unknown_unit":
+        frame = frame.rename(columns={"tau1": "tau1 [furlong]"})
+    elif defect == "duplicate":
+        frame = frame.rename(columns={"tau1": "tau_set1 [N·m]"})
+    elif defect == "empty":
+        frame = frame.iloc[:0]
+    elif defect == "missing_channel":
+        kw = {"channels": {"omega2": "Enc9"}}
+    path = tmp_path / "log.parquet"
+    frame.to_parquet(path)
+    if defect == "truncated":
+        path.write_bytes(path.read_bytes()[:-40])
+    kind, message = _assert_same(monkeypatch, path, **kw)
+    assert kind == "error" and message.startswith(str(path))
+
+
+# every numeric type pandas writes to Parquet (and HDF5), with NaN, ±inf and unit suffixes
+_DTYPES = ["float64", "float32", "int64", "int16", "uint8", "uint64", "bool"]
+
+
+@settings(max_examples=40, deadline=None,
+          suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(data=st.data(), n=st.integers(1, 60), suffix=st.sampled_from([".parquet", ".h5"]))
+def test_lean_path_matches_general_path(tmp_path_factory, monkeypatch, data, n, suffix):
+    steps = data.draw(st.lists(st.sampled_from([1e-3, 1.001e-3, 2e-3, 0.01]), min_size=n,
+                               max_size=n))
+    frame = {"t": np.cumsum(steps)}
+    defect = data.draw(st.sampled_from(["none"] * 6 + ["repeat", "nan", "inf"]))
+    if n > 2 and defect != "none":  # a bad time somewhere: the same error on both paths
+        k = data.draw(st.integers(1, n - 1))
+        frame["t"][k] = {"repeat": frame["t"][k - 1], "nan": np.nan, "inf": np.inf}[defect]
+    for j in range(data.draw(st.integers(0, 4))):
+        dtype = data.draw(st.sampled_from(_DTYPES))
+        if dtype == "bool":
+            values = np.array(data.draw(st.lists(st.booleans(), min_size=n, max_size=n)))
+        elif dtype.startswith(("int", "uint")):
+            info = np.iinfo(dtype)
+            values = np.array(data.draw(st.lists(st.integers(int(info.min), int(info.max)),
+                                                 min_size=n, max_size=n)), dtype=dtype)
+        else:
+            big = 2.0 ** 110 if dtype == "float32" else 1e300  # a unit factor of 1000 stays finite
+            values = np.array(data.draw(st.lists(
+                st.floats(-big, big, width=32 if dtype == "float32" else 64)
+                | st.sampled_from([np.nan, np.inf, -np.inf]), min_size=n, max_size=n)),
+                dtype=dtype)
+        unit = data.draw(st.sampled_from(["", " [rpm]", " [kN·m]", " [degC]", " [ms]"]))
+        name = data.draw(st.sampled_from(["omega1", "tau1", "tau_set2", "x"])) + f"{j}" + unit
+        frame[name] = values
+    path = tmp_path_factory.mktemp("lean") / f"log{suffix}"
+    if suffix == ".parquet":
+        pd.DataFrame(frame).to_parquet(path)
+    else:
+        with h5py.File(path, "w", track_order=True) as f:
+            for name, values in frame.items():
+                f[name] = values
+    _assert_same(monkeypatch, path)
+
+
+# ------------------------------------------------------------------ gap notes without sorting
+
+def _reference_gap_notes(t):
+    """The gap rule of SPEC §3.3 as first written: np.median of all steps."""
+    dt = np.diff(t)
+    notes = []
+    if dt.size >= 2:
+        median = float(np.median(dt))
+        gaps = np.flatnonzero(dt > GAP_FACTOR * median)
+        for i in gaps[:10]:
+            notes.append(f"gap of {dt[i]:.3f} s at t={t[i]:.6g} s (row {i + 1})")
+        if gaps.size > 10:
+            notes.append(f"… and {gaps.size - 10} more gaps longer than "
+                         f"{GAP_FACTOR:g} × the median step ({median:.3g} s)")
+    return notes
+
+
+@settings(max_examples=200, deadline=None)
+@given(steps=st.lists(st.sampled_from([1e-3, 1.002e-3, 0.998e-3, 2e-3, 4.9e-3, 5e-3, 5.1e-3,
+                                       0.01, 0.5]) | st.floats(1e-4, 1.0), min_size=2,
+                      max_size=80),
+       scale=st.sampled_from([1.0, 1e-3, 1e4]))
+def test_gap_notes_equal_sorted_median_rule(steps, scale):
+    # bimodal steps, steps right at 5 × the median, many gaps: the bracketed median must give
+    # the notes of np.median exactly (same gaps, same printed median)
+    t = np.concatenate([[0.0], np.cumsum(np.asarray(steps) * scale)])
+    assert logs_module._check_time("x.csv", t) == _reference_gap_notes(t)
+
+
+@pytest.mark.parametrize("case", ["jitter", "bimodal", "chunk_edges", "borderline", "clock"])
+def test_gap_notes_of_long_logs(case):
+    # longer than one chunk of steps (rptcal.io.logs._STEP_CHUNK): every path of the bracket
+    rng = np.random.default_rng(7)
+    n = 200_000
+    dt = 1e-3 * (1.0 + rng.uniform(-0.01, 0.01, n))  # ±1 %: the narrow bracket fails
+    if case == "bimodal":  # 1.0–1.4 ms and 2.0–2.4 ms: the median falls between them, no
+        dt = 1e-3 * np.where(np.arange(n) % 2, 1.0, 2.0) + rng.uniform(0, 4e-4, n)  # bracket
+    if case == "clock":  # a fixed clock: the narrow bracket holds, no sorting
+        dt = np.full(n, 1e-3)
+    gaps = rng.choice(n, 25, replace=False)
+    dt[gaps] = 0.02  # 25 gaps: the note states the median
+    if case == "chunk_edges":
+        edge = logs_module._STEP_CHUNK
+        dt[[edge - 1, edge, 2 * edge]] = 0.05
+    if case == "borderline":  # steps right at 5 × the median: decided by the exact median
+        dt[gaps[:5]] = 5.0 * 1e-3 * (1.0 + np.array([-1e-4, -1e-6, 0.0, 1e-6, 1e-4]))
+    t = np.concatenate([[0.0], np.cumsum(dt)])
+    notes = logs_module._check_time("x.csv", t)
+    assert notes == _reference_gap_notes(t)
+    assert sum(n_.startswith("gap of") for n_ in notes) == 10 and notes[-1].startswith("… and")
+
+
+def test_time_not_increasing_in_a_late_chunk():
+    t = np.arange(300_000) * 1e-3
+    t[[150_001, 250_000]] = t[[150_000, 249_999]]  # rows 150 002 and 250 001 repeat a time
+    with pytest.raises(InputError, match=r"x\.csv: column 't', row 150002: time not increasing "
+                                         r"\(150\.0 after 150\.0; 2 such rows\)"):
+        logs_module._check_time("x.csv", t)
+
+
+def test_all_finite_handles_overflow():
+    x = np.full(10, 1e200)  # x·x overflows: the elementwise test decides
+    assert logs_module._all_finite(x)
+    assert not logs_module._all_finite(np.r_[x, np.nan])
+    assert not logs_module._all_finite(np.r_[1.0, -np.inf])
+    assert logs_module._all_finite(np.empty(0))

@@ -7,6 +7,8 @@ import math
 import h5py
 import numpy as np
 import pandas as pd
+import pyarrow as pa
+import pyarrow.parquet as pq
 import pytest
 import scipy.io
 from hypothesis import HealthCheck, given, settings
@@ -15,7 +17,13 @@ from numpy.testing import assert_allclose, assert_array_equal
 
 from rptcal.errors import ConfigError, InputError, OutputExistsError
 from rptcal.io.channels import apply_channel_map, load_channel_map
-from rptcal.io.tables import bool_column, numeric_column, read_table, write_table
+from rptcal.io.tables import (
+    bool_column,
+    numeric_column,
+    read_numeric_columns,
+    read_table,
+    write_table,
+)
 
 RPM = 2 * math.pi / 60  # rad/s per rpm
 
@@ -93,6 +101,92 @@ def test_parquet_named_index_becomes_column(tmp_path):
     pd.DataFrame({"t": [0.0, 0.001], "omega1": [1.0, 2.0]}).set_index("t").to_parquet(path)
     df = read_table(path, required=("t",))
     assert_allclose(df["t"], [0.0, 0.001], rtol=0)
+    assert read_numeric_columns(path) is None  # the index needs the general path
+
+
+def test_parquet_unnamed_index_is_dropped_and_text_kept(tmp_path):
+    # row labels 10, 20, 30 (stored as __index_level_0__) used to misalign the text column
+    path = tmp_path / "cfd.parquet"
+    pd.DataFrame({"omega1": [1.0, 2.0, 3.0], "mode": ["pump", "turbine", "pump"]},
+                 index=[10, 20, 30]).to_parquet(path)
+    df = read_table(path)
+    assert list(df.columns) == ["omega1", "mode"]
+    assert df["mode"].tolist() == ["pump", "turbine", "pump"]
+    assert_array_equal(df["omega1"].to_numpy(), [1.0, 2.0, 3.0])
+
+
+# ------------------------------------------------------------- lean numeric reader (issue 4)
+
+def _same_as_read_table(path, **kw):
+    """read_numeric_columns gives read_table's columns, units and values bit for bit."""
+    lean = read_numeric_columns(path, **kw)
+    assert lean is not None
+    df = read_table(path, **kw)
+    assert list(lean.columns) == list(df.columns)
+    assert lean.units == df.attrs["units"] and lean.path == df.attrs["path"]
+    for name, values in lean.columns.items():
+        assert values.dtype == np.float64 and not values.flags.writeable
+        assert values.tobytes() == numeric_column(df, name, allow_nan=True).tobytes(), name
+    return lean
+
+
+def test_read_numeric_columns_parquet(tmp_path):
+    path = tmp_path / "runs.parquet"
+    rng = np.random.default_rng(0)
+    pd.DataFrame({"omega1 [rpm]": rng.normal(1500, 10, 500).astype(np.float32),
+                  "Q [l/s]": rng.normal(250, 5, 500),
+                  "n": np.arange(500, dtype=np.int16),
+                  "on": rng.uniform(size=500) < 0.5}).to_parquet(path)
+    lean = _same_as_read_table(path, booleans=())
+    assert len(lean) == 500 and lean.units["omega1"] == "rpm"
+    # integers with missing values (no pandas metadata: pyarrow's own file) become NaN
+    path = tmp_path / "temps.parquet"
+    pq.write_table(pa.table({"T [degC]": pa.array([20, None, 21], type=pa.int64())}), path)
+    lean = _same_as_read_table(path)
+    assert np.isnan(lean.columns["T"][1]) and lean.columns["T"][0] == 20.0 + 273.15
+    # a pandas nullable integer column is left to the general path
+    pd.DataFrame({"T": pd.array([20, None], dtype="Int64")}).to_parquet(path)
+    assert read_numeric_columns(path) is None
+
+
+def test_read_numeric_columns_hdf5_and_mat(tmp_path):
+    h5 = tmp_path / "cfd.h5"
+    with h5py.File(h5, "w") as f:
+        f.create_dataset("omega1 [rpm]", data=OMEGA_RPM.astype(np.float32))
+        f.create_dataset("Q", data=Q_LS)
+        f["Q"].attrs["unit"] = "l/s"
+        f.create_dataset("tau1 [kN.m]", data=TAU_KNM.reshape(-1, 1))
+    _same_as_read_table(h5)
+    mat = tmp_path / "cfd.mat"
+    scipy.io.savemat(mat, {"omega1": OMEGA_RPM.reshape(-1, 1), "Q": Q_LS, "fs": 1000.0})
+    lean = _same_as_read_table(mat, channels={"omega1": "omega1 [rpm]"})
+    assert lean.skipped == ["fs (scalar)"]
+
+
+@pytest.mark.parametrize("case", ["csv", "text", "bool_column", "missing", "bad_unit", "required",
+                                  "null_bool"])
+def test_read_numeric_columns_declines(tmp_path, case):
+    # None hands the file back to read_table, which reads it or raises its usual error
+    frame = pd.DataFrame({"omega1": [1.0, 2.0], "converged": [True, False]})
+    path = tmp_path / ("t.csv" if case == "csv" else "t.parquet")
+    kw = {"booleans": ()}
+    if case == "csv":
+        frame.to_csv(path, index=False)
+    elif case == "text":
+        frame.assign(mode=["pump", "pump"]).to_parquet(path)
+    elif case == "bool_column":
+        frame.to_parquet(path)
+        kw = {}  # 'converged' is parsed to bool by read_table
+    elif case == "bad_unit":
+        frame.rename(columns={"omega1": "omega1 [parsec]"}).to_parquet(path)
+    elif case == "required":
+        frame.to_parquet(path)
+        kw["required"] = ("t",)
+    elif case == "null_bool":  # found while decoding (no pandas metadata), in a worker thread
+        pq.write_table(pa.table({"omega1": [1.0, 2.0, 3.0],
+                                 "flag": pa.array([True, None, False])}), path,
+                       row_group_size=1)
+    assert read_numeric_columns(path, **kw) is None
 
 
 # ------------------------------------------------------------------------------------- HDF5

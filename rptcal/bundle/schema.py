@@ -456,13 +456,20 @@ def _check_inertia(rep: CheckReport, where: str, node: Node) -> None:
     j = _attr_number(rep, where, node, "J")
     if j is not None and not (math.isfinite(j) and j > 0.0):
         rep.errors.append(f"{where}: J = {_fmt(j)} kg·m² must be finite and > 0")
-    _nonneg(rep, where, node, "J_std", allow_nan=True)
+    n = node.attrs.get("n_tests")
+    n_ok = _is_number(n) and math.isfinite(float(n)) and float(n) == int(n) and int(n) >= 1
+    # J_std is the sample standard deviation of the tests' J: undefined (NaN) for a single
+    # test, as identify-inertia writes it; with two or more tests it must be a number.
+    if n_ok and int(n) > 1 and _is_number(node.attrs.get("J_std")) \
+            and math.isnan(float(node.attrs["J_std"])):
+        rep.errors.append(f"{where}: J_std = nan with n_tests = {int(n)}: the spread of "
+                          f"{int(n)} tests must be finite and ≥ 0 (NaN only for a single test)")
+    else:
+        _nonneg(rep, where, node, "J_std", allow_nan=True)
     if "n_tests" not in node.attrs:
         rep.errors.append(f"{where}: missing attribute 'n_tests'")
-    else:
-        n = node.attrs["n_tests"]
-        if not (_is_number(n) and float(n) == int(n) and int(n) >= 1):
-            rep.errors.append(f"{where}: n_tests = {n!r} must be a whole number ≥ 1")
+    elif not n_ok:
+        rep.errors.append(f"{where}: n_tests = {n!r} must be a whole number ≥ 1")
 
 
 def _check_dtc(rep: CheckReport, where: str, node: Node) -> None:

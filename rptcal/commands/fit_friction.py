@@ -345,11 +345,12 @@ def fit_friction(logs: Sequence[str | os.PathLike], *, setup: str, output: str |
                 series.append(FrictionSeries("hydraulic", p.omega, p.tau, p.std, fit.model,
                                              "hydraulic", panel=name))
             continue
-        node = Node(attrs={"loss": loss})
+        node = Node()
         present = [c for c in COMPONENTS if (r, c) in fits]
         for c in present:
             fit, p, lut = fits[(r, c)], allp[(r, c)], tables[(r, c)]
             node.attrs.update(_fit_entry(fit, f"_{c}"))
+            node.attrs[f"loss_{c}"] = loss  # per machine: fragments of im and pmsm may differ
             node.datasets[f"omega_{c}"] = lut[0]
             node.datasets[f"tau_{c}"] = lut[1]
             node.datasets.update(_plateau_datasets(p, f"_{c}"))

@@ -4,6 +4,14 @@ A log has a time column ``t`` (strictly increasing, never missing) and any of th
 ``omega1``, ``omega2`` [rad/s], ``tau1``, ``tau2``, ``tau_set1``, ``tau_set2`` [N·m]; other numeric
 columns are kept too. Missing values (NaN) in the channels are allowed, as real logs have
 dropouts, and are reported in :attr:`RigLog.notes`, as are gaps in the sample times.
+
+An hour at 1 kHz is millions of rows, so :func:`read_log` takes the lean path of
+:func:`~rptcal.io.tables.read_numeric_columns` (Parquet / HDF5 / MATLAB with numeric columns
+only: float64 arrays straight from the file, no DataFrame) and falls back to
+:func:`~rptcal.io.tables.read_table` and :func:`log_from_frame` for everything else; both give
+the same log, the same notes and the same errors. The checks are vectorised, and the median step
+that defines a gap is bracketed by counting rather than computed by sorting whenever the bracket
+decides every gap and its note.
 """
 
 from __future__ import annotations
@@ -17,7 +25,7 @@ import numpy as np
 import pandas as pd
 
 from rptcal.errors import InputError
-from rptcal.io.tables import numeric_column, read_table
+from rptcal.io.tables import numeric_column, read_numeric_columns, read_table
 
 __all__ = ["KNOWN_CHANNELS", "GAP_FACTOR", "RigLog", "read_log", "log_from_frame"]
 
@@ -95,6 +103,128 @@ def _format_time(value: float) -> str:
     return repr(float(value))
 
 
+def _all_finite(x: np.ndarray) -> bool:
+    """Whether every value of a float array is finite.
+
+    One BLAS pass: a NaN or ±inf makes ``x·x`` NaN or inf; only when it is not finite (which an
+    overflow of large finite values also gives) are the values tested one by one.
+    """
+    if x.size == 0:
+        return True
+    with np.errstate(over="ignore", invalid="ignore"):
+        if np.isfinite(np.dot(x, x)):
+            return True
+    return bool(np.isfinite(x).all())
+
+
+def _time_not_increasing(source: str, t: np.ndarray) -> InputError:
+    bad = np.flatnonzero(np.diff(t) <= 0.0)
+    i = int(bad[0])
+    more = f"; {bad.size} such rows" if bad.size > 1 else ""
+    return InputError(f"{source}: column 't', row {i + 2}: time not increasing "
+                      f"({_format_time(t[i + 1])} after {_format_time(t[i])}{more})")
+
+
+def _median(sorted_values: np.ndarray) -> float:
+    """The median of sorted values, as :func:`numpy.median` computes it."""
+    n = sorted_values.size
+    if n % 2:
+        return float(sorted_values[n // 2])
+    return float((sorted_values[n // 2 - 1] + sorted_values[n // 2]) / 2.0)
+
+
+#: Steps examined at a time by :func:`_check_time` (their temporaries stay in the cache).
+_STEP_CHUNK = 1 << 16
+#: Half-widths of the brackets tried around the estimated median step, relative [-].
+_BRACKETS = (1e-6, 1e-2)
+
+
+def _check_time(source: str, t: np.ndarray) -> list[str]:
+    """Check the time column and find its gaps; return the gap notes.
+
+    Raises on a missing (NaN) or non-finite time, or one that does not increase. A gap is a step
+    longer than ``GAP_FACTOR`` median steps (the median of :func:`numpy.median`). The steps are
+    taken in chunks, never as one array, in one pass that also counts them against brackets
+    around the median of a subsample: when no more than ``(n - 1) // 2`` steps lie below a
+    bracket and above it, the two middle order statistics, and so the median, lie in it. The
+    bracket then decides every gap and the median printed in the note (3 digits); only when it
+    does not (or no bracket holds) are the steps sorted for the exact median.
+    """
+    if not _all_finite(t):
+        bad = np.flatnonzero(np.isnan(t))
+        if bad.size:
+            raise InputError(f"{source}: column 't', row {bad[0] + 1}: time missing (NaN)")
+        bad = np.flatnonzero(~np.isfinite(t))
+        raise InputError(f"{source}: column 't', row {bad[0] + 1}: time not finite ({t[bad[0]]})")
+    n = t.size - 1  # steps
+    if n < 1:
+        return []
+    every = max(1, n // 4096)
+    guess = float(np.median(t[1::every] - t[:-1:every]))  # about 4096 evenly spread steps
+    brackets = [(guess - rel * abs(guess), guess + rel * abs(guess)) for rel in _BRACKETS]
+    below = [0] * len(brackets)
+    above = [0] * len(brackets)
+    cut = GAP_FACTOR * brackets[-1][0]  # candidates: a superset of the gaps if a bracket holds
+    low, high = np.inf, -np.inf
+    found, found_steps = [], []
+    for a in range(0, n, _STEP_CHUNK):
+        b = min(a + _STEP_CHUNK, n)
+        d = t[a + 1:b + 1] - t[a:b]
+        low, high = min(low, float(d.min())), max(high, float(d.max()))
+        for j, (lo, hi) in enumerate(brackets):
+            below[j] += int(np.count_nonzero(d < lo))
+            above[j] += int(np.count_nonzero(d > hi))
+        big = np.flatnonzero(d > cut)
+        if big.size:
+            found.append(big + a)
+            found_steps.append(d[big])
+    if not low > 0.0:
+        raise _time_not_increasing(source, t)
+    if n < 2 or high <= GAP_FACTOR * low:  # low <= median: no step is a gap
+        return []
+    half = (n - 1) // 2
+    held = [j for j in range(len(brackets)) if below[j] <= half and above[j] <= half]
+    if held:
+        lo, hi = brackets[held[0]]
+        candidates = np.concatenate(found) if found else np.empty(0, dtype=np.int64)
+        steps = np.concatenate(found_steps) if found_steps else np.empty(0)
+    else:  # no bracket: the extremes bound the median, candidates beyond GAP_FACTOR × min
+        lo, hi = low, high
+        dt = np.diff(t)
+        candidates = np.flatnonzero(dt > GAP_FACTOR * lo)
+        steps = dt[candidates]
+        del dt
+    keep = steps > GAP_FACTOR * lo  # all gaps, as GAP_FACTOR·lo <= GAP_FACTOR·median
+    candidates, steps = candidates[keep], steps[keep]
+    if candidates.size == 0:
+        return []
+    median_text = f"{lo:.3g}" if f"{lo:.3g}" == f"{hi:.3g}" else None
+    if not (steps > GAP_FACTOR * hi).all() or (candidates.size > _MAX_GAP_NOTES
+                                              and median_text is None):
+        dt = np.diff(t)
+        dt.sort()
+        median = _median(dt)
+        del dt
+        keep = steps > GAP_FACTOR * median
+        candidates, steps = candidates[keep], steps[keep]
+        median_text = f"{median:.3g}"
+    notes = [f"gap of {step:.3f} s at t={t[i]:.6g} s (row {i + 1})"
+             for i, step in zip(candidates[:_MAX_GAP_NOTES].tolist(),
+                                steps[:_MAX_GAP_NOTES].tolist(), strict=True)]
+    if candidates.size > _MAX_GAP_NOTES:
+        notes.append(f"… and {candidates.size - _MAX_GAP_NOTES} more gaps longer than "
+                     f"{GAP_FACTOR:g} × the median step ({median_text} s)")
+    return notes
+
+
+def _missing_note(name: str, values: np.ndarray, t: np.ndarray) -> str | None:
+    if _all_finite(values):
+        return None
+    missing = np.flatnonzero(~np.isfinite(values))
+    return (f"channel '{name}': {missing.size} missing or non-finite values "
+            f"(first at row {missing[0] + 1}, t={t[missing[0]]:.6g} s)")
+
+
 def log_from_frame(frame: pd.DataFrame, path: str | None = None) -> RigLog:
     """Validate a table (from :func:`~rptcal.io.tables.read_table`) as a rig log.
 
@@ -124,19 +254,7 @@ def log_from_frame(frame: pd.DataFrame, path: str | None = None) -> RigLog:
         found = ", ".join(str(c) for c in frame.columns)
         raise InputError(f"{source}: missing column 't' (columns: {found})")
     t = numeric_column(frame, "t", allow_nan=True)
-    bad = np.flatnonzero(np.isnan(t))
-    if bad.size:
-        raise InputError(f"{source}: column 't', row {bad[0] + 1}: time missing (NaN)")
-    bad = np.flatnonzero(~np.isfinite(t))
-    if bad.size:
-        raise InputError(f"{source}: column 't', row {bad[0] + 1}: time not finite ({t[bad[0]]})")
-    dt = np.diff(t)
-    bad = np.flatnonzero(dt <= 0.0)
-    if bad.size:
-        i = int(bad[0])
-        more = f"; {bad.size} such rows" if bad.size > 1 else ""
-        raise InputError(f"{source}: column 't', row {i + 2}: time not increasing "
-                         f"({_format_time(t[i + 1])} after {_format_time(t[i])}{more})")
+    gap_notes = _check_time(source, t)
 
     notes: list[str] = []
     channels: dict[str, np.ndarray] = {}
@@ -150,21 +268,10 @@ def log_from_frame(frame: pd.DataFrame, path: str | None = None) -> RigLog:
             notes.append(f"column '{name}' is not numeric; ignored")
             continue
         values = numeric_column(frame, str(name), allow_nan=True)
-        missing = np.flatnonzero(~np.isfinite(values))
-        if missing.size:
-            notes.append(f"channel '{name}': {missing.size} missing or non-finite values "
-                         f"(first at row {missing[0] + 1}, t={t[missing[0]]:.6g} s)")
+        if (note := _missing_note(str(name), values, t)) is not None:
+            notes.append(note)
         channels[str(name)] = values
-
-    if dt.size >= 2:
-        median = float(np.median(dt))
-        gaps = np.flatnonzero(dt > GAP_FACTOR * median)
-        for i in gaps[:_MAX_GAP_NOTES]:
-            notes.append(f"gap of {dt[i]:.3f} s at t={t[i]:.6g} s (row {i + 1})")
-        if gaps.size > _MAX_GAP_NOTES:
-            notes.append(f"… and {gaps.size - _MAX_GAP_NOTES} more gaps longer than "
-                         f"{GAP_FACTOR:g} × the median step ({median:.3g} s)")
-    return RigLog(path=source, t=t, channels=channels, notes=notes)
+    return RigLog(path=source, t=t, channels=channels, notes=notes + gap_notes)
 
 
 def read_log(path: str | os.PathLike, *, channels: Mapping[str, str] | str | os.PathLike |
@@ -190,5 +297,16 @@ def read_log(path: str | os.PathLike, *, channels: Mapping[str, str] | str | os.
     InputError
         See :func:`~rptcal.io.tables.read_table` and :func:`log_from_frame`.
     """
-    frame = read_table(path, channels=channels, group=group, required=("t",), booleans=())
-    return log_from_frame(frame, str(path))
+    lean = read_numeric_columns(path, channels=channels, group=group, required=("t",),
+                                booleans=())
+    if lean is None:  # text columns, a pandas index, CSV, or something to report
+        frame = read_table(path, channels=channels, group=group, required=("t",), booleans=())
+        return log_from_frame(frame, str(path))
+    source = str(path)
+    channels_ = dict(lean.columns)
+    t = channels_.pop("t")
+    gap_notes = _check_time(source, t)
+    notes = [note for name, values in channels_.items()
+             if (note := _missing_note(name, values, t)) is not None]
+    del lean
+    return RigLog(path=source, t=t, channels=channels_, notes=notes + gap_notes)

@@ -24,6 +24,12 @@ The columns are then renamed to canonical names (channel map first, then the ``[
 numeric columns are converted to SI float64, and other columns (``mode``, ``run_id``) are kept as
 strings; ``converged`` is parsed to bool. Every error is an :class:`~rptcal.errors.InputError` with
 one line naming the file, the column and the 1-based data row (the header is not counted).
+
+:func:`read_numeric_columns` is the lean path for the common case of a long table that holds
+numbers only (a rig log): Parquet is decoded row group by row group straight into one float64
+array per column, HDF5 / MATLAB columns are converted one at a time, each converted to SI in
+place; no DataFrame is built and each value is copied once. It gives exactly the values of
+:func:`read_table` and hands everything else (text columns, a pandas index, bad files) back to it.
 """
 
 from __future__ import annotations
@@ -32,7 +38,10 @@ import csv
 import io
 import os
 import re
+import threading
 from collections.abc import Iterable, Mapping
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import h5py
@@ -42,7 +51,7 @@ import pandas as pd
 from rptcal.errors import InputError
 from rptcal.io.atomic import atomic_write
 from rptcal.io.channels import apply_channel_map, load_channel_map
-from rptcal.io.units import split_unit, to_si
+from rptcal.io.units import Unit, lookup_unit, split_unit, to_si
 
 __all__ = [
     "TEXT_SUFFIXES",
@@ -50,6 +59,8 @@ __all__ = [
     "HDF5_SUFFIXES",
     "MAT_SUFFIXES",
     "read_table",
+    "NumericColumns",
+    "read_numeric_columns",
     "numeric_column",
     "bool_column",
     "write_table",
@@ -144,12 +155,7 @@ def read_table(path: str | os.PathLike, *, channels: Mapping[str, str] | str | o
     origin: dict[str, str] = {}
     for position, column in enumerate(raw.columns):
         raw_name = str(column)
-        name, unit = split_unit(renames.get(raw_name, raw_name))
-        if not name:
-            raise InputError(f"{source}: column {position + 1} ('{raw_name}') has no name")
-        if name in data:
-            raise InputError(f"{source}: columns '{origin[name]}' and '{raw_name}' both give "
-                             f"the column '{name}'")
+        name, unit = _canonical_name(source, position, raw_name, renames, origin)
         series = raw.iloc[:, position]
         where = f"{source}: column '{raw_name}'"
         if name in bool_names:
@@ -161,19 +167,302 @@ def read_table(path: str | os.PathLike, *, channels: Mapping[str, str] | str | o
         else:
             data[name] = _auto_convert(series)
         units[name] = unit
-        origin[name] = raw_name
 
-    frame = pd.DataFrame(data, index=pd.RangeIndex(raw.shape[0]))
-    missing = [c for c in required if c not in frame.columns]
-    if missing:
-        found = ", ".join(frame.columns)
-        what = "column" if len(missing) == 1 else "columns"
-        names = ", ".join(f"'{c}'" for c in missing)
-        raise InputError(f"{source}: missing {what} {names} (columns: {found})")
+    n_rows = raw.shape[0]
+    del raw
+    # The converted columns are not copied once more into one block.
+    frame = pd.DataFrame(data, index=pd.RangeIndex(n_rows), copy=False)
+    _check_required(source, required, list(frame.columns))
     frame.attrs["path"] = str(source)
     frame.attrs["units"] = units
     frame.attrs["skipped"] = skipped
     return frame
+
+
+@dataclass
+class NumericColumns:
+    """The columns of an all-numeric table, in SI (from :func:`read_numeric_columns`).
+
+    Parameters
+    ----------
+    path : str
+        The file.
+    columns : dict of str to numpy.ndarray
+        Canonical name → float64 values in SI (read-only, NaN where missing), in file order
+        [SI unit of the column].
+    units : dict of str to str or None
+        The unit each column was given in (``None`` if it had none).
+    skipped : list of str
+        Entries of the file that are not columns (HDF5 / MATLAB).
+    """
+
+    path: str
+    columns: dict[str, np.ndarray]
+    units: dict[str, str | None]
+    skipped: list[str] = field(default_factory=list)
+
+    def __len__(self) -> int:
+        return int(next(iter(self.columns.values())).size)
+
+
+class _NotLean(Exception):
+    """The file needs the general path of :func:`read_table`."""
+
+
+def read_numeric_columns(path: str | os.PathLike, *,
+                         channels: Mapping[str, str] | str | os.PathLike | None = None,
+                         group: str | None = None, required: Iterable[str] = (),
+                         booleans: Iterable[str] = ("converged",),
+                         text: Iterable[str] = ("mode", "run_id")) -> NumericColumns | None:
+    """Read a table whose columns are all numbers into float64 SI arrays, without a DataFrame.
+
+    The lean path of :func:`read_table` for long logs: Parquet is read row group by row group
+    with pyarrow and each column chunk is copied (and cast) once into its float64 output, then
+    converted to SI in place; HDF5 and MATLAB columns are converted one at a time and their raw
+    arrays dropped. Names, channel map and units follow :func:`read_table`, and so do the values,
+    bit for bit.
+
+    Parameters
+    ----------
+    path : str or path-like
+        A Parquet, HDF5 or MATLAB file (text files always take the general path).
+    channels : dict, str, path-like or None
+        A channel map (canonical → raw logger name) or the path of its TOML file.
+    group : str or None
+        HDF5 / MATLAB v7.3 only: the group that holds the column datasets.
+    required : iterable of str
+        Canonical column names that must be present.
+    booleans, text : iterable of str
+        As for :func:`read_table`: columns that would be parsed to bool or kept as text; a file
+        that has one takes the general path.
+
+    Returns
+    -------
+    NumericColumns or None
+        The columns; ``None`` when the file needs :func:`read_table`: a text file; a column of
+        text, dates, decimals or booleans with missing values; a pandas index stored as a
+        column; a ``booleans`` or ``text`` column; or anything :func:`read_table` would refuse
+        (missing or corrupt file, unknown unit, duplicate or missing column …), which it then
+        reports with its usual message.
+    """
+    source = Path(path)
+    suffix = source.suffix.lower()
+    if suffix not in PARQUET_SUFFIXES + HDF5_SUFFIXES + MAT_SUFFIXES:
+        return None
+    reader: _ParquetNumeric | _ArrayNumeric | None = None
+    try:
+        if not source.is_file() or source.stat().st_size == 0:
+            return None
+        skipped: list[str] = []
+        if suffix in PARQUET_SUFFIXES:
+            reader = _ParquetNumeric(source)
+        elif suffix in HDF5_SUFFIXES:
+            reader = _ArrayNumeric(_read_hdf5(source, group, skipped))
+        else:
+            reader = _ArrayNumeric(_read_mat(source, group, skipped))
+        cmap = channels
+        if cmap is not None and not isinstance(cmap, Mapping):
+            cmap = load_channel_map(cmap)
+        renames = apply_channel_map(reader.names, cmap, source)
+        bool_names, text_names = set(booleans), set(text)
+        plan: list[tuple[str, str, Unit | None]] = []  # (raw name, canonical name, unit)
+        units: dict[str, str | None] = {}
+        origin: dict[str, str] = {}
+        for position, raw_name in enumerate(reader.names):
+            name, unit = _canonical_name(source, position, raw_name, renames, origin)
+            if name in bool_names or (name in text_names and unit is None):
+                return None
+            where = f"{source}: column '{raw_name}'"
+            plan.append((raw_name, name, lookup_unit(unit, where=where) if unit else None))
+            units[name] = unit
+        _check_required(source, required, list(units))
+        columns = reader.read(plan)
+    except Exception:  # whatever it is, read_table handles it or reports it
+        return None
+    finally:
+        if reader is not None:
+            reader.close()
+    for values in columns.values():
+        values.flags.writeable = False
+    return NumericColumns(path=str(source), columns=columns, units=units, skipped=skipped)
+
+
+def _to_si_in_place(values: np.ndarray, unit: Unit | None) -> None:
+    """``values`` (float64) to SI in place, with the arithmetic of :func:`~rptcal.io.units.to_si`."""
+    if unit is None or (unit.factor == 1.0 and unit.offset == 0.0):
+        return
+    values *= unit.factor
+    values += unit.offset
+
+
+#: Threads that decode Parquet column chunks, one per core but at most 2: each holds a decoded
+#: chunk and its own allocator arena (some 15–30 MB for a 1 M-row row group), so the peak memory
+#: of a long log grows with their number (issue 4: at most 3 × the data's size).
+_READ_THREADS = max(1, min(2, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity")
+                          else (os.cpu_count() or 1)))
+
+
+class _ParquetNumeric:
+    """A Parquet file whose columns are all integers, floats or booleans (else ``_NotLean``)."""
+
+    def __init__(self, source: Path):
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+
+        self._pa, self._pq = pa, pq
+        self.source = source
+        self.file = pq.ParquetFile(source, pre_buffer=False)  # read each chunk when decoded
+        schema = self.file.schema_arrow
+        names = list(schema.names)
+        meta = schema.pandas_metadata or {}
+        pandas_types = {}
+        for entry in meta.get("columns", []) or []:
+            if isinstance(entry, dict) and entry.get("field_name") is not None:
+                pandas_types[entry["field_name"]] = str(entry.get("numpy_type", ""))
+        indexes = meta.get("index_columns", []) or []
+        if any(not isinstance(ix, dict) for ix in indexes) or len(meta.get("column_indexes",
+                                                                            []) or []) > 1:
+            raise _NotLean  # an index stored as a column, or several column levels
+        if not names or len(set(names)) != len(names) or self.file.metadata.num_rows == 0:
+            raise _NotLean
+        for f in schema:
+            typ = f.type
+            simple = (pa.types.is_integer(typ) or pa.types.is_float32(typ)
+                      or pa.types.is_float64(typ) or pa.types.is_boolean(typ))
+            wanted = pandas_types.get(f.name, "")
+            if not simple or (wanted and wanted not in _PLAIN_NUMPY_TYPES):
+                raise _NotLean
+        self.names = names
+
+    def read(self, plan: list[tuple[str, str, Unit | None]]) -> dict[str, np.ndarray]:
+        """Decode the column chunks (one row group of one column each) into the outputs.
+
+        Up to :data:`_READ_THREADS` threads, each with its own file handle, decode one chunk at
+        a time and copy it into its slice of the float64 output, so at most that many decoded
+        chunks are held besides the outputs (pyarrow's own threads would decode a whole row
+        group at once).
+        """
+        n = self.file.metadata.num_rows
+        out = {name: np.empty(n) for _, name, _ in plan}
+        tasks = []  # (row group, rows, first row, plan entry)
+        offset = 0
+        for i in range(self.file.num_row_groups):
+            rows = self.file.metadata.row_group(i).num_rows
+            if rows:
+                tasks.extend((i, rows, offset, entry) for entry in plan)
+            offset += rows
+        if offset != n:
+            raise _NotLean
+        def decode(task, reader) -> None:
+            i, rows, first, (raw_name, name, unit) = task
+            table = reader.read_row_group(i, columns=[raw_name], use_threads=False,
+                                          use_pandas_metadata=False)
+            if table.num_rows != rows or table.num_columns != 1:
+                raise _NotLean
+            part = out[name][first:first + rows]
+            self._fill(part, table.column(0))
+            del table
+            _to_si_in_place(part, unit)
+
+        workers = min(_READ_THREADS, len(tasks))
+        if workers <= 1:
+            for task in tasks:
+                decode(task, self.file)
+            return out
+        local = threading.local()
+        opened = []  # one file handle per thread: a reader is not shared between threads
+
+        def decode_in_thread(task) -> None:
+            reader = getattr(local, "reader", None)
+            if reader is None:
+                reader = local.reader = self._pq.ParquetFile(self.source, pre_buffer=False)
+                opened.append(reader)
+            decode(task, reader)
+
+        pool = ThreadPoolExecutor(workers, thread_name_prefix="rptcal-parquet")
+        try:
+            for _ in pool.map(decode_in_thread, tasks):
+                pass
+        finally:
+            pool.shutdown(wait=True, cancel_futures=True)  # after an error: drop the rest
+            for reader in opened:
+                reader.close()
+        return out
+
+    def close(self) -> None:
+        self.file.close()
+        self._pa.default_memory_pool().release_unused()  # the decoded chunks are copied
+
+    def _fill(self, part: np.ndarray, column) -> None:
+        pos = 0
+        boolean = self._pa.types.is_boolean(column.type)
+        for chunk in column.chunks:
+            k = len(chunk)
+            if k == 0:
+                continue
+            if boolean and chunk.null_count:
+                raise _NotLean  # pandas makes an object column of it
+            np.copyto(part[pos:pos + k], chunk.to_numpy(zero_copy_only=False))
+            pos += k
+        if pos != part.size:
+            raise _NotLean
+
+
+#: pandas dtypes (Parquet pandas metadata ``numpy_type``) that pandas reads as plain numpy.
+_PLAIN_NUMPY_TYPES = frozenset({"bool", "float32", "float64", "int8", "int16", "int32", "int64",
+                                "uint8", "uint16", "uint32", "uint64"})
+
+
+class _ArrayNumeric:
+    """HDF5 / MATLAB columns (from the format readers) that are all numeric (else ``_NotLean``)."""
+
+    def __init__(self, columns: dict[str, object]):
+        if not columns:
+            raise _NotLean
+        lengths = set()
+        for values in columns.values():
+            if not isinstance(values, np.ndarray) or values.ndim != 1 \
+                    or values.dtype.kind not in "biuf":
+                raise _NotLean
+            lengths.add(values.size)
+        if len(lengths) != 1 or 0 in lengths:
+            raise _NotLean
+        self.columns = columns
+        self.names = [str(c) for c in columns]
+
+    def read(self, plan: list[tuple[str, str, Unit | None]]) -> dict[str, np.ndarray]:
+        out = {}
+        for raw_name, name, unit in plan:
+            values = np.empty(self.columns[raw_name].size)
+            np.copyto(values, self.columns.pop(raw_name))  # the raw array is dropped here
+            _to_si_in_place(values, unit)
+            out[name] = values
+        return out
+
+    def close(self) -> None:
+        self.columns.clear()
+
+
+def _canonical_name(source: Path, position: int, raw_name: str, renames: Mapping[str, str],
+                    origin: dict[str, str]) -> tuple[str, str | None]:
+    """The canonical name and unit of column ``position`` (recorded in ``origin``)."""
+    name, unit = split_unit(renames.get(raw_name, raw_name))
+    if not name:
+        raise InputError(f"{source}: column {position + 1} ('{raw_name}') has no name")
+    if name in origin:
+        raise InputError(f"{source}: columns '{origin[name]}' and '{raw_name}' both give "
+                         f"the column '{name}'")
+    origin[name] = raw_name
+    return name, unit
+
+
+def _check_required(source: Path, required: Iterable[str], found: list[str]) -> None:
+    missing = [c for c in required if c not in found]
+    if missing:
+        listed = ", ".join(found)
+        what = "column" if len(missing) == 1 else "columns"
+        names = ", ".join(f"'{c}'" for c in missing)
+        raise InputError(f"{source}: missing {what} {names} (columns: {listed})")
 
 
 def numeric_column(df: pd.DataFrame, name: str, *, allow_nan: bool = False) -> np.ndarray:
@@ -395,7 +684,7 @@ def _frame_from_columns(source: Path, columns: dict[str, object],
         other = next(n for n in lengths if lengths[n] != lengths[first])
         raise InputError(f"{source}: columns differ in length ('{first}' has {lengths[first]} "
                          f"rows, '{other}' has {lengths[other]})")
-    return pd.DataFrame({name: _as_series_values(v) for name, v in columns.items()})
+    return pd.DataFrame({name: _as_series_values(v) for name, v in columns.items()}, copy=False)
 
 
 def _as_series_values(values):
@@ -503,6 +792,8 @@ def _read_parquet(source: Path) -> pd.DataFrame:
     if frame.index.name is not None or not isinstance(frame.index, pd.RangeIndex):
         if any(n is not None for n in frame.index.names):
             frame = frame.reset_index()
+        else:  # an unnamed index (row labels) is dropped; the rows are numbered from 0
+            frame = frame.reset_index(drop=True)
     return frame
 
 
