@@ -39,6 +39,7 @@ from typing import Any
 
 import numpy as np
 
+from rptcal.commands.outputs import write_fragment_and_figure
 from rptcal.console import info, warn
 from rptcal.errors import ComputationError, InputError
 from rptcal.friction import (
@@ -51,9 +52,9 @@ from rptcal.friction import (
     friction_plateaus,
     table_from_plateaus,
 )
-from rptcal.io.atomic import atomic_write_bytes, ensure_can_write
+from rptcal.io.atomic import ensure_can_write
 from rptcal.io.channels import load_channel_map
-from rptcal.io.fragment import make_fragment, write_fragment
+from rptcal.io.fragment import make_fragment
 from rptcal.io.hdf5tree import Node
 from rptcal.io.logs import RigLog, read_log
 
@@ -412,9 +413,5 @@ def fit_friction(logs: Sequence[str | os.PathLike], *, setup: str, output: str |
     inputs: list[str | os.PathLike] = list(paths) + ([channels] if channels is not None else [])
     fragment = make_fragment("friction", groups, inputs, options=options,
                              command="rptcal.fit_friction")
-    write_fragment(out_path, fragment, force=force)
-    info(f"wrote {out_path}")
-    if figure_bytes is not None:
-        atomic_write_bytes(plot_path, figure_bytes, force=force)
-        info(f"wrote {plot_path}")
+    write_fragment_and_figure(out_path, fragment, plot_path, figure_bytes, force=force)
     return summary

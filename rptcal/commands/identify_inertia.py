@@ -33,12 +33,13 @@ from typing import Any
 import numpy as np
 
 from rptcal.commands.fit_friction import SETUPS, check_outputs, render_figure
+from rptcal.commands.outputs import write_fragment_and_figure
 from rptcal.console import info, warn
 from rptcal.errors import BundleError, ComputationError, InputError
 from rptcal.friction import FrictionTable, LinearFriction, drivetrain_table
 from rptcal.inertia import Coastdown, analyse_coastdown
 from rptcal.io.channels import load_channel_map
-from rptcal.io.fragment import make_fragment, read_fragment, write_fragment
+from rptcal.io.fragment import make_fragment, read_fragment
 from rptcal.io.hdf5tree import Node, read_tree
 from rptcal.io.logs import read_log
 
@@ -341,11 +342,5 @@ def identify_inertia(logs: Sequence[str | os.PathLike], *,
     inputs: list[str | os.PathLike] = [*paths, *fpaths] + ([channels] if channels else [])
     fragment = make_fragment("inertia", groups, inputs, options=options,
                              command="rptcal.identify_inertia")
-    write_fragment(out_path, fragment, force=force)
-    info(f"wrote {out_path}")
-    if figure_bytes is not None:
-        from rptcal.io.atomic import atomic_write_bytes
-
-        atomic_write_bytes(plot_path, figure_bytes, force=force)
-        info(f"wrote {plot_path}")
+    write_fragment_and_figure(out_path, fragment, plot_path, figure_bytes, force=force)
     return summary

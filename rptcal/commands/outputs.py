@@ -45,3 +45,17 @@ def render_figure(fig, fmt: str, dpi: int = 120) -> bytes:
     buf = io.BytesIO()
     fig.savefig(buf, format=fmt, dpi=dpi)
     return buf.getvalue()
+
+
+def write_fragment_and_figure(out_path: Path, fragment, plot_path: Path | None,
+                              figure_bytes: bytes | None, *, force: bool) -> None:
+    """Write a stage's fragment, then its figure (both atomic), and say so on stderr."""
+    from rptcal.console import info
+    from rptcal.io.atomic import atomic_write_bytes
+    from rptcal.io.fragment import write_fragment
+
+    write_fragment(out_path, fragment, force=force)
+    info(f"wrote {out_path}")
+    if figure_bytes is not None and plot_path is not None:
+        atomic_write_bytes(plot_path, figure_bytes, force=force)
+        info(f"wrote {plot_path}")
