@@ -486,19 +486,25 @@ _reference_step = rk4_kernel(reference_derivative)
 
 
 @kernel
-def plant_measure(P, S):
-    """Encoder speeds of the emulator rig now (stored and returned) [rad/s]."""
+def _measure(P, S, x, c, wm):
+    """Encoder speeds of a setup whose state [θ1, ω1, θ2, ω2] is at S[x], previous counts at
+    S[c], S[c+1]; the speeds are stored at S[wm], S[wm+1] and returned [rad/s]."""
     b = PLANT_BASE
-    x = PS_BASE + PS_X
     q = P[b + PL_QUANTUM]
     dt = P[b + PL_DT]
-    wm1, c1 = encoder_speed(S[x], S[x + 1], S[PS_BASE + PS_C1], q, dt)
-    wm2, c2 = encoder_speed(S[x + 2], S[x + 3], S[PS_BASE + PS_C2], q, dt)
-    S[PS_BASE + PS_C1] = c1
-    S[PS_BASE + PS_C2] = c2
-    S[PS_BASE + PS_WM1] = wm1
-    S[PS_BASE + PS_WM2] = wm2
+    wm1, c1 = encoder_speed(S[x], S[x + 1], S[c], q, dt)
+    wm2, c2 = encoder_speed(S[x + 2], S[x + 3], S[c + 1], q, dt)
+    S[c] = c1
+    S[c + 1] = c2
+    S[wm] = wm1
+    S[wm + 1] = wm2
     return wm1, wm2
+
+
+@kernel
+def plant_measure(P, S):
+    """Encoder speeds of the emulator rig now (stored and returned) [rad/s]."""
+    return _measure(P, S, PS_BASE + PS_X, PS_BASE + PS_C1, PS_BASE + PS_WM1)
 
 
 @kernel
@@ -546,17 +552,7 @@ def plant_advance(P, S, t, tau_set1, tau_set2):
 @kernel
 def reference_measure(P, S):
     """Encoder speeds of the hydraulic setup now [rad/s]."""
-    b = PLANT_BASE
-    x = RS_BASE + RS_X
-    q = P[b + PL_QUANTUM]
-    dt = P[b + PL_DT]
-    wm1, c1 = encoder_speed(S[x], S[x + 1], S[RS_BASE + RS_C1], q, dt)
-    wm2, c2 = encoder_speed(S[x + 2], S[x + 3], S[RS_BASE + RS_C2], q, dt)
-    S[RS_BASE + RS_C1] = c1
-    S[RS_BASE + RS_C2] = c2
-    S[RS_BASE + RS_WM1] = wm1
-    S[RS_BASE + RS_WM2] = wm2
-    return wm1, wm2
+    return _measure(P, S, RS_BASE + RS_X, RS_BASE + RS_C1, RS_BASE + RS_WM1)
 
 
 @kernel
