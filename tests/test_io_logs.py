@@ -17,7 +17,7 @@ from numpy.testing import assert_allclose, assert_array_equal
 import rptcal.io.logs as logs_module
 from rptcal.errors import InputError
 from rptcal.io.logs import GAP_FACTOR, RigLog, log_from_frame, read_log
-from rptcal.io.tables import read_numeric_columns, write_table
+from rptcal.io.tables import all_finite, read_numeric_columns, write_table
 
 
 def _log_frame(n=1000, dt=1e-3):
@@ -401,7 +401,52 @@ def test_time_not_increasing_in_a_late_chunk():
 
 def test_all_finite_handles_overflow():
     x = np.full(10, 1e200)  # x·x overflows: the elementwise test decides
-    assert logs_module._all_finite(x)
-    assert not logs_module._all_finite(np.r_[x, np.nan])
-    assert not logs_module._all_finite(np.r_[1.0, -np.inf])
-    assert logs_module._all_finite(np.empty(0))
+    assert all_finite(x)
+    assert not all_finite(np.r_[x, np.nan])
+    assert not all_finite(np.r_[1.0, -np.inf])
+    assert all_finite(np.empty(0))
+
+
+@pytest.mark.parametrize("suffix", [".parquet", ".h5"])
+def test_keep_float32_keeps_stored_float32_in_si(tmp_path, suffix):
+    # fit-friction reads long logs with keep_float32: float32 channels in SI stay float32 (no
+    # copy, half the memory); a converted unit, a float64 channel and t are float64; values,
+    # notes and the finite checks are those of the default read.
+    n = 5000
+    rng = np.random.default_rng(3)
+    tau = rng.normal(2.0, 0.2, n).astype(np.float32)
+    tau[[7, 4000]] = np.nan
+    frame = pd.DataFrame({"t": np.arange(n) * 1e-3,
+                          "omega1 [rpm]": np.full(n, 1500.0, dtype=np.float32),
+                          "omega2": np.full(n, 10.0, dtype=np.float32),
+                          "tau1": tau, "tau2": rng.normal(1.0, 0.2, n)})
+    path = tmp_path / f"log{suffix}"
+    if suffix == ".parquet":
+        write_table(frame, path)
+    else:
+        with h5py.File(path, "w") as fh:
+            for name in frame.columns:
+                fh[name] = frame[name].to_numpy()
+    kept = read_log(path, keep_float32=True)
+    plain = read_log(path)
+    assert kept.t.dtype == np.float64
+    assert kept["omega2"].dtype == np.float32 and kept["tau1"].dtype == np.float32
+    assert kept["omega1"].dtype == np.float64 and kept["tau2"].dtype == np.float64
+    for name in plain.channels:
+        assert plain[name].dtype == np.float64
+        np.testing.assert_array_equal(kept[name].astype(np.float64), plain[name])
+    assert kept.notes == plain.notes
+    assert any(note.startswith("channel 'tau1': 2 missing") for note in kept.notes)
+    assert not kept["tau1"].flags.writeable
+
+
+def test_reader_finds_non_finite_values_while_reading(tmp_path):
+    # The Parquet reader checks each decoded chunk for NaN/inf (so read_log need not look again).
+    path = tmp_path / "log.parquet"
+    x = np.ones(3000, dtype=np.float32)
+    x[2999] = np.inf
+    frame = pd.DataFrame({"t": np.arange(3000) * 1e-3, "a": x, "b": np.ones(3000)})
+    pq.write_table(pa.Table.from_pandas(frame, preserve_index=False), path, row_group_size=1000)
+    cols = read_numeric_columns(path, keep_float32=True)
+    assert cols.finite == {"t": True, "a": False, "b": True}
+    assert cols.columns["a"].dtype == np.float32 and cols.columns["b"].dtype == np.float64

@@ -25,7 +25,7 @@ import numpy as np
 import pandas as pd
 
 from rptcal.errors import InputError
-from rptcal.io.tables import numeric_column, read_numeric_columns, read_table
+from rptcal.io.tables import all_finite, numeric_column, read_numeric_columns, read_table
 
 __all__ = ["KNOWN_CHANNELS", "GAP_FACTOR", "RigLog", "read_log", "log_from_frame"]
 
@@ -50,7 +50,8 @@ class RigLog:
     t : numpy.ndarray
         Sample times, strictly increasing [s].
     channels : dict of str to numpy.ndarray
-        Every other numeric column, float64, same length as ``t``, NaN where missing [SI].
+        Every other numeric column, float64 (float32 where stored so and read with
+        ``keep_float32``), same length as ``t``, NaN where missing [SI].
     notes : list of str
         Human-readable remarks on the data (gaps, missing values, ignored columns).
     """
@@ -103,20 +104,6 @@ def _format_time(value: float) -> str:
     return repr(float(value))
 
 
-def _all_finite(x: np.ndarray) -> bool:
-    """Whether every value of a float array is finite.
-
-    One BLAS pass: a NaN or ±inf makes ``x·x`` NaN or inf; only when it is not finite (which an
-    overflow of large finite values also gives) are the values tested one by one.
-    """
-    if x.size == 0:
-        return True
-    with np.errstate(over="ignore", invalid="ignore"):
-        if np.isfinite(np.dot(x, x)):
-            return True
-    return bool(np.isfinite(x).all())
-
-
 def _time_not_increasing(source: str, t: np.ndarray) -> InputError:
     bad = np.flatnonzero(np.diff(t) <= 0.0)
     i = int(bad[0])
@@ -139,7 +126,21 @@ _STEP_CHUNK = 1 << 16
 _BRACKETS = (1e-6, 1e-2)
 
 
-def _check_time(source: str, t: np.ndarray) -> list[str]:
+def _bracket_holds(t: np.ndarray, bracket: tuple[float, float], half: int) -> bool:
+    """Whether at most ``half`` steps of ``t`` lie below the bracket and at most ``half`` above."""
+    lo, hi = bracket
+    below = above = 0
+    n = t.size - 1
+    buf = np.empty(min(_STEP_CHUNK, n))
+    for a in range(0, n, _STEP_CHUNK):
+        b = min(a + _STEP_CHUNK, n)
+        d = np.subtract(t[a + 1:b + 1], t[a:b], out=buf[: b - a])
+        below += int(np.count_nonzero(d < lo))
+        above += int(np.count_nonzero(d > hi))
+    return below <= half and above <= half
+
+
+def _check_time(source: str, t: np.ndarray, finite: bool | None = None) -> list[str]:
     """Check the time column and find its gaps; return the gap notes.
 
     Raises on a missing (NaN) or non-finite time, or one that does not increase. A gap is a step
@@ -150,7 +151,7 @@ def _check_time(source: str, t: np.ndarray) -> list[str]:
     bracket then decides every gap and the median printed in the note (3 digits); only when it
     does not (or no bracket holds) are the steps sorted for the exact median.
     """
-    if not _all_finite(t):
+    if not (finite if finite is not None else all_finite(t)):
         bad = np.flatnonzero(np.isnan(t))
         if bad.size:
             raise InputError(f"{source}: column 't', row {bad[0] + 1}: time missing (NaN)")
@@ -162,35 +163,37 @@ def _check_time(source: str, t: np.ndarray) -> list[str]:
     every = max(1, n // 4096)
     guess = float(np.median(t[1::every] - t[:-1:every]))  # about 4096 evenly spread steps
     brackets = [(guess - rel * abs(guess), guess + rel * abs(guess)) for rel in _BRACKETS]
-    below = [0] * len(brackets)
-    above = [0] * len(brackets)
     cut = GAP_FACTOR * brackets[-1][0]  # candidates: a superset of the gaps if a bracket holds
-    low, high = np.inf, -np.inf
+    low = np.inf
     found, found_steps = [], []
+    below = above = 0  # against the first bracket; the others are counted only if it fails
+    buf = np.empty(min(_STEP_CHUNK, n))
     for a in range(0, n, _STEP_CHUNK):
         b = min(a + _STEP_CHUNK, n)
-        d = t[a + 1:b + 1] - t[a:b]
-        low, high = min(low, float(d.min())), max(high, float(d.max()))
-        for j, (lo, hi) in enumerate(brackets):
-            below[j] += int(np.count_nonzero(d < lo))
-            above[j] += int(np.count_nonzero(d > hi))
+        d = np.subtract(t[a + 1:b + 1], t[a:b], out=buf[: b - a])
+        low = min(low, float(d.min()))
+        below += int(np.count_nonzero(d < brackets[0][0]))
+        above += int(np.count_nonzero(d > brackets[0][1]))
         big = np.flatnonzero(d > cut)
         if big.size:
             found.append(big + a)
             found_steps.append(d[big])
     if not low > 0.0:
         raise _time_not_increasing(source, t)
-    if n < 2 or high <= GAP_FACTOR * low:  # low <= median: no step is a gap
+    if n < 2:
         return []
     half = (n - 1) // 2
-    held = [j for j in range(len(brackets)) if below[j] <= half and above[j] <= half]
+    held = [0] if below <= half and above <= half else \
+        [j for j in range(1, len(brackets)) if _bracket_holds(t, brackets[j], half)]
+    if held and not found:  # the median lies in a bracket, and no step is 5 × beyond it
+        return []
     if held:
         lo, hi = brackets[held[0]]
         candidates = np.concatenate(found) if found else np.empty(0, dtype=np.int64)
         steps = np.concatenate(found_steps) if found_steps else np.empty(0)
     else:  # no bracket: the extremes bound the median, candidates beyond GAP_FACTOR × min
-        lo, hi = low, high
         dt = np.diff(t)
+        lo, hi = low, float(dt.max())
         candidates = np.flatnonzero(dt > GAP_FACTOR * lo)
         steps = dt[candidates]
         del dt
@@ -217,8 +220,9 @@ def _check_time(source: str, t: np.ndarray) -> list[str]:
     return notes
 
 
-def _missing_note(name: str, values: np.ndarray, t: np.ndarray) -> str | None:
-    if _all_finite(values):
+def _missing_note(name: str, values: np.ndarray, t: np.ndarray, finite: bool | None = None
+                  ) -> str | None:
+    if finite if finite is not None else all_finite(values):
         return None
     missing = np.flatnonzero(~np.isfinite(values))
     return (f"channel '{name}': {missing.size} missing or non-finite values "
@@ -275,7 +279,7 @@ def log_from_frame(frame: pd.DataFrame, path: str | None = None) -> RigLog:
 
 
 def read_log(path: str | os.PathLike, *, channels: Mapping[str, str] | str | os.PathLike |
-             None = None, group: str | None = None) -> RigLog:
+             None = None, group: str | None = None, keep_float32: bool = False) -> RigLog:
     """Read and validate a rig log (SPEC §3.3).
 
     Parameters
@@ -286,6 +290,10 @@ def read_log(path: str | os.PathLike, *, channels: Mapping[str, str] | str | os.
         Channel map (canonical → raw logger name) or its TOML file.
     group : str or None
         HDF5 / MATLAB v7.3 group holding the columns.
+    keep_float32 : bool
+        Keep channels stored as float32 in SI (Parquet, HDF5, MATLAB) as float32 instead of
+        float64: half the memory and read time of a long log, for consumers that accept
+        float32 (:func:`rptcal.friction.friction_plateaus` does). ``t`` is float64 always.
 
     Returns
     -------
@@ -298,15 +306,18 @@ def read_log(path: str | os.PathLike, *, channels: Mapping[str, str] | str | os.
         See :func:`~rptcal.io.tables.read_table` and :func:`log_from_frame`.
     """
     lean = read_numeric_columns(path, channels=channels, group=group, required=("t",),
-                                booleans=())
+                                booleans=(), keep_float32=keep_float32)
     if lean is None:  # text columns, a pandas index, CSV, or something to report
         frame = read_table(path, channels=channels, group=group, required=("t",), booleans=())
         return log_from_frame(frame, str(path))
     source = str(path)
     channels_ = dict(lean.columns)
     t = channels_.pop("t")
-    gap_notes = _check_time(source, t)
+    if t.dtype != np.float64:  # a float32 time column: float64 always (steps, gaps)
+        t = t.astype(np.float64)
+        t.flags.writeable = False
+    gap_notes = _check_time(source, t, lean.finite.get("t"))
     notes = [note for name, values in channels_.items()
-             if (note := _missing_note(name, values, t)) is not None]
+             if (note := _missing_note(name, values, t, lean.finite.get(name))) is not None]
     del lean
     return RigLog(path=source, t=t, channels=channels_, notes=notes + gap_notes)

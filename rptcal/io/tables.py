@@ -48,6 +48,7 @@ import h5py
 import numpy as np
 import pandas as pd
 
+from rptcal.cores import usable_cores
 from rptcal.errors import InputError
 from rptcal.io.atomic import atomic_write
 from rptcal.io.channels import apply_channel_map, load_channel_map
@@ -60,6 +61,7 @@ __all__ = [
     "MAT_SUFFIXES",
     "read_table",
     "NumericColumns",
+    "all_finite",
     "read_numeric_columns",
     "numeric_column",
     "bool_column",
@@ -188,18 +190,23 @@ class NumericColumns:
     path : str
         The file.
     columns : dict of str to numpy.ndarray
-        Canonical name → float64 values in SI (read-only, NaN where missing), in file order
-        [SI unit of the column].
+        Canonical name → float64 values in SI (read-only, NaN where missing), in file order;
+        float32 where the file stores float32, no unit conversion applies and
+        ``keep_float32`` was asked for [SI unit of the column].
     units : dict of str to str or None
         The unit each column was given in (``None`` if it had none).
     skipped : list of str
         Entries of the file that are not columns (HDF5 / MATLAB).
+    finite : dict of str to bool
+        Whether every value of a column is finite, for the columns where the reader found out
+        while it read them (then no one need look again).
     """
 
     path: str
     columns: dict[str, np.ndarray]
     units: dict[str, str | None]
     skipped: list[str] = field(default_factory=list)
+    finite: dict[str, bool] = field(default_factory=dict)
 
     def __len__(self) -> int:
         return int(next(iter(self.columns.values())).size)
@@ -213,7 +220,8 @@ def read_numeric_columns(path: str | os.PathLike, *,
                          channels: Mapping[str, str] | str | os.PathLike | None = None,
                          group: str | None = None, required: Iterable[str] = (),
                          booleans: Iterable[str] = ("converged",),
-                         text: Iterable[str] = ("mode", "run_id")) -> NumericColumns | None:
+                         text: Iterable[str] = ("mode", "run_id"),
+                         keep_float32: bool = False) -> NumericColumns | None:
     """Read a table whose columns are all numbers into float64 SI arrays, without a DataFrame.
 
     The lean path of :func:`read_table` for long logs: Parquet is read row group by row group
@@ -235,6 +243,9 @@ def read_numeric_columns(path: str | os.PathLike, *,
     booleans, text : iterable of str
         As for :func:`read_table`: columns that would be parsed to bool or kept as text; a file
         that has one takes the general path.
+    keep_float32 : bool
+        Keep a column stored as float32 (and in SI already) as float32: half the memory and
+        no cast, for long logs whose consumers accept float32. Others are float64 always.
 
     Returns
     -------
@@ -276,7 +287,7 @@ def read_numeric_columns(path: str | os.PathLike, *,
             plan.append((raw_name, name, lookup_unit(unit, where=where) if unit else None))
             units[name] = unit
         _check_required(source, required, list(units))
-        columns = reader.read(plan)
+        columns, finite = reader.read(plan, keep_float32=keep_float32)
     except Exception:  # whatever it is, read_table handles it or reports it
         return None
     finally:
@@ -284,22 +295,40 @@ def read_numeric_columns(path: str | os.PathLike, *,
             reader.close()
     for values in columns.values():
         values.flags.writeable = False
-    return NumericColumns(path=str(source), columns=columns, units=units, skipped=skipped)
+    return NumericColumns(path=str(source), columns=columns, units=units, skipped=skipped,
+                          finite=finite)
+
+
+def _is_si(unit: Unit | None) -> bool:
+    return unit is None or (unit.factor == 1.0 and unit.offset == 0.0)
 
 
 def _to_si_in_place(values: np.ndarray, unit: Unit | None) -> None:
     """``values`` (float64) to SI in place, with the arithmetic of :func:`~rptcal.io.units.to_si`."""
-    if unit is None or (unit.factor == 1.0 and unit.offset == 0.0):
+    if _is_si(unit):
         return
     values *= unit.factor
     values += unit.offset
 
 
+def all_finite(x: np.ndarray) -> bool:
+    """Whether every value of a float array is finite.
+
+    One BLAS pass: a NaN or ±inf makes ``x·x`` NaN or inf; only when it is not finite (which an
+    overflow of large finite values also gives) are the values tested one by one.
+    """
+    if x.size == 0:
+        return True
+    with np.errstate(over="ignore", invalid="ignore"):
+        if np.isfinite(np.dot(x, x)):
+            return True
+    return bool(np.isfinite(x).all())
+
+
 #: Threads that decode Parquet column chunks, one per core but at most 2: each holds a decoded
 #: chunk and its own allocator arena (some 15–30 MB for a 1 M-row row group), so the peak memory
 #: of a long log grows with their number (issue 4: at most 3 × the data's size).
-_READ_THREADS = max(1, min(2, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity")
-                          else (os.cpu_count() or 1)))
+_READ_THREADS = min(2, usable_cores())
 
 
 class _ParquetNumeric:
@@ -334,16 +363,23 @@ class _ParquetNumeric:
                 raise _NotLean
         self.names = names
 
-    def read(self, plan: list[tuple[str, str, Unit | None]]) -> dict[str, np.ndarray]:
+    def read(self, plan: list[tuple[str, str, Unit | None]], keep_float32: bool = False
+             ) -> tuple[dict[str, np.ndarray], dict[str, bool]]:
         """Decode the column chunks (one row group of one column each) into the outputs.
 
         Up to :data:`_READ_THREADS` threads, each with its own file handle, decode one chunk at
-        a time and copy it into its slice of the float64 output, so at most that many decoded
+        a time, copy it into its slice of the float64 (or kept float32) output and check that
+        slice for non-finite values while it is in the cache, so at most that many decoded
         chunks are held besides the outputs (pyarrow's own threads would decode a whole row
         group at once).
         """
         n = self.file.metadata.num_rows
-        out = {name: np.empty(n) for _, name, _ in plan}
+        schema = self.file.schema_arrow
+        out = {name: np.empty(n, dtype=np.float32 if keep_float32 and _is_si(unit) and
+                              self._pa.types.is_float32(schema.field(raw_name).type)
+                              else np.float64)
+               for raw_name, name, unit in plan}
+        finite = dict.fromkeys(out, True)
         tasks = []  # (row group, rows, first row, plan entry)
         offset = 0
         for i in range(self.file.num_row_groups):
@@ -363,12 +399,14 @@ class _ParquetNumeric:
             self._fill(part, table.column(0))
             del table
             _to_si_in_place(part, unit)
+            if not all_finite(part):
+                finite[name] = False  # only ever set to False: no lock needed
 
         workers = min(_READ_THREADS, len(tasks))
         if workers <= 1:
             for task in tasks:
                 decode(task, self.file)
-            return out
+            return out, finite
         local = threading.local()
         opened = []  # one file handle per thread: a reader is not shared between threads
 
@@ -387,11 +425,12 @@ class _ParquetNumeric:
             pool.shutdown(wait=True, cancel_futures=True)  # after an error: drop the rest
             for reader in opened:
                 reader.close()
-        return out
+        return out, finite
 
     def close(self) -> None:
+        # (arrow's pool keeps the decoded chunks' memory for the next read: handing it back
+        # to the OS would have the next log's chunks fault in and zero fresh pages again)
         self.file.close()
-        self._pa.default_memory_pool().release_unused()  # the decoded chunks are copied
 
     def _fill(self, part: np.ndarray, column) -> None:
         pos = 0
@@ -430,14 +469,20 @@ class _ArrayNumeric:
         self.columns = columns
         self.names = [str(c) for c in columns]
 
-    def read(self, plan: list[tuple[str, str, Unit | None]]) -> dict[str, np.ndarray]:
+    def read(self, plan: list[tuple[str, str, Unit | None]], keep_float32: bool = False
+             ) -> tuple[dict[str, np.ndarray], dict[str, bool]]:
         out = {}
         for raw_name, name, unit in plan:
-            values = np.empty(self.columns[raw_name].size)
-            np.copyto(values, self.columns.pop(raw_name))  # the raw array is dropped here
+            raw = self.columns.pop(raw_name)  # the raw array is dropped here
+            if keep_float32 and raw.dtype == np.float32 and _is_si(unit):
+                out[name] = raw
+                continue
+            values = np.empty(raw.size)
+            np.copyto(values, raw)
+            del raw
             _to_si_in_place(values, unit)
             out[name] = values
-        return out
+        return out, {}
 
     def close(self) -> None:
         self.columns.clear()
