@@ -7,6 +7,8 @@ import hashlib
 import shlex
 import subprocess
 import sys
+import threading
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -29,7 +31,7 @@ class ProvenanceRow:
         return (self.path, self.sha256, self.fragment, self.command, self.creator_version)
 
 
-def file_sha256(path: str | Path, chunk: int = 1 << 20) -> str:
+def file_sha256(path: str | Path) -> str:
     """SHA-256 of a file's bytes, as 64 lowercase hex digits.
 
     Raises
@@ -38,16 +40,44 @@ def file_sha256(path: str | Path, chunk: int = 1 << 20) -> str:
         If the file does not exist or cannot be read.
     """
     p = Path(path)
-    h = hashlib.sha256()
     try:
-        with p.open("rb") as fh:
-            while block := fh.read(chunk):
-                h.update(block)
+        with p.open("rb") as fh:  # file_digest reads into one reused buffer
+            h = hashlib.file_digest(fh, "sha256")
     except FileNotFoundError:
         raise InputError(f"{p}: file not found") from None
     except OSError as exc:
         raise InputError(f"{p}: cannot read ({exc.strerror or exc})") from None
     return h.hexdigest()
+
+
+_HASH_POOL: ThreadPoolExecutor | None = None
+_HASH_POOL_LOCK = threading.Lock()
+
+
+def file_sha256_later(path: str | Path) -> Future[str]:
+    """Start :func:`file_sha256` of ``path`` in a background thread and return its future.
+
+    A command that has just read an input (so its bytes are in the page cache) calls this and
+    goes on computing; ``hashlib`` releases the GIL while it hashes, so on a machine with a free
+    core the hash costs no wall time. The future's ``result()`` is the digest, or raises the
+    :class:`~rptcal.errors.InputError` of :func:`file_sha256`. The hash is of the file as it is
+    when the thread reads it, as with :func:`file_sha256` called later.
+
+    Parameters
+    ----------
+    path : str or path-like
+        The file.
+
+    Returns
+    -------
+    concurrent.futures.Future
+        Resolves to the 64-hex-digit SHA-256.
+    """
+    global _HASH_POOL
+    with _HASH_POOL_LOCK:
+        if _HASH_POOL is None:
+            _HASH_POOL = ThreadPoolExecutor(1, thread_name_prefix="rptcal-sha256")
+        return _HASH_POOL.submit(file_sha256, path)
 
 
 def command_line(default: str | None = None) -> str:

@@ -11,6 +11,8 @@ Layout of a fragment::
 from __future__ import annotations
 
 import json
+from collections.abc import Mapping
+from concurrent.futures import Future
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
@@ -70,22 +72,32 @@ class Fragment:
         return self.groups[key]
 
 
-def provenance_rows(inputs: list[str | Path], *, command: str, fragment: str = "") \
-        -> list[ProvenanceRow]:
-    """Provenance rows (path, SHA-256, command, version) for a stage's input files."""
+def provenance_rows(inputs: list[str | Path], *, command: str, fragment: str = "",
+                    hashes: Mapping[str, Future[str]] | None = None) -> list[ProvenanceRow]:
+    """Provenance rows (path, SHA-256, command, version) for a stage's input files.
+
+    ``hashes`` maps ``str(path)`` to a digest already being computed
+    (:func:`~rptcal.provenance.file_sha256_later`); the other inputs are hashed here.
+    """
     version = creator_version()
-    return [ProvenanceRow(str(p), file_sha256(p), fragment, command, version) for p in inputs]
+    pending = hashes or {}
+    return [ProvenanceRow(str(p), pending[str(p)].result() if str(p) in pending
+                          else file_sha256(p), fragment, command, version) for p in inputs]
 
 
 def make_fragment(kind: str, groups: Tree, inputs: list[str | Path], *,
-                  options: dict[str, Any] | None = None, command: str | None = None) -> Fragment:
-    """Assemble a fragment of ``kind`` from its groups and the input files it was made from."""
+                  options: dict[str, Any] | None = None, command: str | None = None,
+                  hashes: Mapping[str, Future[str]] | None = None) -> Fragment:
+    """Assemble a fragment of ``kind`` from its groups and the input files it was made from.
+
+    ``hashes``: digests of inputs started earlier, as for :func:`provenance_rows`.
+    """
     if kind not in FRAGMENT_KINDS:
         raise ValueError(f"unknown fragment kind {kind!r}")
     cmd = command_line(default=command or f"rptcal.{kind}")
     return Fragment(kind=kind, groups={norm_path(k): v for k, v in groups.items()},
                     options=dict(options or {}), command=cmd,
-                    provenance=provenance_rows(list(inputs), command=cmd))
+                    provenance=provenance_rows(list(inputs), command=cmd, hashes=hashes))
 
 
 def provenance_node(rows: list[ProvenanceRow]) -> Node:
