@@ -23,7 +23,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from rptcal.errors import ComputationError, InputError
-from rptcal.plateaus import Plateau, find_plateaus_with_stats
+from rptcal.plateaus import Plateau, as_samples, find_plateaus_with_stats
 
 __all__ = [
     "ROBUST_LOSSES",
@@ -258,7 +258,8 @@ class FrictionPlateaus:
 
 
 def friction_plateaus(t, omega, tau, *, omega_min: float = 1.0, settle: float = 0.5,
-                      min_duration: float = 1.0, window: float = 0.1, trim: float = 0.1,
+                      min_duration: float = 1.0, window: float = 0.1, block: float = 0.05,
+                      trim: float = 0.1,
                       omega_tol: float | None = None, tau_tol: float | None = None,
                       max_gap: float | None = None, reject: float = 6.0
                       ) -> tuple[FrictionPlateaus, list[Plateau]]:
@@ -274,9 +275,10 @@ def friction_plateaus(t, omega, tau, *, omega_min: float = 1.0, settle: float = 
     t : array_like
         Sample times, strictly increasing [s].
     omega : array_like
-        Speed of the drivetrain [rad/s].
+        Speed of the drivetrain, float64 or float32 [rad/s].
     tau : array_like
-        Torque sensor, positive braking on a plateau with ω > 0 (SPEC §3.3) [N·m].
+        Torque sensor, positive braking on a plateau with ω > 0 (SPEC §3.3), float64 or
+        float32 [N·m].
     omega_min : float
         Plateaus with ``|mean omega| < omega_min`` are dropped (friction is undefined at
         standstill) [rad/s].
@@ -286,6 +288,11 @@ def friction_plateaus(t, omega, tau, *, omega_min: float = 1.0, settle: float = 
         Shortest steady part used [s].
     window : float
         Smoothing and steadiness window of the detector [s].
+    block : float
+        Averaging block of the detector, its time resolution [s]. Friction plateaus last
+        seconds: 50-ms blocks (2.5 × the detector's default) find the same plateaus, keep more
+        of each (their means are less noisy, so fewer steady stretches break) and take half
+        the time on an hour-long log.
     trim : float
         Time dropped at the end of each steady stretch [s].
     omega_tol, tau_tol : float or None
@@ -304,11 +311,10 @@ def friction_plateaus(t, omega, tau, *, omega_min: float = 1.0, settle: float = 
         The corresponding sample ranges.
     """
     t = np.asarray(t, dtype=float)
-    omega = np.asarray(omega, dtype=float)
-    tau = np.asarray(tau, dtype=float)
+    omega, tau = as_samples(omega), as_samples(tau)  # float32 logs stay float32 (no copy)
     plats, (sw, st) = find_plateaus_with_stats(
         t, (omega, tau), tol=(omega_tol, tau_tol), min_tol=(0.01, 0.01), window=window,
-        min_duration=min_duration, settle=settle, trim=trim, max_gap=max_gap, reject=reject,
+        block=block, min_duration=min_duration, settle=settle, trim=trim, max_gap=max_gap, reject=reject,
         std=(False, True))
     if not plats:
         empty = np.empty(0)

@@ -11,7 +11,9 @@ The detector is vectorised (no Python loop over samples) and works in four steps
 1. *Blocks.* The samples are averaged in blocks of about ``block`` seconds. A block mean of an
    encoder speed telescopes (it is the angle difference over the block divided by its length), so
    the ±1.5 rad/s per-sample quantisation of a 1024-ppr quadrature encoder at 1 ms shrinks by the
-   block length; an isolated outlier is diluted by it.
+   block length; an isolated outlier is diluted by it. Block sums are float64 whether the
+   samples are float64 or float32 (a long log read with its float32 channels kept): float32
+   samples give the very results of the same values in float64.
 2. *Smoothing.* A Hampel filter (running median over 5 blocks) replaces blocks that stand out
    as outliers, then a running mean over ``window`` seconds smooths the noise.
 3. *Steadiness.* A block is steady when, for every signal, the range (max − min) of the smoothed
@@ -23,8 +25,10 @@ The detector is vectorised (no Python loop over samples) and works in four steps
    and never below twice the signal's resolution (its median non-zero sample-to-sample step, the
    quantum of a quantised signal) divided by the samples in ``window``: the largest range that
    quantisation alone gives a running mean of a constant signal.
-   Blocks near a gap in time (a step longer than ``max_gap``) or near a missing value are never
-   steady, so no plateau spans a gap.
+   A block that spans a gap in time (a step longer than ``max_gap``) or holds a missing value is
+   never steady, so no plateau spans a gap. For the filters a block with a missing value takes
+   the mean of the last block before it that has none: a step hidden in missing values still
+   shows as a step, and the blocks next to a gap need not be given up as well.
 4. *Trimming.* Each run of steady blocks becomes a plateau after dropping ``settle`` seconds at
    its start (the end of the speed controller's transient and of the inertia torque) and
    ``trim`` seconds at its end; runs shorter than ``min_duration`` after trimming are discarded.
@@ -49,7 +53,7 @@ from scipy import ndimage
 from rptcal.errors import InputError
 
 __all__ = ["Plateau", "PlateauStats", "find_plateaus", "find_plateaus_with_stats",
-           "plateau_stats", "robust_mean", "resolution", "despike", "GAP_DEFAULT"]
+           "plateau_stats", "robust_mean", "resolution", "despike", "as_samples", "GAP_DEFAULT"]
 
 #: Running-median length in blocks (or samples) of the Hampel filter.
 _MEDIAN_BLOCKS = 5
@@ -125,6 +129,16 @@ class PlateauStats:
 # helpers
 # --------------------------------------------------------------------------------------------
 
+def as_samples(x) -> np.ndarray:
+    """``x`` as a float array: float32 and float64 arrays as they are (no copy), else float64.
+
+    Long logs may be read with their float32 channels kept (:func:`rptcal.io.logs.read_log`
+    with ``keep_float32``); the detector works on them without a float64 copy.
+    """
+    a = np.asarray(x)
+    return a if a.dtype in (np.float32, np.float64) else a.astype(np.float64)
+
+
 def _as_channels(signal, n: int) -> list[np.ndarray]:
     """The signal(s) as a list of float 1-D arrays of length ``n`` (no copy when possible)."""
     if isinstance(signal, np.ndarray) and signal.ndim == 2:
@@ -135,7 +149,7 @@ def _as_channels(signal, n: int) -> list[np.ndarray]:
         chans = list(signal)
     out = []
     for j, c in enumerate(chans):
-        a = np.asarray(c, dtype=float)
+        a = as_samples(c)
         if a.ndim != 1 or a.size != n:
             raise InputError(f"signal {j}: expected {n} samples like t, got shape {a.shape}")
         out.append(a)
@@ -199,10 +213,10 @@ def resolution(x, pairs: int = 10_000) -> float:
     float
         The resolution (0 for a constant signal) [unit].
     """
-    x = np.asarray(x, dtype=float)
+    x = as_samples(x)
     if x.size < 2:
         return 0.0
-    d = np.abs(_consecutive_diffs(x, pairs))
+    d = np.abs(_consecutive_diffs(x, pairs).astype(np.float64, copy=False))
     d = d[np.isfinite(d) & (d > 0.0)]
     return float(np.median(d)) if d.size else 0.0
 
@@ -344,6 +358,54 @@ def _kept_stats(seg: np.ndarray, centre: float, thr: float) -> tuple[float, floa
 # detection
 # --------------------------------------------------------------------------------------------
 
+#: Samples per chunk when block sums are taken: a chunk of float64 stays in the L2 cache.
+_SUM_CHUNK = 1 << 16
+
+
+def _block_sums(x: np.ndarray, b: int, nb: int, squares: bool
+                ) -> tuple[np.ndarray, np.ndarray | None]:
+    """Means of the ``nb`` blocks of ``b`` samples of ``x`` and, if asked, their sums of squares.
+
+    In float64 whatever the samples' float type, chunk by chunk: a float32 chunk is copied
+    (exactly) into a float64 buffer that stays in the cache, so float32 samples give the very
+    same sums as the same values in float64, and both sums take one pass over the samples.
+
+    Returns
+    -------
+    mean : numpy.ndarray
+        Block means, shape ``(nb,)`` (NaN where a block holds a NaN) [unit].
+    sumsq : numpy.ndarray or None
+        Block sums of squares, or ``None`` when not asked for [unit²].
+    """
+    avg = np.full(b, 1.0 / b)
+    mean = np.empty(nb)
+    sumsq = np.empty(nb) if squares else None
+    xr = x[: nb * b].reshape(nb, b)
+    rows = max(1, _SUM_CHUNK // b)
+    buf = None if x.dtype == np.float64 else np.empty((min(rows, nb), b))
+    for a in range(0, nb, rows):
+        z = min(a + rows, nb)
+        if buf is None:
+            chunk = xr[a:z]
+        else:
+            chunk = buf[: z - a]
+            np.copyto(chunk, xr[a:z])
+        np.matmul(chunk, avg, out=mean[a:z])  # a matrix-vector product is fast
+        if sumsq is not None:
+            np.einsum("ij,ij->i", chunk, chunk, out=sumsq[a:z])
+    return mean, sumsq
+
+
+def _fill_nearest(x: np.ndarray, ok: np.ndarray) -> np.ndarray:
+    """``x`` with every value where ``ok`` is false replaced by the last one before it where
+    ``ok`` is true (the first such value for a leading stretch); all NaN if none is."""
+    if not ok.any():
+        return np.full_like(x, np.nan)
+    last = np.maximum.accumulate(np.where(ok, np.arange(x.size), -1))
+    last[last < 0] = int(np.argmax(ok))
+    return x[last]
+
+
 @dataclass
 class _Detection:
     b: int                       # samples per block
@@ -351,11 +413,13 @@ class _Detection:
     block_start: np.ndarray      # first block of each plateau
     block_stop: np.ndarray       # one past its last block
     means: list[np.ndarray]      # raw block means per channel (NaN where a block has a NaN)
-    blocks: list[np.ndarray]     # (nb, b) views of each channel
+    sumsq: list[np.ndarray | None]  # block sums of squares per channel (where asked for)
+    t_start: np.ndarray          # time of each plateau's first sample
+    t_stop: np.ndarray           # time of its last sample
 
 
 def _detect(t, signal, *, tol, min_tol, tol_factor, window, block, min_duration, settle, trim,
-            max_gap) -> _Detection | None:
+            max_gap, squares=False) -> _Detection | None:
     t = np.asarray(t, dtype=float)
     if t.ndim != 1:
         raise InputError(f"find_plateaus: t must be 1-D, got shape {t.shape}")
@@ -364,6 +428,7 @@ def _detect(t, signal, *, tol, min_tol, tol_factor, window, block, min_duration,
     k = len(chans)
     tols = _per_channel(tol, k, "tol")
     floors = _per_channel(min_tol, k, "min_tol")
+    want_sq = _per_channel(squares, k, "std")
     if n < 4:
         return None
     dt_med = _median_dt(t)
@@ -378,11 +443,11 @@ def _detect(t, signal, *, tol, min_tol, tol_factor, window, block, min_duration,
 
     # A block whose span (to the first sample of the next block) exceeds its nominal length by
     # more than a gap can never be steady; nor can one whose time does not increase.
-    ends = np.empty(nb)
-    ends[:-1] = t[b: nb * b: b]
-    ends[-1] = t[min(nb * b, n - 1)]
-    span = ends - t[: nb * b: b]
-    del ends
+    first = t[: nb * b: b].copy()  # one strided pass over a long t
+    span = np.empty(nb)
+    np.subtract(first[1:], first[:-1], out=span[:-1])
+    span[-1] = t[min(nb * b, n - 1)] - first[-1]
+    del first
     if not span[:-1].min() > 0.0:
         i = int(np.flatnonzero(~(span[:-1] > 0.0))[0]) * b
         raise InputError(f"find_plateaus: near row {i + 1}: time not increasing")
@@ -390,38 +455,33 @@ def _detect(t, signal, *, tol, min_tol, tol_factor, window, block, min_duration,
     del span
 
     steady = np.ones(nb, dtype=bool)
-    avg = np.full(b, 1.0 / b)
-    means, blocks = [], []
-    for x, tol_c, floor_c in zip(chans, tols, floors, strict=True):
+    means, sums_sq = [], []
+    for x, tol_c, floor_c, sq in zip(chans, tols, floors, want_sq, strict=True):
         res = resolution(x)
-        xr = x[: nb * b].reshape(nb, b)
-        xb = xr @ avg  # block means (a matrix-vector product is fast)
-        blocks.append(xr)
+        xb, x2 = _block_sums(x, b, nb, bool(sq))
         means.append(xb)
+        sums_sq.append(x2)
         finite = np.isfinite(xb)
         if not finite.all():
             valid &= finite
-            xb = np.where(finite, xb, 0.0)
+            xb = _fill_nearest(xb, finite)
         xb = despike(xb, floor=2.0 * res / b, valid=valid)
         xs = ndimage.uniform_filter1d(xb, size=w, mode="nearest")
         rng = _running_range(xs, w)
         if tol_c is None and nb > 2 * w:
             # second differences of non-overlapping windows: blind to a constant slope, so a
             # ramp does not pass for noise; for noise their variance is 6·σ̄².
-            d = np.abs(xs[2 * w:] - 2.0 * xs[w:-w] + xs[: -2 * w])
-            sel = valid[2 * w:] & valid[w:-w] & valid[: -2 * w]
-            sigma = 1.4826 * _median(d[sel]) / np.sqrt(6.0) if sel.any() else 0.0
+            # (on at most 20 000 evenly strided valid ones, as _median would take)
+            pos = np.flatnonzero(valid[2 * w:] & valid[w:-w] & valid[: -2 * w])
+            pos = pos[:: max(1, pos.size // 20_000)]
+            d = np.abs(xs[pos + 2 * w] - 2.0 * xs[pos + w] + xs[pos])
+            sigma = 1.4826 * float(np.median(d)) / np.sqrt(6.0) if pos.size else 0.0
             tol_c = max(float(floor_c or 0.0), tol_factor * sigma, 2.0 * res / (b * w))
         elif tol_c is None:
             tol_c = max(float(floor_c or 0.0), 2.0 * res / (b * w))
         steady &= rng <= float(tol_c)
 
-    # Keep away from invalid blocks by the reach of the filters.
-    reach = _MEDIAN_BLOCKS // 2 + w + 1
-    if not valid.all():
-        valid = ndimage.minimum_filter1d(valid.astype(np.uint8), size=2 * reach + 1,
-                                         mode="nearest").astype(bool)
-        steady &= valid
+    steady &= valid
 
     edges = np.diff(np.concatenate(([0], steady.view(np.int8), [0])))
     run_start = np.flatnonzero(edges == 1)
@@ -433,12 +493,13 @@ def _detect(t, signal, *, tol, min_tol, tol_factor, window, block, min_duration,
     keep = b1 > b0
     b0, b1 = b0[keep], b1[keep]
     s0, s1 = b0 * b, b1 * b
-    long_enough = (t[s1 - 1] - t[s0]) >= min_duration
+    ta, tz = t[s0], t[s1 - 1]
+    long_enough = (tz - ta) >= min_duration
     b0, b1, s0, s1 = b0[long_enough], b1[long_enough], s0[long_enough], s1[long_enough]
-    plateaus = [Plateau(a, z, ta, tz) for a, z, ta, tz in
-                zip(s0.tolist(), s1.tolist(), t[s0].tolist(), t[s1 - 1].tolist(), strict=True)]
+    ta, tz = ta[long_enough], tz[long_enough]
+    plateaus = list(map(Plateau, s0.tolist(), s1.tolist(), ta.tolist(), tz.tolist()))
     return _Detection(b=b, plateaus=plateaus, block_start=b0, block_stop=b1, means=means,
-                      blocks=blocks)
+                      sumsq=sums_sq, t_start=ta, t_stop=tz)
 
 
 _DETECT_DOC_PARAMS = """
@@ -525,8 +586,8 @@ def find_plateaus_with_stats(t, signal, *, tol=None, min_tol=0.0, tol_factor: fl
     {params}    reject : float
         Rejection threshold in robust standard deviations of the block means [-].
     std : bool or sequence of bool
-        Compute the standard deviation (one pass more over the samples), per signal; where not,
-        ``std`` is NaN.
+        Compute the standard deviation (block sums of squares, taken in the same pass over the
+        samples as the means), per signal; where not, ``std`` is NaN.
 
     Returns
     -------
@@ -537,7 +598,7 @@ def find_plateaus_with_stats(t, signal, *, tol=None, min_tol=0.0, tol_factor: fl
     """
     det = _detect(t, signal, tol=tol, min_tol=min_tol, tol_factor=tol_factor, window=window,
                   block=block, min_duration=min_duration, settle=settle, trim=trim,
-                  max_gap=max_gap)
+                  max_gap=max_gap, squares=std)
     if det is None or not det.plateaus:
         chans = len(_as_channels(signal, np.asarray(t).size))
         empty = PlateauStats(np.empty(0), np.empty(0), np.empty(0, dtype=np.int64),
@@ -546,13 +607,12 @@ def find_plateaus_with_stats(t, signal, *, tol=None, min_tol=0.0, tol_factor: fl
     b = det.b
     b0, b1 = det.block_start, det.block_stop
     nblk = b1 - b0
-    duration = np.array([p.duration for p in det.plateaus], dtype=float)
+    duration = det.t_stop - det.t_start
     # Block indices of all plateaus, concatenated, and the group boundaries for reduceat.
     offsets = np.concatenate(([0], np.cumsum(nblk)))
     idx = np.repeat(b0 - offsets[:-1], nblk) + np.arange(offsets[-1])
-    want_std = _per_channel(std, len(det.means), "std")
     stats = []
-    for xb, xr, with_std in zip(det.means, det.blocks, want_std, strict=True):
+    for xb, x2 in zip(det.means, det.sumsq, strict=True):
         centre, thr = _centre_and_threshold(xb, b0, b1, reject, 0.0, most=_ROBUST_BLOCKS)
         v = xb[idx]
         c_rep = np.repeat(centre, nblk)
@@ -564,15 +624,16 @@ def find_plateaus_with_stats(t, signal, *, tol=None, min_tol=0.0, tol_factor: fl
         with np.errstate(invalid="ignore", divide="ignore"):
             mean_dev = s1 / n
             mean = np.where(n > 0, centre + mean_dev, np.nan)
-            if with_std:
-                # Σ(x − c)² of the kept samples = Σx² − 2cΣx + n·c², block by block
-                sq = np.einsum("ij,ij->i", xr, xr)[idx]  # Σx² per block, one pass, no copy
+            if x2 is None:
+                sd = np.full(mean.shape, np.nan)
+            else:
+                # Σ(x − c)² of the kept samples = Σx² − 2cΣx + n·c², block by block (all
+                # float64: float32 samples are summed in float64, see _block_sums)
+                sq = x2[idx]
                 s2 = np.add.reduceat(np.where(keep, sq - 2.0 * c_rep * v * b + b * c_rep * c_rep,
                                               0.0), offsets[:-1])
                 var = np.maximum(s2 - s1 * mean_dev, 0.0) / (n - 1)
                 sd = np.where(n > 1, np.sqrt(var), np.nan)
-            else:
-                sd = np.full(mean.shape, np.nan)
         stats.append(PlateauStats(mean=mean, std=sd, n=n, n_rejected=nblk * b - n,
                                   duration=duration))
     return det.plateaus, stats

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from hypothesis.extra import numpy as hnp
 from numpy.testing import assert_allclose
 
 from rptcal.errors import ComputationError, InputError
@@ -272,6 +273,74 @@ def test_friction_plateaus_drop_standstill():
     fp, plats = friction_plateaus(t, omega, tau)
     assert len(fp) == 3 and fp.n_slow == 1 and len(plats) == 3
     assert_allclose(fp.omega, [10.48, 20.96, 31.44], atol=0.01)
+
+
+def test_float32_samples_give_the_float64_results_bit_for_bit():
+    # A log read with keep_float32 holds float32 channels; the detector sums them in float64
+    # (rptcal.plateaus._block_sums), so it must give exactly what the same values in float64 give.
+    levels = [5.24 * k for k in (1, 3, 6, -2)]
+    t, omega, tau, _ = staircase(levels, outliers=[(2500, 40.0)], gap=(7000, 7050))
+    w32, q32 = omega.astype(np.float32), (tau + 150.0).astype(np.float32)  # a large mean
+    p32, (sw32, st32) = find_plateaus_with_stats(t, (w32, q32))
+    p64, (sw64, st64) = find_plateaus_with_stats(t, (w32.astype(float), q32.astype(float)))
+    assert p32 == p64 and len(p32) >= len(levels)
+    for a, b in ((sw32, sw64), (st32, st64)):
+        for name in ("mean", "std", "n", "n_rejected", "duration"):
+            np.testing.assert_array_equal(getattr(a, name), getattr(b, name))
+    # and the std of float32 samples of mean 150 N·m is not lost to cancellation: σ = 0.2
+    assert_allclose(st32.std, 0.2, rtol=0.1)
+    fp, _ = friction_plateaus(t, w32, q32)
+    assert fp.omega.dtype == np.float64 and fp.tau.dtype == np.float64
+
+
+@given(x=hnp.arrays(np.float32, st.integers(1, 400),
+                    elements=st.floats(-1e4, 1e4, width=32)),
+       b=st.integers(1, 30))
+@settings(max_examples=100, deadline=None)
+def test_block_sums_are_the_float64_block_sums(x, b):
+    from rptcal.plateaus import _block_sums
+
+    nb = x.size // b
+    mean, sumsq = _block_sums(x, b, nb, True)
+    ref = x[: nb * b].astype(np.float64).reshape(nb, b)
+    assert_allclose(mean, ref.mean(axis=1), rtol=1e-12, atol=1e-9)
+    assert_allclose(sumsq, (ref * ref).sum(axis=1), rtol=1e-12, atol=1e-9)
+    mean64, sumsq64 = _block_sums(x.astype(np.float64), b, nb, True)
+    np.testing.assert_array_equal(mean, mean64)  # the same values give the same bits
+    np.testing.assert_array_equal(sumsq, sumsq64)
+    assert _block_sums(x, b, nb, False)[1] is None
+
+
+def test_plateaus_resume_right_after_a_gap_or_missing_values():
+    # A hold of 6 s broken by a 50-ms gap (and, in a second log, 50 ms of NaN): the part after
+    # the break loses only the settling time, not the reach of the block filters as well.
+    t, omega, tau, windows = staircase([20.96], hold=6.0, gap=(3400, 3450))
+    plats = find_plateaus(t, (omega, tau))
+    assert len(plats) == 2
+    after = plats[1]
+    t_break = t[3399 + 1]  # the first sample after the gap
+    assert t_break + 0.5 <= after.t_start <= t_break + 0.5 + 0.04  # settle + ≤ 2 blocks
+    t, omega, tau, _ = staircase([20.96], hold=6.0)
+    tau = tau.copy()
+    tau[3400:3450] = np.nan
+    plats, (sw, st_) = find_plateaus_with_stats(t, (omega, tau))
+    assert len(plats) == 2 and np.isfinite(st_.mean).all()
+    assert t[3450] + 0.5 <= plats[1].t_start <= t[3450] + 0.5 + 0.04
+    assert all(p.stop <= 3400 or p.start >= 3450 for p in plats)  # no plateau holds a NaN
+
+
+def test_a_step_hidden_in_missing_values_splits_the_plateau():
+    # The speed steps while the log has no values (NaN): the values filled in for the filters
+    # must not hide the step, so no plateau spans it and the means are those of each side.
+    t, omega, tau, _ = staircase([20.96, 31.44], hold=4.0, ramp=0.02)
+    t_step = 4.42  # the end of the short ramp
+    gone = (t > t_step - 0.3) & (t < t_step + 0.3)
+    omega, tau = omega.copy(), tau.copy()
+    omega[gone] = np.nan
+    tau[gone] = np.nan
+    plats, (sw, _) = find_plateaus_with_stats(t, (omega, tau))
+    assert len(plats) == 2
+    assert_allclose(sw.mean, [20.96, 31.44], atol=0.01)
 
 
 def test_find_plateaus_errors_and_edge_cases():
