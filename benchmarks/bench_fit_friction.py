@@ -1,15 +1,18 @@
 """Benchmark: ``fit-friction`` on a one-hour 1 kHz log (3.6 M rows) against reading it with pandas.
 
 Targets (issue 4): the whole ``fit_friction`` command function (read, validate, find plateaus of both
-drivetrains, fit, write the fragment) in at most 2 × the time ``pandas.read_parquet`` needs for the
-same file, and a peak memory of at most 3 × the data's in-memory size.
+drivetrains, fit, hash the input, write the fragment) in at most 2 × the time ``pandas.read_parquet``
+needs for the same file, and a peak memory of at most 3 × the data's in-memory size.
+
+The machine this was tuned on (2 shared vCPUs) gave time ratios of 1.6–1.9 (five runs, median
+1.81) and memory ratios of 1.9–2.0; single runs vary by ±15 %, so run it a few times.
 
 The log is the committed synthetic hydraulic staircase (``datasets/friction_hydraulic.parquet``,
 both drivetrains, with its encoder quantisation, noise, outliers and gap) tiled in time to
 3.6 M rows and written to a temporary Parquet file with rptcal's own writer.
 
 Timing: both are run in this process after one warm-up each, then the median of ``--repeat`` runs
-(default 5) is taken, alternating the two. Each timed ``pandas.read_parquet`` follows an untimed
+(default 9) is taken, alternating the two. Each timed ``pandas.read_parquet`` follows an untimed
 one: the first pandas read after the command is some 30 % slower (the allocator and cache state
 the command leaves behind), which would flatter the ratio; the one after it is not. Memory: two
 fresh subprocesses run the command once after importing everything: one reads the peak resident
@@ -56,7 +59,7 @@ def hwm():
         line = next(x for x in fh if x.startswith("VmHWM:"))
     return int(line.split()[1]) * 1024
 from rptcal.io.logs import read_log
-run = (lambda: read_log(log)) if mode.startswith("log") else \
+run = (lambda: read_log(log, keep_float32=True)) if mode.startswith("log") else \
     (lambda: fit_friction([log], setup="hydraulic", output=out, force=True))
 if mode.endswith("rss"):
     before = rss()
@@ -98,7 +101,7 @@ def build_log(path: Path, rows: int, source: Path = SOURCE) -> None:
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--rows", type=int, default=3_600_000, help="rows of the log")
-    parser.add_argument("--repeat", type=int, default=5, help="timed runs of each (>= 3)")
+    parser.add_argument("--repeat", type=int, default=9, help="timed runs of each (>= 3)")
     parser.add_argument("--check", action="store_true", help="exit 1 when a target is missed")
     parser.add_argument("--source", type=Path, default=SOURCE, help="staircase log to tile")
     args = parser.parse_args()
@@ -132,7 +135,7 @@ def main() -> int:
             summary = fit_friction([log], setup="hydraulic", output=out, force=True)
             t_fit.append(time.perf_counter() - t)
             t = time.perf_counter()
-            read_log(log)
+            read_log(log, keep_float32=True)  # as fit_friction reads it
             t_log.append(time.perf_counter() - t)
         read_s, fit_s = statistics.median(t_read), statistics.median(t_fit)
         log_s = statistics.median(t_log)

@@ -34,6 +34,7 @@ import math
 import os
 import re
 from collections.abc import Sequence
+from concurrent.futures import Future
 from pathlib import Path
 from typing import Any
 
@@ -57,6 +58,7 @@ from rptcal.io.channels import load_channel_map
 from rptcal.io.fragment import make_fragment
 from rptcal.io.hdf5tree import Node
 from rptcal.io.logs import RigLog, read_log
+from rptcal.provenance import file_sha256_later
 
 __all__ = ["fit_friction", "SETUPS", "COMPONENTS", "component_from_name", "render_figure",
            "check_outputs"]
@@ -269,13 +271,16 @@ def fit_friction(logs: Sequence[str | os.PathLike], *, setup: str, output: str |
     # -- plateaus of every log, pooled per (runner, component) --------------------------------
     pooled: dict[tuple[int, str | None], list[FrictionPlateaus]] = {}
     sources: dict[tuple[int, str | None], list[str]] = {}
+    hashes: dict[str, Future[str]] = {}
     for path, comp in zip(paths, comps, strict=True):
-        log = read_log(path, channels=cmap)
+        log = read_log(path, channels=cmap, keep_float32=True)
+        # hash it for the provenance while its plateaus are found (its bytes are in the cache)
+        hashes.setdefault(str(path), file_sha256_later(path))
         for note in log.notes:
             info(f"{path}: {note}")
         for r in _runner_channels(log):
-            omega, tau = log[f"omega{r}"], log[f"tau{r}"]
-            plats, _ = friction_plateaus(log.t, omega, tau, omega_min=omega_min, settle=settle,
+            plats, _ = friction_plateaus(log.t, log[f"omega{r}"], log[f"tau{r}"],
+                                         omega_min=omega_min, settle=settle,
                                          min_duration=min_duration)
             what = f"runner{r}" + (f" {comp}" if comp else "")
             if len(plats) == 0:
@@ -412,6 +417,6 @@ def fit_friction(logs: Sequence[str | os.PathLike], *, setup: str, output: str |
                "channels": str(channels) if channels is not None else None}
     inputs: list[str | os.PathLike] = list(paths) + ([channels] if channels is not None else [])
     fragment = make_fragment("friction", groups, inputs, options=options,
-                             command="rptcal.fit_friction")
+                             command="rptcal.fit_friction", hashes=hashes)
     write_fragment_and_figure(out_path, fragment, plot_path, figure_bytes, force=force)
     return summary
