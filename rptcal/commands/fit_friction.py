@@ -275,7 +275,8 @@ def fit_friction(logs: Sequence[str | os.PathLike], *, setup: str, output: str |
     for path, comp in zip(paths, comps, strict=True):
         log = read_log(path, channels=cmap, keep_float32=True)
         # hash it for the provenance while its plateaus are found (its bytes are in the cache)
-        hashes.setdefault(str(path), file_sha256_later(path))
+        if str(path) not in hashes:
+            hashes[str(path)] = file_sha256_later(path)
         for note in log.notes:
             info(f"{path}: {note}")
         for r in _runner_channels(log):
