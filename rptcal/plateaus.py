@@ -39,7 +39,8 @@ robust scale the larger of 1.4826·MAD and (q99 − q1)/4.653 (both σ for Gauss
 does not collapse to zero on quantised data with few distinct levels); values farther than
 ``reject`` scales from the centre are outliers. :func:`find_plateaus_with_stats` applies this rule
 to the block means of each plateau and leaves out whole blocks (a block holding a torque spike),
-which costs a few samples and makes it fast on hour-long logs.
+which costs a few samples and makes it fast on hour-long logs; there the second scale is
+(q90 − q10)/2.563: a plateau has only tens of blocks, and the one with a spike would be their q99.
 """
 
 from __future__ import annotations
@@ -302,28 +303,39 @@ def despike(x, *, floor: float = 0.0, factor: float = 8.0, valid=None) -> np.nda
     return np.where(spikes, med, xb) if spikes.any() else xb
 
 
+#: Quantiles whose spread bounds the robust scale from below, and that spread in σ of a normal
+#: distribution: of samples, (q1, q99), so that quantised data with a level as rare as 1 % keeps
+#: it; of block means, (q10, q90), since a plateau has only tens of blocks and one block with a
+#: spike would be its q99 (block means of quantised data take many levels).
+_SPREAD_SAMPLES = (0.01, 0.99, 4.653)
+_SPREAD_BLOCKS = (0.10, 0.90, 2.563)
+
+
 def _centre_and_threshold(y: np.ndarray, starts: np.ndarray, stops: np.ndarray, reject: float,
-                          floor: float, most: int = _ROBUST_SUBSAMPLE
+                          floor: float, most: int = _ROBUST_SUBSAMPLE,
+                          spread: tuple[float, float, float] = _SPREAD_SAMPLES
                           ) -> tuple[np.ndarray, np.ndarray]:
     """Robust centre and rejection threshold of each slice ``y[start:stop]`` (vectorised).
 
     Estimated on ``most`` evenly spread values per slice (repeated for short slices), with one
-    percentile call over all slices.
+    percentile call over all slices. The scale is the larger of 1.4826·MAD and the spread of
+    the quantiles ``spread[:2]`` divided by ``spread[2]``.
     """
+    lo_q, hi_q, sigmas = spread
     lens = stops - starts
     k = np.arange(most)
     idx = starts[:, None] + (k[None, :] * lens[:, None]) // most
     sub = y[idx]
     if np.isnan(sub).any():
-        q1, centre, q99 = np.nanpercentile(sub, [1.0, 50.0, 99.0], axis=1)
+        q_lo, centre, q_hi = np.nanpercentile(sub, [100.0 * lo_q, 50.0, 100.0 * hi_q], axis=1)
         mad = np.nanpercentile(np.abs(sub - centre[:, None]), 50.0, axis=1)
     else:  # order statistics of the sorted rows (linear interpolation, as np.percentile)
         sub.sort(axis=1)
-        q1, centre, q99 = (_sorted_quantile(sub, q) for q in (0.01, 0.5, 0.99))
+        q_lo, centre, q_hi = (_sorted_quantile(sub, q) for q in (lo_q, 0.5, hi_q))
         dev = np.abs(sub - centre[:, None])
         dev.sort(axis=1)
         mad = _sorted_quantile(dev, 0.5)
-    scale = np.maximum(1.4826 * mad, (q99 - q1) / 4.653)
+    scale = np.maximum(1.4826 * mad, (q_hi - q_lo) / sigmas)
     thr = np.maximum(reject * scale, floor)
     return centre, thr
 
@@ -613,7 +625,8 @@ def find_plateaus_with_stats(t, signal, *, tol=None, min_tol=0.0, tol_factor: fl
     idx = np.repeat(b0 - offsets[:-1], nblk) + np.arange(offsets[-1])
     stats = []
     for xb, x2 in zip(det.means, det.sumsq, strict=True):
-        centre, thr = _centre_and_threshold(xb, b0, b1, reject, 0.0, most=_ROBUST_BLOCKS)
+        centre, thr = _centre_and_threshold(xb, b0, b1, reject, 0.0, most=_ROBUST_BLOCKS,
+                                            spread=_SPREAD_BLOCKS)
         v = xb[idx]
         c_rep = np.repeat(centre, nblk)
         dev = v - c_rep

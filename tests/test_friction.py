@@ -268,6 +268,18 @@ def test_plateau_statistics_resist_outliers():
     assert ss.n_rejected.sum() == 1
 
 
+@pytest.mark.parametrize("block", [0.02, 0.05])
+def test_a_spike_in_a_short_plateau_is_left_out(block):
+    # A 1.6-s steady part holds only ~30 blocks of 50 ms; the robust scale of its block means
+    # must not be set by the one block with the spike (it would be their 99th percentile).
+    levels = [15.72, 62.88]
+    t, omega, tau, windows = staircase(levels, hold=2.5, outliers=[(2600, 40.0), (5600, -40.0)])
+    plats, (sw, st_) = find_plateaus_with_stats(t, (omega, tau), block=block)
+    assert len(plats) == 2 and (st_.n_rejected >= 1).all()
+    assert_allclose(st_.mean, 0.02 * np.array(levels) + 2.0, atol=0.02)  # 4 σ of the mean
+    assert_allclose(st_.std, 0.2, rtol=0.1)
+
+
 def test_friction_plateaus_drop_standstill():
     t, omega, tau, _ = staircase([0.0, 10.48, 20.96, 31.44])
     fp, plats = friction_plateaus(t, omega, tau)
