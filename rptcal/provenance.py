@@ -7,11 +7,11 @@ import hashlib
 import shlex
 import subprocess
 import sys
-import threading
-from concurrent.futures import Future, ThreadPoolExecutor
+from concurrent.futures import Future
 from dataclasses import dataclass
 from pathlib import Path
 
+from rptcal.cores import worker_pool
 from rptcal.errors import InputError
 
 PROVENANCE_COLUMNS = ("path", "sha256", "fragment", "command", "creator_version")
@@ -50,16 +50,13 @@ def file_sha256(path: str | Path) -> str:
     return h.hexdigest()
 
 
-_HASH_POOL: ThreadPoolExecutor | None = None
-_HASH_POOL_LOCK = threading.Lock()
-
-
 def file_sha256_later(path: str | Path) -> Future[str]:
     """Start :func:`file_sha256` of ``path`` in a background thread and return its future.
 
     A command that has just read an input (so its bytes are in the page cache) calls this and
-    goes on computing; ``hashlib`` releases the GIL while it hashes, so on a machine with a free
-    core the hash costs no wall time. The future's ``result()`` is the digest, or raises the
+    goes on computing; the hash runs in :func:`rptcal.cores.worker_pool`, and ``hashlib``
+    releases the GIL while it hashes, so on a machine with a free core it costs little wall
+    time. The future's ``result()`` is the digest, or raises the
     :class:`~rptcal.errors.InputError` of :func:`file_sha256`. The hash is of the file as it is
     when the thread reads it, as with :func:`file_sha256` called later.
 
@@ -73,11 +70,7 @@ def file_sha256_later(path: str | Path) -> Future[str]:
     concurrent.futures.Future
         Resolves to the 64-hex-digit SHA-256.
     """
-    global _HASH_POOL
-    with _HASH_POOL_LOCK:
-        if _HASH_POOL is None:
-            _HASH_POOL = ThreadPoolExecutor(1, thread_name_prefix="rptcal-sha256")
-        return _HASH_POOL.submit(file_sha256, path)
+    return worker_pool().submit(file_sha256, path)
 
 
 def command_line(default: str | None = None) -> str:

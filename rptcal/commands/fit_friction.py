@@ -34,7 +34,7 @@ import math
 import os
 import re
 from collections.abc import Sequence
-from concurrent.futures import Future
+from concurrent.futures import Future, wait
 from pathlib import Path
 from typing import Any
 
@@ -42,6 +42,7 @@ import numpy as np
 
 from rptcal.commands.outputs import write_fragment_and_figure
 from rptcal.console import info, warn
+from rptcal.cores import usable_cores, worker_pool
 from rptcal.errors import ComputationError, InputError
 from rptcal.friction import (
     ROBUST_LOSSES,
@@ -125,6 +126,21 @@ def _components(logs: Sequence[Path], setup: str, component) -> list[str | None]
                              "'pmsm' (give --component, or name the file with _im or _pmsm)")
         out.append(c)
     return out
+
+
+def _each_in_threads(fn, items: list) -> list:
+    """``[fn(x) for x in items]``: the first in this thread, the others in the worker pool
+    (:func:`rptcal.cores.worker_pool`). The drivetrains of a log are independent, and numpy
+    releases the GIL in their array work."""
+    if len(items) < 2 or usable_cores() < 2:
+        return [fn(x) for x in items]
+    rest = [worker_pool().submit(fn, x) for x in items[1:]]
+    try:
+        first = fn(items[0])
+    except BaseException:
+        wait(rest)  # leave no work running behind an error
+        raise
+    return [first, *(f.result() for f in rest)]  # re-raises a worker's error
 
 
 def check_outputs(output: str | os.PathLike, plot: str | os.PathLike | None, force: bool
@@ -279,10 +295,13 @@ def fit_friction(logs: Sequence[str | os.PathLike], *, setup: str, output: str |
             hashes[str(path)] = file_sha256_later(path)
         for note in log.notes:
             info(f"{path}: {note}")
-        for r in _runner_channels(log):
-            plats, _ = friction_plateaus(log.t, log[f"omega{r}"], log[f"tau{r}"],
-                                         omega_min=omega_min, settle=settle,
-                                         min_duration=min_duration)
+        runners = _runner_channels(log)
+
+        def plateaus_of(r: int, log: RigLog = log) -> FrictionPlateaus:
+            return friction_plateaus(log.t, log[f"omega{r}"], log[f"tau{r}"],
+                                     omega_min=omega_min, settle=settle,
+                                     min_duration=min_duration)[0]
+        for r, plats in zip(runners, _each_in_threads(plateaus_of, runners), strict=True):
             what = f"runner{r}" + (f" {comp}" if comp else "")
             if len(plats) == 0:
                 raise ComputationError(f"{path}: {what}: no speed plateau found (channels "
