@@ -4,8 +4,8 @@ Targets (issue 4): the whole ``fit_friction`` command function (read, validate, 
 drivetrains, fit, hash the input, write the fragment) in at most 2 × the time ``pandas.read_parquet``
 needs for the same file, and a peak memory of at most 3 × the data's in-memory size.
 
-The machine this was tuned on (2 shared vCPUs) gave time ratios of 1.6–1.9 (five runs, median
-1.81) and memory ratios of 1.9–2.0; single runs vary by ±15 %, so run it a few times.
+The machine this was tuned on (2 shared vCPUs) gave time ratios of 1.74–1.88 (six runs, median
+1.77) and memory ratios of 1.9–2.1; its single timings vary by ±15 %, so run it a few times.
 
 The log is the committed synthetic hydraulic staircase (``datasets/friction_hydraulic.parquet``,
 both drivetrains, with its encoder quantisation, noise, outliers and gap) tiled in time to
