@@ -137,3 +137,22 @@ def test_report_refuses_existing_and_leaves_nothing_on_error(first_run, tmp_path
     assert Path(json.loads(res.stdout)["index"]).exists()
     res = runner.invoke(app, ["report", bundle, "-o", str(out)])
     assert res.exit_code == 1 and "output exists" in res.stderr
+
+
+def test_fig6_draws_the_drivetrain_table_where_both_machines_were_measured(first_run):
+    # The IM is measured in both directions, the PMSM in one: their sum is drawn only where
+    # both are measured (outside it one table would be extrapolated, not measured).
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from rptcal.bundle import load
+    from rptcal.report.figures import friction_figure
+
+    tmp, _, summary = first_run
+    bundle = load(summary["bundle"]["path"])
+    fig = friction_figure(bundle)
+    for ax in fig.axes:
+        lines = [ln for ln in ax.get_lines() if "drivetrain" in (ln.get_label() or "")]
+        assert len(lines) == 1
+        x = lines[0].get_xdata()
+        assert x.min() > 0.0 and x.max() == pytest.approx(157.2, abs=0.1)

@@ -53,8 +53,12 @@ def friction_figure(bundle) -> Figure | None:
                         panel=f"runner{r}"))
             if "omega" in d:
                 w = np.asarray(d["omega"], dtype=float)
+                lo, hi = float(w.min()), float(w.max())
+                if "omega_im" in d and "omega_pmsm" in d:  # where both machines were measured
+                    wi, wp = (np.asarray(d[f"omega_{c}"], dtype=float) for c in ("im", "pmsm"))
+                    lo, hi = max(wi.min(), wp.min(), lo), min(wi.max(), wp.max(), hi)
                 series.append(FrictionSeries("emulator drivetrain (IM + PMSM)", model=FrictionTable(
-                    w, d["tau"]), setup="emulator", omega_range=(float(w.min()), float(w.max())),
+                    w, d["tau"]), setup="emulator", omega_range=(float(lo), float(hi)),
                     panel=f"runner{r}"))
     if not series:
         return None
