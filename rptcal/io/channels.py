@@ -10,20 +10,45 @@ A channel map is a TOML file with one entry per canonical channel, at the top le
 
 The raw name may carry a unit in brackets. If the file's column has no unit, the map's unit is
 applied (``"T40B_1 [kN·m]"`` maps a unit-less column and says it is in kN·m); if both give a unit
-they must agree. Columns the map does not mention keep their own names.
+they must agree (two spellings of one unit, ``1/min`` and ``rpm``, agree). Columns the map does
+not mention keep their own names.
+
+Each canonical channel measures one quantity (:data:`CHANNEL_SI`: ``t`` a time, ``omega1`` an
+angular speed, ``tau_set2`` a torque …); :func:`check_channel_unit` rejects a unit of another
+quantity (``omega1 [N·m]``), using the SI unit the unit table gives for each unit.
 """
 
 from __future__ import annotations
 
 import os
+import re
 import tomllib
 from collections.abc import Iterable
 from pathlib import Path
 
 from rptcal.errors import ConfigError, InputError
-from rptcal.io.units import normalize_unit, split_unit
+from rptcal.io.units import UNITS, is_known_unit, lookup_unit, normalize_unit, split_unit
 
-__all__ = ["ChannelMap", "load_channel_map", "apply_channel_map"]
+__all__ = ["ChannelMap", "load_channel_map", "apply_channel_map", "CHANNEL_SI", "channel_si",
+           "check_channel_unit"]
+
+#: The SI unit of each canonical channel (SPEC §1, §3, docs/variables.md): a full-match name
+#: pattern → the SI unit of the unit table (:data:`rptcal.io.units.UNITS`). The trailing digits
+#: are the drivetrain index.
+CHANNEL_SI: tuple[tuple[str, str], ...] = (
+    (r"t", "s"),
+    (r"omega\d*", "rad/s"),
+    (r"domega\d*", "rad/s²"),
+    (r"theta\d*", "rad"),
+    (r"tau(?:_[A-Za-z]+)?\d*", "N·m"),  # tau1, tau_set1, tau_h1, tau_m2, tau_f …
+    (r"Q", "m³/s"),
+    (r"h(?:_[A-Za-z]+)?\d*|fallhead", "m"),
+    (r"lambda\d*|zeta|Ch\d*|eta\d*", "1"),
+    (r"alpha\d*", "N·m·s"),
+    (r"beta\d*", "N·m"),
+    (r"J\d*", "kg·m²"),
+)
+_CHANNEL_SI = tuple((re.compile(pattern), si) for pattern, si in CHANNEL_SI)
 
 
 class ChannelMap(dict):
@@ -102,6 +127,9 @@ def load_channel_map(path: str | os.PathLike) -> ChannelMap:
 
 
 def _same_unit(a: str, b: str) -> bool:
+    """Whether two spellings give the same unit (``1/min`` and ``rpm``; unknown: same text)."""
+    if is_known_unit(a) and is_known_unit(b):
+        return lookup_unit(a) == lookup_unit(b)
     return normalize_unit(a) == normalize_unit(b)
 
 
@@ -165,3 +193,68 @@ def apply_channel_map(columns: Iterable[str], cmap: dict[str, str] | None,
             raise InputError(f"{path}: column '{column}' is mapped twice{by_map}")
         result[column] = f"{canonical} [{unit}]" if unit is not None else canonical
     return result
+
+
+def channel_si(name: str) -> str | None:
+    """The SI unit of a canonical channel (:data:`CHANNEL_SI`), ``None`` for other names.
+
+    Parameters
+    ----------
+    name : str
+        A canonical column name without unit, e.g. ``"omega1"``.
+
+    Returns
+    -------
+    str or None
+        The SI unit, e.g. ``"rad/s"``.
+    """
+    for pattern, si in _CHANNEL_SI:
+        if pattern.fullmatch(name):
+            return si
+    return None
+
+
+def _a(quantity: str) -> str:
+    """``quantity`` with its indefinite article (none for "dimensionless")."""
+    if quantity == "dimensionless":
+        return quantity
+    return ("an " if quantity[:1] in "aeiou" else "a ") + quantity
+
+
+def _expected(si: str) -> str:
+    """``an angular speed (rad/s, rpm, …)``: the quantity of ``si`` and a few of its units."""
+    examples = [u.symbol for u in UNITS.values() if u.si == si]
+    shown = ", ".join(examples[:2]) + (", …" if len(examples) > 2 else "")
+    quantity = UNITS[si].quantity if si in UNITS else si
+    return f"{_a(quantity)} ({shown})" if quantity != "dimensionless" else \
+        f"a dimensionless value ({shown})"
+
+
+def check_channel_unit(name: str, unit: str | None, *, where: str = "") -> None:
+    """Check that a unit measures the quantity of a canonical channel.
+
+    Parameters
+    ----------
+    name : str
+        The canonical column name, e.g. ``"omega1"``; names without a quantity in
+        :data:`CHANNEL_SI` accept any known unit.
+    unit : str or None
+        The unit the column is given in (``None``: SI, nothing to check).
+    where : str
+        Context for the error message (file and column).
+
+    Raises
+    ------
+    InputError
+        The unit is unknown, or of another quantity:
+        ``f.csv: column 'omega1 [N·m]': unit 'N·m' is a torque, expected an angular speed
+        (rad/s, rpm, …)``.
+    """
+    if unit is None:
+        return
+    found = lookup_unit(unit, where=where)
+    si = channel_si(name)
+    if si is None or found.si == si:
+        return
+    prefix = f"{where}: " if where else ""
+    raise InputError(f"{prefix}unit '{unit}' is {_a(found.quantity)}, expected {_expected(si)}")

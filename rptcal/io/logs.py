@@ -9,9 +9,11 @@ An hour at 1 kHz is millions of rows, so :func:`read_log` takes the lean path of
 :func:`~rptcal.io.tables.read_numeric_columns` (Parquet / HDF5 / MATLAB with numeric columns
 only: float64 arrays straight from the file, no DataFrame) and falls back to
 :func:`~rptcal.io.tables.read_table` and :func:`log_from_frame` for everything else; both give
-the same log, the same notes and the same errors. The checks are vectorised, and the median step
-that defines a gap is bracketed by counting rather than computed by sorting whenever the bracket
-decides every gap and its note.
+the same log, the same notes and the same errors. An MDF log (``.mf4``, ``.mdf``) has its
+channels resampled onto one time base first (:mod:`rptcal.io.mdf`; ``rate`` sets a uniform one),
+and a ``t`` of dates and times becomes seconds from its first sample (noted). The checks are
+vectorised, and the median step that defines a gap is bracketed by counting rather than computed
+by sorting whenever the bracket decides every gap and its note.
 """
 
 from __future__ import annotations
@@ -25,6 +27,7 @@ import numpy as np
 import pandas as pd
 
 from rptcal.errors import InputError
+from rptcal.io.mdf import MDF_SUFFIXES
 from rptcal.io.tables import all_finite, numeric_column, read_numeric_columns, read_table
 
 __all__ = ["KNOWN_CHANNELS", "GAP_FACTOR", "RigLog", "read_log", "log_from_frame"]
@@ -36,6 +39,7 @@ KNOWN_CHANNELS = ("omega1", "omega2", "tau1", "tau2", "tau_set1", "tau_set2")
 GAP_FACTOR = 5.0
 
 _MAX_GAP_NOTES = 10
+_MAX_SKIPPED_NOTED = 10
 _RUNNER_CHANNEL = re.compile(r"^(?:omega|tau)(\d+)$")
 
 
@@ -229,6 +233,19 @@ def _missing_note(name: str, values: np.ndarray, t: np.ndarray, finite: bool | N
             f"(first at row {missing[0] + 1}, t={t[missing[0]]:.6g} s)")
 
 
+def _read_notes(source: str, time_origin: str | None, skipped: list[str]) -> list[str]:
+    """Notes on how the file was read: a datetime ``t``, the channels of an MDF file left out."""
+    notes = []
+    if time_origin is not None:
+        notes.append(f"column 't': dates and times converted to seconds from the first sample "
+                     f"({time_origin})")
+    if skipped and source.lower().endswith(MDF_SUFFIXES):
+        more = f", … {len(skipped) - _MAX_SKIPPED_NOTED} more" \
+            if len(skipped) > _MAX_SKIPPED_NOTED else ""
+        notes.append(f"channels not read: {', '.join(skipped[:_MAX_SKIPPED_NOTED])}{more}")
+    return notes
+
+
 def log_from_frame(frame: pd.DataFrame, path: str | None = None) -> RigLog:
     """Validate a table (from :func:`~rptcal.io.tables.read_table`) as a rig log.
 
@@ -260,7 +277,7 @@ def log_from_frame(frame: pd.DataFrame, path: str | None = None) -> RigLog:
     t = numeric_column(frame, "t", allow_nan=True)
     gap_notes = _check_time(source, t)
 
-    notes: list[str] = []
+    notes = _read_notes(source, frame.attrs.get("time_origin"), frame.attrs.get("skipped") or [])
     channels: dict[str, np.ndarray] = {}
     for name in frame.columns:
         if name == "t":
@@ -279,13 +296,15 @@ def log_from_frame(frame: pd.DataFrame, path: str | None = None) -> RigLog:
 
 
 def read_log(path: str | os.PathLike, *, channels: Mapping[str, str] | str | os.PathLike |
-             None = None, group: str | None = None, keep_float32: bool = False) -> RigLog:
-    """Read and validate a rig log (SPEC §3.3).
+             None = None, group: str | None = None, keep_float32: bool = False,
+             rate: float | None = None) -> RigLog:
+    """Read and validate a rig log (SPEC §3.3, §7.2).
 
     Parameters
     ----------
     path : str or path-like
-        CSV, Parquet, HDF5 or .mat file (see :func:`~rptcal.io.tables.read_table`).
+        CSV, Parquet, HDF5, .mat or MDF (.mf4, .mdf) file (see
+        :func:`~rptcal.io.tables.read_table`).
     channels : dict, str, path-like or None
         Channel map (canonical → raw logger name) or its TOML file.
     group : str or None
@@ -294,6 +313,9 @@ def read_log(path: str | os.PathLike, *, channels: Mapping[str, str] | str | os.
         Keep channels stored as float32 in SI (Parquet, HDF5, MATLAB) as float32 instead of
         float64: half the memory and read time of a long log, for consumers that accept
         float32 (:func:`rptcal.friction.friction_plateaus` does). ``t`` is float64 always.
+    rate : float or None
+        MDF only: resample the channels onto a uniform time base of this rate [Hz] instead of
+        the fastest channel's time stamps.
 
     Returns
     -------
@@ -306,9 +328,10 @@ def read_log(path: str | os.PathLike, *, channels: Mapping[str, str] | str | os.
         See :func:`~rptcal.io.tables.read_table` and :func:`log_from_frame`.
     """
     lean = read_numeric_columns(path, channels=channels, group=group, required=("t",),
-                                booleans=(), keep_float32=keep_float32)
+                                booleans=(), keep_float32=keep_float32, rate=rate)
     if lean is None:  # text columns, a pandas index, CSV, or something to report
-        frame = read_table(path, channels=channels, group=group, required=("t",), booleans=())
+        frame = read_table(path, channels=channels, group=group, required=("t",), booleans=(),
+                           rate=rate)
         return log_from_frame(frame, str(path))
     source = str(path)
     channels_ = dict(lean.columns)
@@ -317,7 +340,8 @@ def read_log(path: str | os.PathLike, *, channels: Mapping[str, str] | str | os.
         t = t.astype(np.float64)
         t.flags.writeable = False
     gap_notes = _check_time(source, t, lean.finite.get("t"))
-    notes = [note for name, values in channels_.items()
-             if (note := _missing_note(name, values, t, lean.finite.get(name))) is not None]
+    notes = _read_notes(source, None, lean.skipped)
+    notes += [note for name, values in channels_.items()
+              if (note := _missing_note(name, values, t, lean.finite.get(name))) is not None]
     del lean
     return RigLog(path=source, t=t, channels=channels_, notes=notes + gap_notes)

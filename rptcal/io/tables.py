@@ -5,7 +5,10 @@
 ``.csv``, ``.txt``, ``.tsv``
     Text with a header line. The delimiter is detected (``,`` ``;`` tab ``|`` or blanks); with ``;``
     and numbers such as ``1,5`` the decimal separator is the comma. UTF-8 (with or without BOM),
-    falling back to Latin-1.
+    falling back to Latin-1. A units row right under the header (HBK catman, dSPACE ControlDesk:
+    ``s, rad/s, N·m`` or ``[s], [rpm]``, empty cells for no unit) is recognised when every
+    non-empty cell is a known unit or in brackets, and applies as ``name [unit]`` headers do; it
+    is not a data row (the rows of error messages are counted after it).
 ``.parquet``, ``.pq``
     Any Parquet table (a named pandas index becomes a column).
 ``.h5``, ``.hdf5``, ``.hdf``
@@ -19,10 +22,19 @@
     single struct whose fields are the columns. Column and row vectors are flattened, char arrays
     and cell arrays of char become strings, ``logical`` becomes bool. Scalar variables beside
     vector columns are metadata and are skipped (listed in ``df.attrs["skipped"]``).
+``.mf4``, ``.mdf``
+    ASAM MDF 4 or 3, read with asammdf (:mod:`rptcal.io.mdf`): names and units from the file,
+    every channel resampled onto one time base ``t`` (the fastest data group's time stamps, or a
+    uniform raster of ``rate`` Hz). A channel with a unit rptcal does not know is skipped unless
+    it is a canonical channel or mapped by the channel map (a logger records many channels that
+    no command reads).
 
 The columns are then renamed to canonical names (channel map first, then the ``[unit]`` stripped),
 numeric columns are converted to SI float64, and other columns (``mode``, ``run_id``) are kept as
-strings; ``converged`` is parsed to bool. Every error is an :class:`~rptcal.errors.InputError` with
+strings; ``converged`` is parsed to bool. A unit must measure the quantity of its canonical
+channel (:func:`~rptcal.io.channels.check_channel_unit`: ``omega1 [N·m]`` is an error). A ``t``
+column of dates and times (ISO 8601 text, or a datetime64 column) becomes float seconds from its
+first sample, and must increase. Every error is an :class:`~rptcal.errors.InputError` with
 one line naming the file, the column and the 1-based data row (the header is not counted).
 
 :func:`read_numeric_columns` is the lean path for the common case of a long table that holds
@@ -51,14 +63,16 @@ import pandas as pd
 from rptcal.cores import usable_cores
 from rptcal.errors import InputError
 from rptcal.io.atomic import atomic_write
-from rptcal.io.channels import apply_channel_map, load_channel_map
-from rptcal.io.units import Unit, lookup_unit, split_unit, to_si
+from rptcal.io.channels import apply_channel_map, channel_si, check_channel_unit, load_channel_map
+from rptcal.io.mdf import MDF_SUFFIXES, read_mdf_columns
+from rptcal.io.units import Unit, is_known_unit, lookup_unit, split_unit, to_si
 
 __all__ = [
     "TEXT_SUFFIXES",
     "PARQUET_SUFFIXES",
     "HDF5_SUFFIXES",
     "MAT_SUFFIXES",
+    "MDF_SUFFIXES",
     "read_table",
     "NumericColumns",
     "all_finite",
@@ -72,7 +86,7 @@ TEXT_SUFFIXES = (".csv", ".txt", ".tsv")
 PARQUET_SUFFIXES = (".parquet", ".pq")
 HDF5_SUFFIXES = (".h5", ".hdf5", ".hdf")
 MAT_SUFFIXES = (".mat",)
-_ALL_SUFFIXES = TEXT_SUFFIXES + PARQUET_SUFFIXES + HDF5_SUFFIXES + MAT_SUFFIXES
+_ALL_SUFFIXES = TEXT_SUFFIXES + PARQUET_SUFFIXES + HDF5_SUFFIXES + MAT_SUFFIXES + MDF_SUFFIXES
 
 _HDF5_SIGNATURE = b"\x89HDF\r\n\x1a\n"
 _TRUE = {"true", "t", "yes", "y", "1", "1.0", "on"}
@@ -86,7 +100,8 @@ _FALSE = {"false", "f", "no", "n", "0", "0.0", "off"}
 def read_table(path: str | os.PathLike, *, channels: Mapping[str, str] | str | os.PathLike |
                None = None, group: str | None = None, required: Iterable[str] = (),
                booleans: Iterable[str] = ("converged",),
-               text: Iterable[str] = ("mode", "run_id")) -> pd.DataFrame:
+               text: Iterable[str] = ("mode", "run_id"), rate: float | None = None
+               ) -> pd.DataFrame:
     """Read a table file into a DataFrame with canonical column names and SI values.
 
     Parameters
@@ -104,20 +119,27 @@ def read_table(path: str | os.PathLike, *, channels: Mapping[str, str] | str | o
     text : iterable of str
         Canonical columns always kept as strings, even if they look numeric (run ids ``1, 2``
         stay ``"1", "2"``).
+    rate : float or None
+        MDF only: resample every channel onto a uniform raster of this rate [Hz] instead of
+        the fastest channel's time stamps.
 
     Returns
     -------
     pandas.DataFrame
         Columns renamed to canonical names; numeric columns float64 in SI; non-numeric columns
         as strings. ``attrs["path"]`` is the file, ``attrs["units"]`` maps each column to the unit
-        it was given in (``None`` if it had none), ``attrs["skipped"]`` lists ignored entries.
+        it was given in (``None`` if it had none), ``attrs["skipped"]`` lists ignored entries,
+        ``attrs["time_origin"]`` is the first date and time of a datetime ``t`` (ISO 8601), else
+        ``None``.
 
     Raises
     ------
     InputError
-        The file is missing, unreadable, empty or of unknown format; a unit is unknown; a column
-        with a unit holds a non-number; two columns give the same name; a required column is
-        missing; HDF5/MATLAB columns differ in length.
+        The file is missing, unreadable, empty or of unknown format; a unit is unknown or of the
+        wrong quantity for its channel (also in a units row); a column with a unit holds a
+        non-number; a datetime ``t`` does not increase; two columns give the same name; a
+        required column is missing; HDF5/MATLAB columns differ in length; ``rate`` is given for
+        a file that is not MDF.
     """
     source = Path(path)
     if not source.exists():
@@ -127,6 +149,10 @@ def read_table(path: str | os.PathLike, *, channels: Mapping[str, str] | str | o
     if source.stat().st_size == 0:
         raise InputError(f"{source}: empty file")
     suffix = source.suffix.lower()
+    _check_rate(source, rate)
+    cmap = channels
+    if cmap is not None and not isinstance(cmap, Mapping):
+        cmap = load_channel_map(cmap)
     skipped: list[str] = []
     if suffix in TEXT_SUFFIXES:
         raw = _read_text(source)
@@ -136,6 +162,8 @@ def read_table(path: str | os.PathLike, *, channels: Mapping[str, str] | str | o
         raw = _frame_from_columns(source, _read_hdf5(source, group, skipped), skipped)
     elif suffix in MAT_SUFFIXES:
         raw = _frame_from_columns(source, _read_mat(source, group, skipped), skipped)
+    elif suffix in MDF_SUFFIXES:
+        raw = _frame_from_columns(source, _read_mdf(source, rate, cmap, skipped), skipped)
     else:
         known = ", ".join(_ALL_SUFFIXES)
         raise InputError(f"{source}: unknown table format '{source.suffix}' (known: {known})")
@@ -145,23 +173,25 @@ def read_table(path: str | os.PathLike, *, channels: Mapping[str, str] | str | o
     if raw.shape[0] == 0:
         raise InputError(f"{source}: no data rows")
 
-    cmap = channels
-    if cmap is not None and not isinstance(cmap, Mapping):
-        cmap = load_channel_map(cmap)
     renames = apply_channel_map([str(c) for c in raw.columns], cmap, source)
     bool_names = set(booleans)
     text_names = set(text)
+    what = _column_word(suffix)
 
     data: dict[str, object] = {}
     units: dict[str, str | None] = {}
     origin: dict[str, str] = {}
+    time_origin: str | None = None
     for position, column in enumerate(raw.columns):
         raw_name = str(column)
-        name, unit = _canonical_name(source, position, raw_name, renames, origin)
+        name, unit = _canonical_name(source, position, raw_name, renames, origin, what)
         series = raw.iloc[:, position]
-        where = f"{source}: column '{raw_name}'"
+        where = f"{source}: {what} '{raw_name}'"
         if name in bool_names:
             data[name] = _parse_bool(series, where)
+        elif name == TIME and unit is None and \
+                (dated := _datetime_seconds(series, where)) is not None:
+            data[name], time_origin = dated
         elif name in text_names and unit is None:
             data[name] = _as_text(series)
         elif unit is not None:
@@ -178,7 +208,28 @@ def read_table(path: str | os.PathLike, *, channels: Mapping[str, str] | str | o
     frame.attrs["path"] = str(source)
     frame.attrs["units"] = units
     frame.attrs["skipped"] = skipped
+    frame.attrs["time_origin"] = time_origin
     return frame
+
+
+#: The canonical name of the time column.
+TIME = "t"
+
+
+def _column_word(suffix: str) -> str:
+    """What a column is called in messages: an MDF file has channels."""
+    return "channel" if suffix in MDF_SUFFIXES else "column"
+
+
+def _check_rate(source: Path, rate: float | None) -> None:
+    if rate is None:
+        return
+    if source.suffix.lower() not in MDF_SUFFIXES:
+        raise InputError(f"{source}: a sample rate (--rate {rate:g}) applies to MDF logs "
+                         f"({', '.join(MDF_SUFFIXES)}) only: this file has one time column")
+    if not (isinstance(rate, int | float) and np.isfinite(rate) and rate > 0):
+        raise InputError(f"{source}: the sample rate must be a positive number of Hz, got "
+                         f"{rate!r}")
 
 
 @dataclass
@@ -221,7 +272,8 @@ def read_numeric_columns(path: str | os.PathLike, *,
                          group: str | None = None, required: Iterable[str] = (),
                          booleans: Iterable[str] = ("converged",),
                          text: Iterable[str] = ("mode", "run_id"),
-                         keep_float32: bool = False) -> NumericColumns | None:
+                         keep_float32: bool = False, rate: float | None = None
+                         ) -> NumericColumns | None:
     """Read a table whose columns are all numbers into float64 SI arrays, without a DataFrame.
 
     The lean path of :func:`read_table` for long logs: Parquet is read row group by row group
@@ -233,7 +285,7 @@ def read_numeric_columns(path: str | os.PathLike, *,
     Parameters
     ----------
     path : str or path-like
-        A Parquet, HDF5 or MATLAB file (text files always take the general path).
+        A Parquet, HDF5, MATLAB or MDF file (text files always take the general path).
     channels : dict, str, path-like or None
         A channel map (canonical → raw logger name) or the path of its TOML file.
     group : str or None
@@ -246,6 +298,8 @@ def read_numeric_columns(path: str | os.PathLike, *,
     keep_float32 : bool
         Keep a column stored as float32 (and in SI already) as float32: half the memory and
         no cast, for long logs whose consumers accept float32. Others are float64 always.
+    rate : float or None
+        MDF only: the rate of a uniform time base [Hz] (see :func:`read_table`).
 
     Returns
     -------
@@ -258,32 +312,38 @@ def read_numeric_columns(path: str | os.PathLike, *,
     """
     source = Path(path)
     suffix = source.suffix.lower()
-    if suffix not in PARQUET_SUFFIXES + HDF5_SUFFIXES + MAT_SUFFIXES:
+    if suffix not in PARQUET_SUFFIXES + HDF5_SUFFIXES + MAT_SUFFIXES + MDF_SUFFIXES:
         return None
+    if rate is not None and suffix not in MDF_SUFFIXES:
+        return None  # read_table says why
     reader: _ParquetNumeric | _ArrayNumeric | None = None
     try:
         if not source.is_file() or source.stat().st_size == 0:
             return None
         skipped: list[str] = []
+        cmap = channels
+        if cmap is not None and not isinstance(cmap, Mapping):
+            cmap = load_channel_map(cmap)
         if suffix in PARQUET_SUFFIXES:
             reader = _ParquetNumeric(source)
         elif suffix in HDF5_SUFFIXES:
             reader = _ArrayNumeric(_read_hdf5(source, group, skipped))
-        else:
+        elif suffix in MAT_SUFFIXES:
             reader = _ArrayNumeric(_read_mat(source, group, skipped))
-        cmap = channels
-        if cmap is not None and not isinstance(cmap, Mapping):
-            cmap = load_channel_map(cmap)
+        else:
+            _check_rate(source, rate)
+            reader = _ArrayNumeric(_read_mdf(source, rate, cmap, skipped))
         renames = apply_channel_map(reader.names, cmap, source)
         bool_names, text_names = set(booleans), set(text)
+        what = _column_word(suffix)
         plan: list[tuple[str, str, Unit | None]] = []  # (raw name, canonical name, unit)
         units: dict[str, str | None] = {}
         origin: dict[str, str] = {}
         for position, raw_name in enumerate(reader.names):
-            name, unit = _canonical_name(source, position, raw_name, renames, origin)
+            name, unit = _canonical_name(source, position, raw_name, renames, origin, what)
             if name in bool_names or (name in text_names and unit is None):
                 return None
-            where = f"{source}: column '{raw_name}'"
+            where = f"{source}: {what} '{raw_name}'"
             plan.append((raw_name, name, lookup_unit(unit, where=where) if unit else None))
             units[name] = unit
         _check_required(source, required, list(units))
@@ -489,15 +549,20 @@ class _ArrayNumeric:
 
 
 def _canonical_name(source: Path, position: int, raw_name: str, renames: Mapping[str, str],
-                    origin: dict[str, str]) -> tuple[str, str | None]:
-    """The canonical name and unit of column ``position`` (recorded in ``origin``)."""
+                    origin: dict[str, str], what: str = "column") -> tuple[str, str | None]:
+    """The canonical name and unit of column ``position`` (recorded in ``origin``).
+
+    The unit must be known and measure the channel's quantity (``omega1 [N·m]`` is an error).
+    """
     name, unit = split_unit(renames.get(raw_name, raw_name))
     if not name:
-        raise InputError(f"{source}: column {position + 1} ('{raw_name}') has no name")
+        raise InputError(f"{source}: {what} {position + 1} ('{raw_name}') has no name")
     if name in origin:
-        raise InputError(f"{source}: columns '{origin[name]}' and '{raw_name}' both give "
+        raise InputError(f"{source}: {what}s '{origin[name]}' and '{raw_name}' both give "
                          f"the column '{name}'")
     origin[name] = raw_name
+    mapped = f" (mapped to '{name}')" if split_unit(raw_name)[0] != name else ""
+    check_channel_unit(name, unit, where=f"{source}: {what} '{raw_name}'{mapped}")
     return name, unit
 
 
@@ -576,7 +641,8 @@ def bool_column(df: pd.DataFrame, name: str) -> np.ndarray:
     return _parse_bool(df[name], f"{source}: column '{name}'")
 
 
-def write_table(df: pd.DataFrame, path: str | os.PathLike, *, force: bool = False) -> Path:
+def write_table(df: pd.DataFrame, path: str | os.PathLike, *, force: bool = False,
+                metadata: str | None = None) -> Path:
     """Write a table atomically, format by suffix.
 
     ``.csv`` (comma, full float precision), ``.parquet``/``.pq`` (zstd), ``.h5``/``.hdf5``/``.hdf``
@@ -591,6 +657,9 @@ def write_table(df: pd.DataFrame, path: str | os.PathLike, *, force: bool = Fals
         The output file.
     force : bool
         Replace an existing file.
+    metadata : str, optional
+        Text (JSON) stored with the table: the Parquet schema's key ``rptcal``, the HDF5 root
+        attribute ``rptcal``; a CSV has no place for it (see :func:`read_table_metadata`).
 
     Returns
     -------
@@ -618,10 +687,51 @@ def write_table(df: pd.DataFrame, path: str | os.PathLike, *, force: bool = Fals
         if suffix == ".csv":
             plain.to_csv(tmp, index=False, lineterminator="\n")
         elif suffix in PARQUET_SUFFIXES:
-            plain.to_parquet(tmp, index=False, compression="zstd")
+            if metadata is None:
+                plain.to_parquet(tmp, index=False, compression="zstd")
+            else:
+                import pyarrow as pa
+                import pyarrow.parquet as pq
+
+                table = pa.Table.from_pandas(plain, preserve_index=False)
+                meta = dict(table.schema.metadata or {})
+                meta[b"rptcal"] = metadata.encode("utf-8")
+                pq.write_table(table.replace_schema_metadata(meta), tmp, compression="zstd")
         else:
             _write_hdf5(plain, tmp)
+            if metadata is not None:
+                import h5py
+
+                with h5py.File(tmp, "a") as fh:
+                    fh.attrs["rptcal"] = metadata
     return target
+
+
+def read_table_metadata(path: str | os.PathLike) -> str | None:
+    """The text :func:`write_table` stored with a Parquet or HDF5 table (None if there is none).
+
+    Parameters
+    ----------
+    path : path
+        The table file.
+    """
+    target = Path(path)
+    suffix = target.suffix.lower()
+    if suffix in PARQUET_SUFFIXES:
+        import pyarrow.parquet as pq
+
+        meta = pq.read_schema(target).metadata or {}
+        raw = meta.get(b"rptcal")
+        return raw.decode("utf-8") if raw is not None else None
+    if suffix in HDF5_SUFFIXES:
+        import h5py
+
+        with h5py.File(target, "r") as fh:
+            value = fh.attrs.get("rptcal")
+        if isinstance(value, bytes):
+            value = value.decode("utf-8")
+        return value if isinstance(value, str) else None
+    return None
 
 
 # --------------------------------------------------------------------------------------------
@@ -680,6 +790,81 @@ def _auto_convert(series: pd.Series):
     if not lost.any() and coerced.notna().any():
         return coerced.to_numpy(dtype=np.float64, na_value=np.nan)
     return _as_text(series)
+
+
+_ISO_DATETIME = re.compile(r"\d{4}-\d{2}-\d{2}(?:[T ]\d{2}:\d{2}(?::\d{2}(?:[.,]\d+)?)?)?"
+                           r"\s*(?:Z|[+-]\d{2}(?::?\d{2})?)?")
+
+
+def _parse_datetimes(series: pd.Series, where: str) -> pd.Series | None:
+    """ISO 8601 text → datetimes; ``None`` if the first cell is no date (then it is not a date)."""
+    blanks = _blank_mask(series)
+    cells = series.astype(object)
+    filled = np.flatnonzero(~blanks)
+    if filled.size == 0 or not isinstance(cells.iloc[filled[0]], str) \
+            or not _ISO_DATETIME.fullmatch(cells.iloc[filled[0]].strip()):
+        return None
+    text = cells.where(~blanks, None).map(lambda v: v.strip() if isinstance(v, str) else v)
+    for utc in (False, True):  # offsets that differ need utc=True
+        try:
+            return pd.to_datetime(text, format="ISO8601", utc=utc)
+        except (ValueError, TypeError, OverflowError):
+            continue
+    for row in filled:  # name the first cell that is not a date and time
+        cell = text.iloc[row]
+        try:
+            if not isinstance(cell, str) or not _ISO_DATETIME.fullmatch(cell):
+                raise ValueError(cell)
+            pd.to_datetime(pd.Series([cell]), format="ISO8601")
+        except (ValueError, TypeError, OverflowError):
+            raise InputError(f"{where}, row {row + 1}: not an ISO 8601 date and time "
+                             f"('{cell}')") from None
+    raise InputError(f"{where}: dates and times that cannot be put on one time scale (time "
+                     f"zones given for some rows only?)")
+
+
+def _datetime_seconds(series: pd.Series, where: str) -> tuple[np.ndarray, str | None] | None:
+    """A time column of datetimes → float seconds from its first sample [s], and that date.
+
+    ISO 8601 text (``2024-05-01T10:00:00.001``, with or without a time zone) or a datetime64
+    column; a timedelta64 column gives its seconds as they are. ``None`` when the column holds
+    neither (numbers, say). Missing dates give NaN.
+
+    Raises
+    ------
+    InputError
+        A cell is not a date, or the dates do not increase (the row and both dates are named).
+    """
+    dtype = series.dtype
+    if pd.api.types.is_timedelta64_dtype(dtype):
+        ns = pd.TimedeltaIndex(series).as_unit("ns")
+        seconds = ns.asi8.astype(np.float64) / 1e9
+        seconds[np.asarray(ns.isna())] = np.nan
+        return seconds, None
+    if pd.api.types.is_datetime64_any_dtype(dtype):
+        stamps = pd.DatetimeIndex(series)
+    elif pd.api.types.is_object_dtype(dtype) or pd.api.types.is_string_dtype(dtype):
+        parsed = _parse_datetimes(series, where)
+        if parsed is None:
+            return None
+        stamps = pd.DatetimeIndex(parsed)
+    else:
+        return None
+    stamps = stamps.as_unit("ns")
+    ns = stamps.asi8
+    missing = np.asarray(stamps.isna())
+    valid = np.flatnonzero(~missing)
+    if valid.size == 0:
+        return np.full(ns.size, np.nan), None
+    back = np.flatnonzero(np.diff(ns[valid]) <= 0)
+    if back.size:
+        row, before = int(valid[back[0] + 1]), int(valid[back[0]])
+        more = f"; {back.size} such rows" if back.size > 1 else ""
+        raise InputError(f"{where}, row {row + 1}: time not increasing "
+                         f"({stamps[row].isoformat()} after {stamps[before].isoformat()}{more})")
+    seconds = (ns - ns[valid[0]]).astype(np.float64) / 1e9
+    seconds[missing] = np.nan
+    return seconds, stamps[valid[0]].isoformat()
 
 
 def _as_text(series: pd.Series) -> pd.Series:
@@ -770,9 +955,21 @@ def _read_text(source: Path) -> pd.DataFrame:
     header = lines[0]
     sample = lines[1:50]
     sep, decimal = _sniff(header, sample, source.suffix.lower())
+    names = _split_line(header, sep)
+    units = _units_row(source, names, lines[1:3], sep, decimal) if len(lines) > 1 else None
+    if units is not None:
+        text = _drop_second_line(text)
+        sep, decimal = _sniff(header, lines[2:51], source.suffix.lower())
     try:
         frame = pd.read_csv(io.StringIO(text), sep=sep, decimal=decimal, skipinitialspace=True,
                             engine="c", skip_blank_lines=True)
+        flags = [c for c in frame.columns if pd.api.types.is_bool_dtype(frame[c].dtype)]
+        if flags:
+            # pandas turns the words true/false into booleans: keep such columns as written
+            # (a column parsed to bool on purpose, e.g. ``converged``, is parsed from the text)
+            frame = pd.read_csv(io.StringIO(text), sep=sep, decimal=decimal,
+                                skipinitialspace=True, engine="c", skip_blank_lines=True,
+                                dtype={c: str for c in flags})
     except pd.errors.EmptyDataError as exc:
         raise InputError(f"{source}: empty file") from exc
     except pd.errors.ParserError as exc:
@@ -782,11 +979,6 @@ def _read_text(source: Path) -> pd.DataFrame:
             row = int(found.group(1)) - 1
             message = f"data row {row}: wrong number of fields ({message})"
         raise InputError(f"{source}: {message}") from exc
-    if sep == r"\s+":
-        names = header.split()
-    else:
-        names = next(csv.reader([header], delimiter=sep, skipinitialspace=True), [])
-    names = [n.strip() for n in names]
     for position, name in enumerate(names):
         if name and names.index(name) != position:
             raise InputError(f"{source}: columns {names.index(name) + 1} and {position + 1} are "
@@ -796,7 +988,98 @@ def _read_text(source: Path) -> pd.DataFrame:
     if unnamed:
         position = list(frame.columns).index(unnamed[0]) + 1
         raise InputError(f"{source}: column {position} has no name in the header")
+    if units is not None and len(names) == frame.shape[1]:
+        frame.columns = [_with_unit(source, name, unit) for name, unit in zip(names, units,
+                                                                              strict=True)]
     return frame
+
+
+def _split_line(line: str, sep: str) -> list[str]:
+    """The cells of one line of a text table, stripped."""
+    if sep == r"\s+":
+        cells = line.split()
+    else:
+        cells = next(csv.reader([line], delimiter=sep, skipinitialspace=True), [])
+    return [c.strip() for c in cells]
+
+
+_BRACKETED = re.compile(r"\[(?P<unit>[^\[\]]*)\]")
+#: Cells of a units row that mean "no unit".
+_NO_UNIT = ("", "-")
+
+
+def _cell_kind(cell: str, decimal: str) -> str:
+    """``blank``, ``unit`` (a known unit or ``[…]``), ``number`` or ``word``."""
+    if not cell:
+        return "blank"
+    if _BRACKETED.fullmatch(cell):
+        return "unit"
+    try:
+        float(cell.replace(decimal, ".") if decimal != "." else cell)
+        return "number"
+    except ValueError:
+        pass
+    return "unit" if is_known_unit(cell) else "word"
+
+
+def _units_row(source: Path, names: list[str], rows: list[str], sep: str,
+               decimal: str) -> list[str | None] | None:
+    """The units of the row right under the header, or ``None`` if it is a data row.
+
+    A units row has at least one cell that is a known unit (not a number) or in brackets, and
+    every other cell empty, a known unit or in brackets (``1`` counts as the unit 1). A row of
+    units but for a few words, over columns that hold numbers below it, is a units row with an
+    unknown unit: an error naming the column and the unit.
+    """
+    cells = _split_line(rows[0], sep)
+    if len(cells) > len(names):
+        return None
+    cells += [""] * (len(names) - len(cells))
+    kinds = [_cell_kind(c, decimal) for c in cells]
+    plain_numbers = [c for c, k in zip(cells, kinds, strict=True)
+                     if k == "number" and not is_known_unit(c)]
+    if "unit" not in kinds or plain_numbers:
+        return None
+    if "word" in kinds:
+        below = _split_line(rows[1], sep) if len(rows) > 1 else []
+        below += [""] * (len(names) - len(below))
+        words = [i for i, k in enumerate(kinds) if k == "word"]
+        if not all(_cell_kind(below[i], decimal) == "number" for i in words):
+            return None  # a data row of text (a units row would leave text columns empty)
+    units: list[str | None] = []
+    for name, cell in zip(names, cells, strict=True):
+        match = _BRACKETED.fullmatch(cell)
+        unit = (match["unit"] if match else cell).strip()
+        if unit in _NO_UNIT:
+            units.append(None)
+            continue
+        lookup_unit(unit, where=f"{source}: units row, column '{name}'")  # unknown: an error
+        units.append(unit)
+    return units
+
+
+def _with_unit(source: Path, name: str, unit: str | None) -> str:
+    """The header name with the unit of the units row, as ``name [unit]``."""
+    if unit is None:
+        return name
+    base, own = split_unit(name)
+    if own is None:
+        return f"{name} [{unit}]"
+    if lookup_unit(own, where=f"{source}: column '{name}'") != lookup_unit(unit):
+        raise InputError(f"{source}: column '{name}': unit [{own}] in the header disagrees "
+                         f"with '{unit}' in the units row")
+    return name
+
+
+def _drop_second_line(text: str) -> str:
+    """``text`` without its second non-blank line (the units row)."""
+    seen = 0
+    for match in re.finditer(r"[^\r\n]*(?:\r\n|\r|\n|$)", text):
+        if match.group().strip():
+            seen += 1
+            if seen == 2:
+                return text[:match.start()] + text[match.end():]
+    return text
 
 
 def _sniff(header: str, sample: list[str], suffix: str) -> tuple[str, str]:
@@ -936,7 +1219,7 @@ def _is_column(dataset: h5py.Dataset) -> bool:
     shape = dataset.shape
     if shape is None or len(shape) == 0:
         return False
-    return sum(1 for s in shape if s != 1) <= 1 and dataset.dtype.kind in "biufSOUc"
+    return sum(1 for s in shape if s != 1) <= 1 and dataset.dtype.kind in "biufSOUcMm"
 
 
 def _dataset_columns(source: Path, node: h5py.Group, skipped: list[str]) -> dict[str, object]:
@@ -1006,6 +1289,7 @@ def _read_pandas_fixed(source: Path, node: h5py.Group) -> dict[str, object]:
         values = np.asarray(values_node[()])
         if "shape" in values_node.attrs:  # pandas' sentinel for an empty block
             values = np.empty((0, len(items)))
+        values = _pandas_datetimes(values, _attr_str(values_node, "value_type"))
         if values.ndim != 2:
             raise InputError(f"{source}: pandas table '{label}': unexpected block layout")
         if values.shape[1] != len(items) and values.shape[0] == len(items):
@@ -1013,6 +1297,49 @@ def _read_pandas_fixed(source: Path, node: h5py.Group) -> dict[str, object]:
         for j, item in enumerate(items):
             columns[item] = values[:, j]
     return {name: columns[name] for name in names if name in columns}
+
+
+def _pandas_datetimes(values: np.ndarray, value_type: str | None) -> np.ndarray:
+    """A pandas block stored as int64 with ``value_type`` ``datetime64[…]`` → datetime64."""
+    if not value_type or values.dtype.kind not in "iu":
+        return values
+    match = re.fullmatch(r"(datetime64|timedelta64)(?:\[(\w+)\])?", value_type)
+    if match is None:
+        return values
+    return values.astype(np.int64).view(f"{'M' if match[1] == 'datetime64' else 'm'}8"
+                                        f"[{match[2] or 'ns'}]")
+
+
+# --------------------------------------------------------------------------------------------
+# MDF
+# --------------------------------------------------------------------------------------------
+
+def _read_mdf(source: Path, rate: float | None, cmap: Mapping[str, str] | None,
+              skipped: list[str]) -> dict[str, object]:
+    """The channels of an MDF file on one time base, named as columns (see :mod:`rptcal.io.mdf`).
+
+    The time base is ``t`` unless the channel map maps ``t`` itself (to the master channel's
+    name, or to another channel). A channel whose unit is unknown is skipped, unless it is a
+    canonical channel or mapped by ``cmap`` (then :func:`read_table` reports the unit).
+    """
+    mapped = {split_unit(raw)[0] for raw in (cmap or {}).values()} | set((cmap or {}).values())
+
+    def skip(name: str, unit: str) -> str | None:
+        if unit and not is_known_unit(unit) and channel_si(name) is None and name not in mapped:
+            return f"unknown unit '{unit}'"
+        return None
+
+    result = read_mdf_columns(source, rate=rate, skip=skip)
+    skipped.extend(result.skipped)
+    columns = result.columns
+    if not (cmap and TIME in cmap):
+        named_t = [c for c in columns if c != result.time_name and split_unit(c)[0] == TIME]
+        if named_t:
+            raise InputError(f"{source}: channel '{named_t[0]}' is named like the time base "
+                             f"'{TIME}' (the time master '{split_unit(result.time_name)[0]}'); "
+                             f"map '{TIME}' to one of them in a channel map")
+        columns = {(TIME if c == result.time_name else c): v for c, v in columns.items()}
+    return columns
 
 
 # --------------------------------------------------------------------------------------------
