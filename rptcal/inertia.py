@@ -531,6 +531,11 @@ def analyse_coastdown(t, omega, friction: FrictionModel, *, torque=None, omega_e
     w = np.asarray(omega, dtype=float)
     ws = smooth_speed(t, w, window)
     w_end = max(float(omega_end), 0.5)
+    finite = ws[np.isfinite(ws)]
+    if finite.size and not w_end < float(finite.max()):
+        raise ComputationError(f"the end speed {w_end:.4g} rad/s (--omega-end) is not below the "
+                               f"start speed {float(finite.max()):.4g} rad/s of the coast-down; "
+                               "give an end speed below it")
     if t0 is None:
         i_rel, by = find_release(t, ws, torque, window=window, off_fraction=off_fraction,
                                  omega_end=w_end)

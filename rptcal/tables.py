@@ -1025,8 +1025,8 @@ def resample_scattered(points: OperatingPoints, zeta_step: float | None = None, 
     n = len(points)
     who = f"{mode} mode: " if mode else ""
     if n < 3:
-        raise InputError(f"{who}{n} runs, neither on ζ lines nor resamplable (a scattered set "
-                         "needs at least 3 runs)")
+        raise InputError(f"{who}{n} run{'' if n == 1 else 's'}, neither on ζ lines nor "
+                         "resamplable (a scattered set needs at least 3 runs)")
     lam1, zeta = points.lambda1, points.zeta
     span_l, span_z = float(np.ptp(lam1)), float(np.ptp(zeta))
     if not (span_l > 0.0 and span_z > 0.0):

@@ -406,7 +406,8 @@ def test_bad_input(tmp_path, edit, message):
     (["-o", "{tmp}/t.h5", "--zeta-step", "0"], "--zeta-step must be a positive number"),
     (["-o", "{tmp}/t.h5", "--plot", "{tmp}/fig.jpg"], "unknown figure format '.jpg'"),
     (["-o", "{tmp}/t.png", "--plot", "{tmp}/t.png"], "--plot and -o name the same file"),
-    (["-o", "{tmp}/c.csv"], "the output is also an input"),
+    (["-o", "{tmp}/c.csv"], "is an input of this command; choose another output"),
+    (["-o", "{tmp}/t.csv"], "the output is an HDF5 fragment, but its suffix is '.csv'"),
 ])
 def test_bad_options(tmp_path, args, message):
     cfd = write_csv(cfd_frame(modes=("pump",)), tmp_path / "c.csv")

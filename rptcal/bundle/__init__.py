@@ -48,6 +48,7 @@ __all__ = [
     "load",
     "inspect",
     "validate",
+    "validate_chain",
     "diff",
     "export",
     "content_hash",
@@ -240,6 +241,80 @@ def validate(path: str | Path, *, require_complete: bool = False) -> dict[str, A
         "unresolved": rep.unresolved,
         "complete": rep.complete,
     }
+
+
+def _chain_attrs(path: Path) -> tuple[dict[str, Any], str]:
+    """Root attributes of a bundle file and its recomputed content hash."""
+    tree, _ = _read(path)
+    return dict(tree["/"].attrs), content_hash(tree)
+
+
+def validate_chain(path: str | Path) -> dict[str, Any]:
+    """Check the parent chain of a bundle where its earlier versions lie beside it.
+
+    Going down from the bundle (version N), each version's ``parent_sha256`` must equal the
+    ``content_sha256`` of version N − 1 in the same folder (``NAME-v{N-1:04d}.h5``), that
+    version must hold its own name and number and pass its content hash, and version 1 must have
+    no parent. The walk stops where a version is not beside it (a warning, not a break).
+
+    Parameters
+    ----------
+    path : path
+        The bundle file.
+
+    Returns
+    -------
+    dict
+        ``checked`` (the files walked, newest first), ``breaks`` (one line each, naming both
+        files), ``warnings``, ``complete`` (the walk reached version 1), ``valid``.
+
+    Raises
+    ------
+    InputError
+        The file is missing or not HDF5.
+    """
+    from rptcal.bundle.build import existing_versions
+
+    child = Path(path)
+    attrs, _ = _chain_attrs(child)
+    name, version = attrs.get("name"), attrs.get("version")
+    breaks: list[str] = []
+    warnings: list[str] = []
+    checked = [str(child)]
+    if not isinstance(name, str) or not isinstance(version, numbers.Integral):
+        breaks.append(f"{child}: no bundle name and version in the root attributes; cannot "
+                      "follow its parent chain")
+        return {"checked": checked, "breaks": breaks, "warnings": warnings, "complete": False,
+                "valid": False}
+    versions = existing_versions(child.parent, name)
+    v = int(version)
+    while v > 1:
+        parent = versions.get(v - 1)
+        if parent is None:
+            warnings.append(f"{child}: version {v - 1} of {name} ({name}-v{v - 1:04d}.h5) is not "
+                            f"beside it; the chain is checked down to version {v}")
+            break
+        p_attrs, p_computed = _chain_attrs(parent)
+        checked.append(str(parent))
+        p_stored = str(p_attrs.get("content_sha256", ""))
+        if p_attrs.get("name") != name or p_attrs.get("version") != v - 1:
+            breaks.append(f"{parent}: holds bundle {p_attrs.get('name')!r} version "
+                          f"{p_attrs.get('version')!r}, not {name!r} version {v - 1} (the "
+                          f"parent of {child})")
+        elif p_stored != p_computed:
+            breaks.append(f"{parent}: content hash mismatch (the file was modified after it "
+                          f"was written), so it is not the parent of {child}")
+        child_parent = str(attrs.get("parent_sha256", ""))
+        if child_parent != p_stored:
+            breaks.append(f"{child}: parent_sha256 {child_parent[:16] or '(empty)'}… is not the "
+                          f"content_sha256 {p_stored[:16]}… of {parent}: the chain is broken")
+        child, attrs, v = parent, p_attrs, v - 1
+    complete = v == 1
+    if complete and str(attrs.get("parent_sha256", "")):
+        breaks.append(f"{child}: version 1 has a parent_sha256 "
+                      f"({str(attrs['parent_sha256'])[:16]}…); the chain is broken")
+    return {"checked": checked, "breaks": breaks, "warnings": warnings, "complete": complete,
+            "valid": not breaks}
 
 
 def _value_summary(v: Any) -> Any:

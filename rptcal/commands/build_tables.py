@@ -29,14 +29,14 @@ import math
 import os
 import shlex
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from rptcal import hydraulics
-from rptcal.commands.outputs import check_output
+from rptcal.commands.outputs import check_fragment_output, check_output
 from rptcal.console import info, warn
 from rptcal.errors import InputError
 from rptcal.io.atomic import atomic_write
@@ -75,6 +75,7 @@ class _ModeRuns:
 
     points: list[OperatingPoints]
     n_excluded: int = 0
+    files: list[Path] = field(default_factory=list)
 
 
 def _blank(value: Any) -> bool:
@@ -295,6 +296,13 @@ def read_cfd_runs(path: str | os.PathLike, rig: Rig, *, channels=None
     return out
 
 
+def _naming_files(message: str, files: Sequence[Path]) -> str:
+    """``message`` prefixed with the CFD files it is about, unless it names one already."""
+    if any(str(f) in message or f.name in message for f in files):
+        return message
+    return f"{', '.join(map(str, files))}: {message}"
+
+
 def _concat(parts: Sequence[OperatingPoints]) -> OperatingPoints:
     names = ("lambda1", "lambda2", "zeta", "Ch1", "Ch2", "eta1", "eta2")
     return OperatingPoints(**{n: np.concatenate([getattr(p, n) for p in parts]) for n in names},
@@ -419,7 +427,7 @@ def build_tables(cfd: Sequence[str | os.PathLike], *, rig: str | os.PathLike | R
     if channels is not None:
         cmap = load_channel_map(channels)
         inputs.append(Path(channels))
-    check_output(out_path, force, inputs=inputs)
+    check_fragment_output(out_path, force, inputs)
     if plot_path is not None:
         check_output(plot_path, force, "figure", inputs=inputs)
 
@@ -427,6 +435,7 @@ def build_tables(cfd: Sequence[str | os.PathLike], *, rig: str | os.PathLike | R
     for path in files:
         for mode, (pts, n_ex) in read_cfd_runs(path, rig_obj, channels=cmap).items():
             entry = per_mode.setdefault(mode, _ModeRuns(points=[]))
+            entry.files.append(path)
             entry.points.append(pts)
             entry.n_excluded += n_ex
 
@@ -441,8 +450,12 @@ def build_tables(cfd: Sequence[str | os.PathLike], *, rig: str | os.PathLike | R
         if len(points) == 0:
             warn(f"{mode}: all {entry.n_excluded} runs are not converged; no {mode} tables")
             continue
-        build = build_mode_tables(points, mode=mode, zeta_tol=float(zeta_tol), strict=strict,
-                                  zeta_step=zeta_step, n_excluded=entry.n_excluded)
+        try:
+            build = build_mode_tables(points, mode=mode, zeta_tol=float(zeta_tol),
+                                      strict=strict, zeta_step=zeta_step,
+                                      n_excluded=entry.n_excluded)
+        except InputError as exc:
+            raise InputError(_naming_files(str(exc), entry.files)) from None
         if build.duplicates:
             shown = "; ".join(" = ".join(d) for d in build.duplicates[:3])
             more = f"; … {len(build.duplicates) - 3} more" if len(build.duplicates) > 3 else ""

@@ -12,6 +12,7 @@ from pathlib import Path
 from typing import Any
 
 from rptcal import bundle as _bundle
+from rptcal.commands.outputs import check_output
 from rptcal.console import info, warn
 
 __all__ = ["bundle_build", "bundle_inspect", "bundle_validate", "bundle_diff", "bundle_export"]
@@ -131,10 +132,13 @@ def bundle_inspect(path: str | Path) -> dict[str, Any]:
     return s
 
 
-def bundle_validate(path: str | Path, *, require_complete: bool = False) -> dict[str, Any]:
+def bundle_validate(path: str | Path, *, require_complete: bool = False,
+                    chain: bool = False) -> dict[str, Any]:
     """Check a bundle (``rptcal bundle validate``): hash, schema, layout, physics.
 
     The caller (the CLI) exits 1 with ``summary["error"]`` when ``summary["valid"]`` is false.
+    With ``chain`` the parent chain is checked too (:func:`rptcal.bundle.validate_chain`), under
+    ``summary["chain"]``; a break makes the bundle invalid, with the break as the error.
 
     Returns
     -------
@@ -142,6 +146,17 @@ def bundle_validate(path: str | Path, *, require_complete: bool = False) -> dict
         :func:`rptcal.bundle.validate`.
     """
     s = _bundle.validate(path, require_complete=require_complete)
+    if chain:
+        c = _bundle.validate_chain(path)
+        s["chain"] = c
+        s["warnings"] = [*s["warnings"], *c["warnings"]]
+        if c["breaks"]:
+            s["errors"] = [*s["errors"], *c["breaks"]]
+            if s["valid"]:
+                s["valid"], s["error"] = False, c["breaks"][0]
+        elif s["valid"]:
+            info(f"{path}: parent chain intact over {len(c['checked'])} version(s)"
+                 + ("" if c["complete"] else " (the older versions are not beside it)"))
     for w in s["warnings"]:
         warn(w)
     if s["valid"]:
@@ -210,11 +225,20 @@ def bundle_export(path: str | Path, out: str | Path, fmt: str | None = None, *,
                   force: bool = False) -> dict[str, Any]:
     """Export a bundle as ``.mat`` or JSON (``rptcal bundle export``).
 
+    The output is checked first (:func:`rptcal.commands.outputs.check_output`): never the bundle
+    itself nor another bundle version, and a suffix that matches the format.
+
     Returns
     -------
     dict
         :func:`rptcal.bundle.export`.
     """
+    suffixes = {"mat": (".mat",), "json": (".json",)}
+    if fmt in suffixes:
+        check_output(out, force, "output", [path], suffixes=suffixes[fmt],
+                     written=f"a {'MATLAB .mat' if fmt == 'mat' else 'JSON'} export")
+    else:  # the format comes from the suffix (bundle.export says when it cannot)
+        check_output(out, force, "output", [path])
     s = _bundle.export(path, out, fmt, force=force)
     info(f"wrote {s['path']} ({s['format']}) from {s['bundle']}")
     return s

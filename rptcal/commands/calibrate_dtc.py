@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from rptcal.commands.outputs import check_output, plot_format
+from rptcal.commands.outputs import check_fragment_output, check_output, plot_format
 from rptcal.console import info, warn
 from rptcal.dtc import (
     DEFAULT_OMEGA_TOL,
@@ -115,8 +115,8 @@ def calibrate_dtc(logs: list[str | os.PathLike], *, output: str | os.PathLike,
                   reference: str = "shaft", friction: str | os.PathLike | None = None,
                   channels: str | os.PathLike | None = None, settle: float = DEFAULT_SETTLE,
                   plot: str | os.PathLike | None = None, force: bool = False,
-                  omega_tol: float = DEFAULT_OMEGA_TOL, tau_tol: float = DEFAULT_TAU_TOL
-                  ) -> dict:
+                  omega_tol: float = DEFAULT_OMEGA_TOL, tau_tol: float = DEFAULT_TAU_TOL,
+                  rate: float | None = None) -> dict:
     """Calibrate the DTC drives from DTC-map logs and write a ``dtc`` fragment (SPEC §4.3).
 
     Parameters
@@ -139,6 +139,9 @@ def calibrate_dtc(logs: list[str | os.PathLike], *, output: str | os.PathLike,
         Overwrite existing outputs.
     omega_tol, tau_tol : float
         Clustering tolerances of the held speeds [rad/s] and of the setpoints [N·m].
+    rate : float or None
+        MDF logs: resample the channels onto a uniform raster of this rate [Hz] instead of the
+        fastest channel's time stamps (:func:`rptcal.io.logs.read_log`).
 
     Returns
     -------
@@ -157,13 +160,15 @@ def calibrate_dtc(logs: list[str | os.PathLike], *, output: str | os.PathLike,
     if not (math.isfinite(settle) and settle >= 0.0):
         raise InputError(f"--settle {settle!r}: must be a finite time >= 0 s")
     output = Path(output)
-    check_output(output, force, "output")
+    inputs = [*logs, *([friction] if friction is not None else []),
+              *([channels] if channels is not None else [])]
+    check_fragment_output(output, force, inputs)
     plot_path = Path(plot) if plot is not None else None
     plot_fmt = None
     if plot_path is not None:
         if plot_path.resolve() == output.resolve():
             raise InputError(f"{plot_path}: --plot and -o name the same file")
-        check_output(plot_path, force, "--plot")
+        check_output(plot_path, force, "--plot", inputs)
         plot_fmt = plot_format(plot_path)
 
     fric_tables: dict[int, FrictionTable] = {}
@@ -177,7 +182,7 @@ def calibrate_dtc(logs: list[str | os.PathLike], *, output: str | os.PathLike,
 
     per_runner: dict[int, list[SteadySegments]] = {}
     for path in logs:
-        log = read_log(path, channels=channels)
+        log = read_log(path, channels=channels, rate=rate)
         for note in log.notes:
             info(f"{log.path}: {note}")
         for r in _dtc_runners(log):
@@ -219,7 +224,8 @@ def calibrate_dtc(logs: list[str | os.PathLike], *, output: str | os.PathLike,
     options = {"reference": reference, "settle": float(settle), "omega_tol": float(omega_tol),
                "tau_tol": float(tau_tol),
                "friction": str(friction) if reference == "airgap" else None,
-               "channels": str(channels) if channels is not None else None}
+               "channels": str(channels) if channels is not None else None,
+               **({"rate": rate} if rate is not None else {})}
     groups = {f"/dtc/runner{r}": f.to_node() for r, f in fits.items()}
     fragment = make_fragment("dtc", groups, inputs, options=options,
                              command="rptcal.calibrate_dtc")

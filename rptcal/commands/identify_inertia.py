@@ -202,8 +202,8 @@ def identify_inertia(logs: Sequence[str | os.PathLike], *,
                      output: str | os.PathLike, omega_end: float | None = None,
                      t0: float | Sequence[float] | None = None,
                      plot: str | os.PathLike | None = None,
-                     channels: str | os.PathLike | None = None, force: bool = False
-                     ) -> dict[str, Any]:
+                     channels: str | os.PathLike | None = None, force: bool = False,
+                     rate: float | None = None) -> dict[str, Any]:
     """Identify the inertia of each drivetrain from coast-down logs and write an ``inertia`` fragment.
 
     Parameters
@@ -227,6 +227,9 @@ def identify_inertia(logs: Sequence[str | os.PathLike], *,
         Channel map (TOML) of the logger's channel names.
     force : bool
         Overwrite existing outputs.
+    rate : float or None
+        MDF logs: resample the channels onto a uniform raster of this rate [Hz] instead of the
+        fastest channel's time stamps (:func:`rptcal.io.logs.read_log`).
 
     Returns
     -------
@@ -258,14 +261,15 @@ def identify_inertia(logs: Sequence[str | os.PathLike], *,
     if not fpaths:
         raise InputError("no --friction given")
     t0s = _t0_per_log(t0, len(paths))
-    out_path, plot_path, plot_fmt = check_outputs(output, plot, force)
+    out_path, plot_path, plot_fmt = check_outputs(
+        output, plot, force, [*paths, *fpaths, *([channels] if channels is not None else [])])
     models = load_friction(fpaths, setup)
     cmap = load_channel_map(channels) if channels is not None else None
     fsrc = ", ".join(str(f) for f in fpaths)
 
     results: dict[int, list[tuple[Path, Coastdown]]] = {}
     for path, t0_log in zip(paths, t0s, strict=True):
-        log = read_log(path, channels=cmap)
+        log = read_log(path, channels=cmap, rate=rate)
         for note in log.notes:
             info(f"{path}: {note}")
         runners = [r for r in log.runners() if f"omega{r}" in log]
@@ -338,7 +342,8 @@ def identify_inertia(logs: Sequence[str | os.PathLike], *,
     options = {"setup": setup, "omega_end": w_end,
                "t0": [v for v in t0s] if t0 is not None else None,
                "friction": [str(f) for f in fpaths],
-               "channels": str(channels) if channels is not None else None}
+               "channels": str(channels) if channels is not None else None,
+               **({"rate": rate} if rate is not None else {})}
     inputs: list[str | os.PathLike] = [*paths, *fpaths] + ([channels] if channels else [])
     fragment = make_fragment("inertia", groups, inputs, options=options,
                              command="rptcal.identify_inertia")

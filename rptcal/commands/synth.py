@@ -8,11 +8,13 @@ not measured.
 
 from __future__ import annotations
 
+import json
 import os
 from pathlib import Path
 
+from rptcal.commands.outputs import check_output_folder, write_marker
 from rptcal.console import Progress, info
-from rptcal.synth import generate
+from rptcal.synth import OUTPUT_FILES, generate
 
 __all__ = ["synth"]
 
@@ -49,6 +51,19 @@ def _size(n: int) -> str:
     return f"{n / 1e6:.2f} MB" if n >= 1e5 else f"{n / 1e3:.1f} kB"
 
 
+def _legacy_synth(folder: Path) -> set[str] | None:
+    """The files of a synth run by an rptcal without the output marker, from its truth.json."""
+    try:
+        truth = json.loads((folder / "truth.json").read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, ValueError):
+        return None
+    if not (isinstance(truth, dict) and {"seed", "generator", "logs"} <= set(truth)
+            and isinstance(truth["logs"], dict)):
+        return None
+    return {str(name) for name in truth["logs"]} | {
+        n for n in OUTPUT_FILES if not n.endswith(".parquet")}   # rig.toml, truth.json…
+
+
 def synth(outdir: str | os.PathLike, *, seed: int = 0, force: bool = False) -> dict:
     """Write the synthetic reference datasets into ``outdir`` (see :func:`rptcal.synth.generate`).
 
@@ -71,10 +86,15 @@ def synth(outdir: str | os.PathLike, *, seed: int = 0, force: bool = False) -> d
     ------
     OutputExistsError
         An output file exists and ``force`` is false.
+    InputError
+        With ``force``: a file that would be replaced is not an earlier output of ``synth`` (the
+        folder's marker does not list it), or ``outdir`` is a file.
     """
+    check_output_folder(outdir, "synth", force=force, writes=OUTPUT_FILES, legacy=_legacy_synth)
     progress = _StageProgress()
     try:
-        result = generate(outdir, seed=seed, force=force, progress=progress)
+        result = generate(outdir, seed=seed, force=force, progress=progress,
+                          before_write=lambda: write_marker(outdir, "synth", OUTPUT_FILES))
     finally:
         progress.close()
     sizes = {Path(p).name: Path(p).stat().st_size for p in result["files"]}

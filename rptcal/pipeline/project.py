@@ -33,6 +33,7 @@ Example (``datasets/project.toml``)::
 
     [emulate]
     scenarios = ["scenarios/pump.toml"]
+    plant = "plant.toml"          # optional: an independent emulator rig (rptcal emulate --plant)
 
 Every section but ``[project]`` is optional; a stage without inputs is skipped. Each stage table may
 name a ``channels`` map used for all its logs.
@@ -56,9 +57,19 @@ _SCHEMA: dict[str, dict[str, type | tuple]] = {
     "inertia.hydraulic": {"logs": list, "channels": str, "omega_end": float},
     "inertia.emulator": {"logs": list, "channels": str, "omega_end": float},
     "dtc": {"logs": list, "channels": str, "reference": str},
-    "emulate": {"scenarios": list},
+    "emulate": {"scenarios": list, "plant": str},
 }
-_PATH_KEYS = {"rig", "bundles", "reports", "work", "truth", "channels"}
+#: The inputs of each stage section: a section without any of them names no input and is skipped.
+_INPUT_KEYS: dict[str, tuple[str, ...]] = {
+    "tables": ("cfd",),
+    "friction.hydraulic": ("logs",),
+    "friction.emulator": ("im", "pmsm"),
+    "inertia.hydraulic": ("logs",),
+    "inertia.emulator": ("logs",),
+    "dtc": ("logs",),
+    "emulate": ("scenarios",),
+}
+_PATH_KEYS = {"rig", "bundles", "reports", "work", "truth", "channels", "plant"}
 _PATH_LISTS = {"cfd", "logs", "im", "pmsm", "scenarios"}
 
 
@@ -74,10 +85,26 @@ class Project:
     work: Path
     truth: Path | None
     stages: dict[str, dict[str, Any]] = field(default_factory=dict)
+    #: Stage sections present in the file but naming no input: ``{section: reason}``.
+    skipped: dict[str, str] = field(default_factory=dict)
 
     def stage(self, key: str) -> dict[str, Any] | None:
-        """The options of a stage section (``tables``, ``friction.hydraulic``…) or None."""
+        """The options of a stage section (``tables``, ``friction.hydraulic``…) or None.
+
+        None also for a section that names none of its inputs (see :attr:`skipped`).
+        """
         return self.stages.get(key)
+
+    def inputs(self) -> list[Path]:
+        """Every input file the project names (the project file, rig, truth, data, maps)."""
+        out = [self.path, *([self.rig] if self.rig else []), *([self.truth] if self.truth else [])]
+        for opts in self.stages.values():
+            for key, value in opts.items():
+                if key in _PATH_LISTS:
+                    out.extend(value)
+                elif key == "channels":
+                    out.append(value)
+        return out
 
 
 def _suggest(key: str, known: list[str]) -> str:
@@ -166,7 +193,14 @@ def load_project(path: str | Path) -> Project:
     if "dtc" in parsed and parsed["dtc"].get("reference", "shaft") not in ("shaft", "airgap"):
         raise ConfigError(f"{src}: 'dtc.reference' must be 'shaft' or 'airgap', "
                           f"got {parsed['dtc']['reference']!r}")
+    skipped: dict[str, str] = {}
+    for sec, keys in _INPUT_KEYS.items():
+        if sec in parsed and not any(k in parsed[sec] for k in keys):
+            names = " or ".join(f"'{k}'" for k in keys)
+            skipped[sec] = f"[{sec}] names no input ({names}); stage skipped"
+            del parsed[sec]
     return Project(path=path.resolve(), name=name, rig=proj.get("rig"),
                    bundles=proj.get("bundles", base / "bundles"),
                    reports=proj.get("reports", base / "reports"),
-                   work=proj.get("work", base / "build"), truth=proj.get("truth"), stages=parsed)
+                   work=proj.get("work", base / "build"), truth=proj.get("truth"), stages=parsed,
+                   skipped=skipped)

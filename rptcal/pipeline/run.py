@@ -15,10 +15,11 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from rptcal.commands.outputs import check_output_folder, write_marker
 from rptcal.console import info
 from rptcal.errors import ConfigError
 from rptcal.io.atomic import atomic_write_text
-from rptcal.pipeline.cache import is_fresh, remember, stage_key
+from rptcal.pipeline.cache import is_fresh, key_path, remember, stage_key
 from rptcal.pipeline.project import Project, load_project
 
 
@@ -38,7 +39,6 @@ class _Runner:
         self.force = force
         self.results: list[StageResult] = []
         self.work = project.work
-        self.work.mkdir(parents=True, exist_ok=True)
 
     def stage(self, name: str, output: Path, inputs: list[Path], options: dict[str, Any],
               run: Callable[[], Any]) -> Path:
@@ -59,6 +59,60 @@ class _Runner:
 
 def _rig_inputs(project: Project) -> list[Path]:
     return [project.rig] if project.rig else []
+
+
+def _work_files(project: Project) -> list[str]:
+    """Every file the pipeline may write into its work folder (relative), cache keys included."""
+    names = []
+    if project.stage("tables") is not None:
+        names.append("tables.h5")
+    for setup in ("hydraulic", "emulator"):
+        if project.stage(f"friction.{setup}") is not None:
+            names.append(f"friction_{setup}.h5")
+        if project.stage(f"inertia.{setup}") is not None:
+            names.append(f"inertia_{setup}.h5")
+    if project.stage("dtc") is not None:
+        names.append("dtc.h5")
+    names.append("bundle.json")
+    if (opt := project.stage("emulate")) is not None:
+        names += [f"runs/{scen.stem}.parquet" for scen in opt["scenarios"]]
+    keys = [key_path(Path(n)).as_posix() for n in names]
+    runs = [n[: -len(".parquet")] + ".json" for n in names if n.startswith("runs/")]
+    return [*names, *keys, *runs]
+
+
+def _legacy_work(folder: Path) -> set[str] | None:
+    """The files of a work folder written by a pipeline without the output marker, or None.
+
+    An output of such a pipeline is recognised by its cache key ``<output>.key`` beside it (and a
+    run by the key of its ``.parquet``, which also covers the summary ``.json``).
+    """
+    known: set[str] = set()
+    for key in folder.rglob("*.key"):
+        rel = key.relative_to(folder).as_posix()
+        out = rel[: -len(".key")]
+        known |= {rel, out}
+        if out.startswith("runs/") and out.endswith(".parquet"):
+            known.add(out[: -len(".parquet")] + ".json")
+    return known or None
+
+
+def _check_folders(project: Project) -> None:
+    """Check the work and report folders before any stage runs (issue #14).
+
+    The work folder must be new, or an earlier work folder of the pipeline (its marker, or the
+    cache keys of an older rptcal) as far as the files it writes are concerned, and hold no
+    input; the report folder must be new or an earlier report.
+    """
+    from rptcal.commands.report import _legacy_report
+
+    inputs = project.inputs()
+    files = _work_files(project)
+    check_output_folder(project.work, "pipeline", force=True, inputs=inputs, writes=files,
+                        legacy=_legacy_work)
+    check_output_folder(project.reports / project.name, "report", force=True, replace=True,
+                        inputs=inputs, legacy=_legacy_report)
+    write_marker(project.work, "pipeline", files)
 
 
 def run_pipeline(project_file: str | Path, *, force: bool = False) -> dict[str, Any]:
@@ -87,6 +141,11 @@ def run_pipeline(project_file: str | Path, *, force: bool = False) -> dict[str, 
     from rptcal.commands.report import report
 
     project = load_project(project_file)
+    if project.rig is None:
+        raise ConfigError(f"{project.path}: 'project.rig' is required to build a bundle")
+    for reason in project.skipped.values():
+        info(f"pipeline: {reason}")
+    _check_folders(project)
     r = _Runner(project, force=force)
     work = project.work
     rig = project.rig
@@ -150,8 +209,6 @@ def run_pipeline(project_file: str | Path, *, force: bool = False) -> dict[str, 
                                                           channels=opt.get("channels"), force=True)))
 
     # the bundle: a new version only when a fragment or the rig changed
-    if rig is None:
-        raise ConfigError(f"{project.path}: 'project.rig' is required to build a bundle")
     pointer = work / "bundle.json"
     latest: dict[str, Any] = {}
 
@@ -181,12 +238,16 @@ def run_pipeline(project_file: str | Path, *, force: bool = False) -> dict[str, 
             out = work / "runs" / f"{scen.stem}.parquet"
             summary_path = out.with_suffix(".json")
 
-            def _emulate(scen=scen, out=out, summary_path=summary_path) -> None:
-                summary = emulate(bundle_path, scenario=scen, output=out, force=True, progress=True)
+            plant = opt.get("plant")
+
+            def _emulate(scen=scen, out=out, summary_path=summary_path, plant=plant) -> None:
+                summary = emulate(bundle_path, scenario=scen, output=out, plant=plant, force=True,
+                                  progress=True)
                 atomic_write_text(summary_path, json.dumps(summary, default=str, indent=1) + "\n",
                                   force=True)
 
-            r.stage(f"emulate {scen.stem}", out, [bundle_path, scen], {}, _emulate)
+            inputs = [bundle_path, scen] + ([plant] if plant is not None else [])
+            r.stage(f"emulate {scen.stem}", out, inputs, {}, _emulate)
             runs[scen.stem] = {"path": str(out), **json.loads(summary_path.read_text())}
             run_paths.append(out)
 
