@@ -6,7 +6,9 @@ Targets:
   work of ``rptcal emulate``) at least 100× real time at Δt = 1 ms on one core, i.e. ≤ 10 µs per
   simulated step in total;
 * the step API (:meth:`rptcal.runtime.Emulator.step`, one call per sample of a real loop):
-  median ≤ 10 µs and 99.9th percentile ≤ 100 µs per call;
+  median ≤ 5 µs and 99.9th percentile ≤ 50 µs per call, with the load observer (the default)
+  fed the speeds alone and fed speeds, shaft torques and angles (SPEC §7.1); the filtered-dω/dt
+  estimator is measured beside it for the ratio;
 * and, for reference, the ratio to a straightforward scipy emulator step
   (``RegularGridInterpolator`` per table lookup and ``brentq`` per step for the flow), implemented
   here (:class:`ScipyEmulator`).
@@ -40,8 +42,8 @@ ROOT = Path(__file__).resolve().parents[1]
 TRUTH = ROOT / "datasets" / "truth.json"
 SCENARIO = ROOT / "datasets" / "scenarios" / "pump.toml"
 LOOP_TARGET_US = 10.0          # closed loop, per simulated step
-STEP_MEDIAN_TARGET_US = 10.0   # step API
-STEP_P999_TARGET_US = 100.0
+STEP_MEDIAN_TARGET_US = 5.0    # step API (issue 12: not slower than before the observer)
+STEP_P999_TARGET_US = 50.0
 
 
 def build(mode: str = "pump", fallhead: float = 5.0):
@@ -176,13 +178,23 @@ def _speeds(n: int) -> tuple[np.ndarray, np.ndarray]:
     return 120.0 + 2.0 * np.sin(2e-3 * k), 114.0 + 1.5 * np.cos(3e-3 * k)
 
 
-def bench_step_api(params, calls: int, repeat: int) -> dict:
-    """Per-call wall time of Emulator.step over ``calls`` samples, median over ``repeat`` runs."""
+def bench_step_api(params, calls: int, repeat: int, *, estimator: str = "observer",
+                   measured: bool = False) -> dict:
+    """Per-call wall time of Emulator.step over ``calls`` samples, median over ``repeat`` runs
+    (``measured``: with shaft torques and angles as well)."""
+    import dataclasses
+
     from rptcal.runtime import Emulator
 
     w1, w2 = _speeds(calls)
     w1, w2 = w1.tolist(), w2.tolist()
-    emu = Emulator(params)
+    if measured:
+        params = dataclasses.replace(params, J_im=(0.9, 0.88))
+    emu = Emulator(params, estimator=estimator)
+    if measured:
+        kw = {"tau_shaft1": -120.0, "tau_shaft2": -100.0, "theta1": 0.5, "theta2": 1.0}
+        plain = emu.step
+        emu.step = lambda a, b: plain(a, b, **kw)  # noqa: E731 - same call shape below
     start = time.perf_counter()
     emu.reset(w1[0], w2[0], bumpless=True)
     emu.step(w1[0], w2[0])
@@ -249,6 +261,8 @@ def measure(repeat: int, calls: int, scipy_steps: int, loop_duration: float | No
     out = {"backend": kernel_backend()}
     out["closed_loop"] = bench_closed_loop(params, plant, repeat, loop_duration)
     out["step_api"] = bench_step_api(params, calls, repeat)
+    out["step_api_measured"] = bench_step_api(params, calls, repeat, measured=True)
+    out["step_api_derivative"] = bench_step_api(params, calls, repeat, estimator="derivative")
     if scipy_steps:
         out["scipy_baseline"] = bench_scipy(params, scipy_steps, repeat)
         base = out["scipy_baseline"]["us_per_step"]
@@ -258,14 +272,17 @@ def measure(repeat: int, calls: int, scipy_steps: int, loop_duration: float | No
 
 
 def _verdicts(res: dict) -> list[tuple[str, bool]]:
-    cl, sa = res["closed_loop"], res["step_api"]
-    return [(f"closed loop {cl['us_per_step']:.2f} µs/step ≤ {LOOP_TARGET_US:g} µs "
-             f"({cl['realtime_factor']:.0f}× real time ≥ 100×)",
-             cl["us_per_step"] <= LOOP_TARGET_US),
-            (f"step API median {sa['median_us']:.2f} µs ≤ {STEP_MEDIAN_TARGET_US:g} µs",
-             sa["median_us"] <= STEP_MEDIAN_TARGET_US),
-            (f"step API p99.9 {sa['p999_us']:.2f} µs ≤ {STEP_P999_TARGET_US:g} µs",
-             sa["p999_us"] <= STEP_P999_TARGET_US)]
+    cl = res["closed_loop"]
+    out = [(f"closed loop {cl['us_per_step']:.2f} µs/step ≤ {LOOP_TARGET_US:g} µs "
+            f"({cl['realtime_factor']:.0f}× real time ≥ 100×)",
+            cl["us_per_step"] <= LOOP_TARGET_US)]
+    for key, what in (("step_api", "speeds"), ("step_api_measured", "speeds + shaft + angle")):
+        sa = res[key]
+        out += [(f"step API ({what}) median {sa['median_us']:.2f} µs ≤ "
+                 f"{STEP_MEDIAN_TARGET_US:g} µs", sa["median_us"] <= STEP_MEDIAN_TARGET_US),
+                (f"step API ({what}) p99.9 {sa['p999_us']:.2f} µs ≤ {STEP_P999_TARGET_US:g} µs",
+                 sa["p999_us"] <= STEP_P999_TARGET_US)]
+    return out
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -299,8 +316,15 @@ def main(argv: list[str] | None = None) -> int:
         print(f"closed loop (emulator + plant + reference model), {cl['steps']} steps of 1 ms: "
               f"{cl['us_per_step']:.2f} µs/step, {cl['realtime_factor']:.0f}× real time "
               f"(first call incl. compile/cache load {cl['first_call_s']:.2f} s)")
-        print(f"step API, {sa['calls']} calls: median {sa['median_us']:.2f} µs, p99 "
-              f"{sa['p99_us']:.2f} µs, p99.9 {sa['p999_us']:.2f} µs")
+        for key, what in (("step_api", "observer, speeds"),
+                          ("step_api_measured", "observer, speeds + shaft torque + angle"),
+                          ("step_api_derivative", "filtered dω/dt, speeds")):
+            sa = res[key]
+            print(f"step API ({what}), {sa['calls']} calls: median {sa['median_us']:.2f} µs, p99 "
+                  f"{sa['p99_us']:.2f} µs, p99.9 {sa['p999_us']:.2f} µs")
+        sa = res["step_api"]
+        print(f"ratio observer / filtered dω/dt (median): "
+              f"{sa['median_us'] / res['step_api_derivative']['median_us']:.2f}")
         if "scipy_baseline" in res:
             print(f"scipy baseline (RegularGridInterpolator + brentq): "
                   f"{res['scipy_baseline']['us_per_step']:.1f} µs/step = "

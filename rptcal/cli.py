@@ -9,9 +9,11 @@ a malformed command line exits 2.
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import json
 import math
+import signal
 import sys
 import traceback
 from pathlib import Path
@@ -48,7 +50,7 @@ app = typer.Typer(
     context_settings={"help_option_names": ["-h", "--help"]},
 )
 
-_state = {"debug": False}
+_state = {"debug": False, "process": False, "in_command": False}
 
 
 def _version(value: bool) -> None:
@@ -89,19 +91,48 @@ def _jsonable(obj: Any) -> Any:
 
 
 def emit_json(obj: Any) -> None:
-    """Print ``obj`` as one JSON object on stdout (NaN/inf become null)."""
+    """Print ``obj`` as one JSON object on stdout (NaN/inf become null).
+
+    Called once the command's work is done: inside a command, SIGINT is ignored from here on
+    (see :func:`guarded`).
+    """
+    if _state["in_command"]:
+        _ignore_sigint()
     sys.stdout.write(json.dumps(_jsonable(obj), sort_keys=False) + "\n")
     sys.stdout.flush()
 
 
+def _ignore_sigint() -> None:
+    """Ignore SIGINT from now on (where signals can be set: the main thread).
+
+    Once a command's outputs are complete, an interrupt can only lose its summary or turn a
+    success into a kill by signal (exit -2); so the rest of the run (printing the summary, the
+    interpreter's shutdown) is not interruptible. The same holds once an interrupted run is
+    ending with 130: its cleanup must finish.
+    """
+    with contextlib.suppress(ValueError, OSError):  # not the main thread, or no signals here
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
 def guarded(fn):
-    """Turn library errors into one ``error: …`` line and exit code 1."""
+    """Turn library errors into one ``error: …`` line and exit code 1.
+
+    An interrupt (SIGINT) during the work exits 130 with ``error: interrupted`` (the atomic
+    writes leave no partial output); once the work is done, SIGINT is ignored, so a complete
+    output exits 0. Called in-process (not through :func:`main`), the SIGINT handler is
+    restored on return.
+    """
 
     @functools.wraps(fn)
     def wrapper(*args, **kwargs):
+        original = signal.getsignal(signal.SIGINT)
+        _state["in_command"] = True
         try:
-            return fn(*args, **kwargs)
+            fn(*args, **kwargs)
+            _ignore_sigint()
+            return None
         except (typer.Exit, typer.Abort, SystemExit):
+            _ignore_sigint()
             raise
         except RptcalError as exc:
             if _state["debug"]:
@@ -110,6 +141,7 @@ def guarded(fn):
             print(f"error: {msg}", file=sys.stderr)
             raise typer.Exit(1) from None
         except KeyboardInterrupt:
+            _ignore_sigint()
             print("error: interrupted", file=sys.stderr)
             raise typer.Exit(130) from None
         except Exception as exc:  # a bug: say so in one line, traceback with --debug
@@ -118,12 +150,21 @@ def guarded(fn):
             print(f"error: internal error ({type(exc).__name__}: {exc}); "
                   "rerun with --debug for the traceback", file=sys.stderr)
             raise typer.Exit(1) from None
+        finally:
+            _state["in_command"] = False
+            if not _state["process"] and original is not None:
+                with contextlib.suppress(ValueError, OSError):
+                    signal.signal(signal.SIGINT, original)
 
     return wrapper
 
 
 JsonOpt = Annotated[bool, typer.Option("--json", help="Print the result summary as JSON on stdout.")]
 ForceOpt = Annotated[bool, typer.Option("--force", help="Overwrite an existing output.")]
+RateOpt = Annotated[float | None, typer.Option(
+    "--rate", help="MDF logs (.mf4, .mdf): resample every channel onto a "
+    "uniform time base of this rate [Hz] [default: the fastest channel's time stamps].",
+    show_default=False)]
 
 
 # --- commands -----------------------------------------------------------------------------------
@@ -134,16 +175,21 @@ ForceOpt = Annotated[bool, typer.Option("--force", help="Overwrite an existing o
     "Run a closed-loop test case offline (SPEC 6; paper Fig. 9, 10): the emulator runtime of the "
     "bundle (QSS RPT model and conduit, eq. 1-6; eq. 9 with J_a, tau_fa and J_b, tau_fb; the DTC "
     "calibration; the drive limits and the safety layer) drives a model of the emulator rig "
-    "(J_b, tau_fb, the drive's measured DTC error and torque lag, AF-PMSMs in PI speed control "
-    "with clamping anti-windup, optional encoder quantisation), and beside it the same speed "
+    "(with --plant an independent one: a plant file or the truth.json of rptcal synth, with the "
+    "rig's true inertia split, friction, drive response and lag, encoder and torque sensors; "
+    "without it the bundle's own J_b, tau_fb and DTC error, which hides calibration errors), "
+    "AF-PMSMs in PI speed control with clamping anti-windup, and beside it the same speed "
     "references and controllers run on a model of the hydraulic setup (J_a, tau_fa, tau_h "
     "directly) as the reference. The scenario TOML gives mode, fallhead, duration, dt, the "
     "[[profile]] of speed references (step or ramp), [pmsm1]/[pmsm2] PI gains and torque limits, "
     "release_at (coast-down) and [plant] options. Writes one row per step (CSV, Parquet or HDF5 "
     "by the suffix of -o). --json: steady values per constant-speed segment, tracking errors "
-    "against the hydraulic-setup model, the inertia seen in the coast-down (eq. 11) and the wall "
-    "time per step. Example: rptcal emulate bundles/calib-v0001.h5 --scenario "
-    "datasets/scenarios/pump.toml -o runs/pump.parquet --plot runs/pump.png"))
+    "against the hydraulic-setup model, the inertia seen in the coast-down (eq. 11), fidelity "
+    "(per speed step overshoot, settling time and damping, emulated vs hydraulic setup; speed "
+    "ripple and setpoint noise; apparent inertia against frequency under an [excitation]) and "
+    "the wall time per step. Example: rptcal emulate bundles/calib-v0001.h5 --scenario "
+    "datasets/scenarios/pump.toml --plant datasets/plant.toml -o runs/pump.parquet "
+    "--plot runs/pump.png"))
 @guarded
 def _emulate(
     bundle: Annotated[Path, typer.Argument(help="Parameter bundle (.h5, SPEC 5).",
@@ -155,12 +201,18 @@ def _emulate(
     plot: Annotated[Path | None, typer.Option("--plot", help="Also write the Fig. 9 and Fig. 10 "
                                               "analogues (.png, .pdf or .svg).",
                                               show_default=False)] = None,
+    plant: Annotated[Path | None, typer.Option("--plant", help="The emulator rig to run against: "
+                                               "a plant file (TOML, docs/formats.md) or the "
+                                               "truth.json of rptcal synth; default: the "
+                                               "bundle's own parameters.",
+                                               show_default=False)] = None,
     json_out: JsonOpt = False,
     force: ForceOpt = False,
 ) -> None:
     from rptcal.commands.emulate import emulate  # lazy import keeps --help fast
 
-    summary = emulate(bundle, scenario=scenario, output=output, plot=plot, force=force)
+    summary = emulate(bundle, scenario=scenario, output=output, plot=plot, plant=plant,
+                      force=force)
     if json_out:
         emit_json(summary)
 
@@ -200,7 +252,8 @@ def _robust_loss(value: str | None) -> str | None:
 @guarded
 def _fit_friction(
     logs: Annotated[list[Path], typer.Argument(help="Friction-step logs (CSV, Parquet, HDF5, "
-                                               ".mat).", metavar="LOG", show_default=False)],
+                                               ".mat, MDF .mf4).", metavar="LOG",
+                                               show_default=False)],
     setup: Annotated[str, typer.Option("--setup", callback=_friction_setup,
                                        metavar="hydraulic|emulator",
                                        help="Test setup of the logs.", show_default=False)],
@@ -228,6 +281,7 @@ def _fit_friction(
                                                   show_default=False)] = None,
     plot: Annotated[Path | None, typer.Option("--plot", help="Also write the Fig. 6 analogue "
                                               "(.png, .pdf or .svg).", show_default=False)] = None,
+    rate: RateOpt = None,
     json_out: JsonOpt = False,
     force: ForceOpt = False,
 ) -> None:
@@ -235,7 +289,8 @@ def _fit_friction(
 
     summary = fit_friction(logs, setup=setup, output=output, component=component, plot=plot,
                            channels=channels, robust=robust, f_scale=f_scale, settle=settle,
-                           min_duration=min_duration, omega_min=omega_min, force=force)
+                           min_duration=min_duration, omega_min=omega_min, force=force,
+                           rate=rate)
     if json_out:
         emit_json(summary)
 
@@ -255,8 +310,8 @@ def _fit_friction(
     "--setup hydraulic -o build/inertia_hydraulic.h5"))
 @guarded
 def _identify_inertia(
-    logs: Annotated[list[Path], typer.Argument(help="Coast-down logs (CSV, Parquet, HDF5, .mat), "
-                                               "one test each.", metavar="LOG",
+    logs: Annotated[list[Path], typer.Argument(help="Coast-down logs (CSV, Parquet, HDF5, .mat, "
+                                               "MDF .mf4), one test each.", metavar="LOG",
                                                show_default=False)],
     friction: Annotated[list[Path], typer.Option(
         "--friction", help="Friction of the same setup: a friction fragment or a bundle; give it "
@@ -277,6 +332,7 @@ def _identify_inertia(
                                                   show_default=False)] = None,
     plot: Annotated[Path | None, typer.Option("--plot", help="Also write the coast-down figure "
                                               "(.png, .pdf or .svg).", show_default=False)] = None,
+    rate: RateOpt = None,
     json_out: JsonOpt = False,
     force: ForceOpt = False,
 ) -> None:
@@ -284,7 +340,7 @@ def _identify_inertia(
 
     summary = identify_inertia(logs, friction=friction, setup=setup, output=output,
                                omega_end=omega_end, t0=t0 or None, plot=plot, channels=channels,
-                               force=force)
+                               force=force, rate=rate)
     if json_out:
         emit_json(summary)
 
@@ -382,7 +438,9 @@ def _bundle_inspect(
     "Check a bundle: the content hash, the schema name and version, the layout and the physics "
     "of SPEC 5 (strictly increasing breakpoints, 0 < eta <= 1 where finite, J > 0, alpha, "
     "beta >= 0, a finite DTC map, consistent shapes, the eq. (9) friction term). Exits 1 with "
-    "the reason on any failure. Example: rptcal bundle validate build/bundles/calib-v0003.h5"))
+    "the reason on any failure. --chain also checks the parent chain: each version's "
+    "parent_sha256 must be the content_sha256 of the previous version lying beside it. "
+    "Example: rptcal bundle validate build/bundles/calib-v0003.h5 --chain"))
 @guarded
 def _bundle_validate(
     bundle: Annotated[Path, typer.Argument(help="Bundle file.", metavar="BUNDLE",
@@ -390,12 +448,15 @@ def _bundle_validate(
     require_complete: Annotated[bool, typer.Option(
         "--require-complete", help="Also fail when a stage group is absent or unresolved.")
     ] = False,
+    chain: Annotated[bool, typer.Option(
+        "--chain", help="Also check the parent chain down the earlier versions in the same "
+        "folder.")] = False,
     json_out: JsonOpt = False,
 ) -> None:
     from rptcal.commands.bundle import bundle_validate  # lazy import keeps --help fast
     from rptcal.errors import BundleError
 
-    summary = bundle_validate(bundle, require_complete=require_complete)
+    summary = bundle_validate(bundle, require_complete=require_complete, chain=chain)
     if json_out:
         emit_json(summary)
     if not summary["valid"]:
@@ -472,8 +533,8 @@ def _dtc_reference(value: str) -> str:
     "Example: rptcal calibrate-dtc datasets/dtc_map.parquet -o build/dtc.h5 --plot build/dtc.png"))
 @guarded
 def _calibrate_dtc(
-    logs: Annotated[list[Path], typer.Argument(help="DTC-map logs (CSV, Parquet, HDF5, .mat).",
-                                               metavar="LOG", show_default=False)],
+    logs: Annotated[list[Path], typer.Argument(help="DTC-map logs (CSV, Parquet, HDF5, .mat, "
+                                               "MDF .mf4).", metavar="LOG", show_default=False)],
     output: Annotated[Path, typer.Option("-o", "--output", help="Fragment to write (.h5).",
                                          show_default=False)],
     reference: Annotated[str, typer.Option(
@@ -491,13 +552,14 @@ def _calibrate_dtc(
     plot: Annotated[Path | None, typer.Option("--plot", help="Also write the Fig. 8 and Fig. 10 "
                                               "analogues (.png, .pdf or .svg).",
                                               show_default=False)] = None,
+    rate: RateOpt = None,
     json_out: JsonOpt = False,
     force: ForceOpt = False,
 ) -> None:
     from rptcal.commands.calibrate_dtc import calibrate_dtc  # lazy import keeps --help fast
 
     summary = calibrate_dtc(logs, output=output, reference=reference, friction=friction,
-                            channels=channels, settle=settle, plot=plot, force=force)
+                            channels=channels, settle=settle, plot=plot, force=force, rate=rate)
     if json_out:
         emit_json(summary)
 
@@ -590,8 +652,18 @@ def _pipeline(
 
 
 def main() -> None:
-    """Console-script entry point."""
-    app()
+    """Console-script entry point.
+
+    Here the process ends with the command, so SIGINT stays ignored after the work (see
+    :func:`guarded`); an interrupt outside any command's work exits 130, never by the signal.
+    """
+    _state["process"] = True
+    try:
+        app()
+    except KeyboardInterrupt:
+        _ignore_sigint()
+        print("error: interrupted", file=sys.stderr)
+        sys.exit(130)
 
 
 if __name__ == "__main__":

@@ -36,6 +36,8 @@ __all__ = [
     "FrictionFit",
     "fit_linear_friction",
     "table_from_plateaus",
+    "StepInertia",
+    "step_inertia",
 ]
 
 #: Loss functions accepted by :func:`fit_linear_friction` (``linear`` is ordinary least squares).
@@ -510,3 +512,89 @@ def table_from_plateaus(omega, tau, weight=None, *, merge_tol: float = 0.5
     total = np.bincount(cluster, weights=wt)
     return (np.bincount(cluster, weights=wt * w) / total,
             np.bincount(cluster, weights=wt * y) / total)
+
+
+@dataclass(frozen=True)
+class StepInertia:
+    """The inertia of what a friction staircase characterises, from its speed steps.
+
+    Attributes
+    ----------
+    J : float
+        Least-squares inertia over the steps [kg·m²] (NaN without a usable step).
+    J_std : float
+        Its standard error from the scatter of the steps [kg·m²].
+    n_steps : int
+        Steps used.
+    """
+
+    J: float
+    J_std: float
+    n_steps: int
+
+
+def step_inertia(t, omega, tau, plateaus: FrictionPlateaus, friction) -> StepInertia:
+    """Inertia from the speed steps between the plateaus of a friction staircase.
+
+    Between two plateaus the characterised machine is accelerated by the other one, and the sensor
+    reads its friction plus its inertia torque, τ = τ_f(ω) + J·dω/dt (SPEC §3.3). Integrated over
+    the step, ``∫(τ − τ_f(ω)) dt = J·Δω`` with Δω the difference of the plateau means, so each step
+    gives J without differentiating the speed; the friction integral is small next to the inertia
+    impulse (a 5.24 rad/s step on 0.5 kg·m² is 2.6 N·m·s, the friction over its ≈ 0.3 s is 1 N·m·s
+    and known to a few hundredths). Single-sample torque outliers are replaced by the median of
+    their neighbours first; a step with a gap or a missing value is left out.
+
+    Parameters
+    ----------
+    t : array_like
+        Time [s].
+    omega : array_like
+        Speed [rad/s].
+    tau : array_like
+        Sensor torque, the friction of what is characterised (> 0 for ω > 0) [N·m].
+    plateaus : FrictionPlateaus
+        The plateaus of this log (:func:`friction_plateaus`), in time order.
+    friction : callable
+        τ_f(ω) of what is characterised (its fitted table) [N·m].
+
+    Returns
+    -------
+    StepInertia
+    """
+    from scipy.ndimage import median_filter
+
+    t = np.asarray(t, dtype=float)
+    w = np.asarray(omega, dtype=float)
+    y = np.asarray(tau, dtype=float)
+    order = np.argsort(plateaus.t_start)
+    num, den = [], []
+    for a, b in zip(order[:-1], order[1:], strict=True):
+        t0, t1 = float(plateaus.t_stop[a]), float(plateaus.t_start[b])
+        i0, i1 = np.searchsorted(t, [t0, t1])
+        if i1 - i0 < 20:
+            continue
+        ts, ws, ys = t[i0:i1 + 1], w[i0:i1 + 1], y[i0:i1 + 1]
+        if not (np.all(np.isfinite(ws)) and np.all(np.isfinite(ys))):
+            continue
+        dts = np.diff(ts)
+        if dts.size == 0 or dts.max() > 5.0 * np.median(dts):
+            continue                                   # a gap inside the step
+        med = median_filter(ys, size=5, mode="nearest")
+        dev = np.abs(ys - med)
+        scale = 1.4826 * np.median(dev) + 1e-9
+        ys = np.where(dev > 8.0 * scale + 1.0, med, ys)
+        dw = float(plateaus.omega[b] - plateaus.omega[a])
+        if abs(dw) < 1.0:
+            continue
+        excess = ys - np.asarray(friction(ws), dtype=float)
+        impulse = float(np.sum(0.5 * (excess[1:] + excess[:-1]) * dts))
+        num.append(impulse)
+        den.append(dw)
+    if len(num) < 2:
+        return StepInertia(float("nan"), float("nan"), len(num))
+    I = np.asarray(num)
+    D = np.asarray(den)
+    J = float(np.dot(I, D) / np.dot(D, D))
+    res = I - J * D
+    J_std = float(np.sqrt(np.sum(res**2) / (len(num) - 1) / np.dot(D, D)))
+    return StepInertia(J, J_std, len(num))

@@ -36,7 +36,10 @@ def test_emulate_writes_the_run_and_prints_the_summary(bundle, scenario, tmp_pat
     res = invoke("emulate", bundle, "--scenario", scenario, "-o", out, "--plot", plot, "--json")
     assert res.exit_code == 0, res.stderr
     summary = json.loads(res.stdout)              # stdout holds the JSON object only
-    assert list(summary) == ["steady", "tracking", "inertia", "timing"]
+    assert list(summary) == ["steady", "tracking", "inertia", "fidelity", "timing", "output"]
+    assert summary["output"] == str(out)
+    assert summary["fidelity"]["plant"] == "bundle"
+    assert "plant: built from the bundle itself" in res.stderr
     assert summary["timing"]["steps"] == 2501 and summary["timing"]["us_per_step"] > 0
     assert set(summary["inertia"]) == {"runner1", "runner2"}
     for part in (summary["tracking"], summary["tracking"]["before_release"]):
@@ -44,7 +47,11 @@ def test_emulate_writes_the_run_and_prints_the_summary(bundle, scenario, tmp_pat
             {k: {"rms", "max"} for k in ("omega1", "omega2", "Q")}
         assert all(part[k]["rms"] >= 0.0 for k in ("omega1", "omega2", "Q"))
     df = pd.read_parquet(out)
-    assert list(df.columns) == list(RUN_COLUMNS)   # exactly SPEC §6's columns
+    # SPEC §6's columns first, then the extras (sensor torques, excitation, reference torques)
+    assert list(df.columns)[:len(RUN_COLUMNS)] == list(RUN_COLUMNS)
+    from rptcal.runtime.run import EXTRA_COLUMNS
+
+    assert set(df.columns[len(RUN_COLUMNS):]) <= set(EXTRA_COLUMNS)
     assert len(df) == 2501 and df["fault"].dtype.kind == "i" and (df["fault"] == 0).all()
     assert plot.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert f"wrote {out}" in res.stderr and "inertia seen in the release" in res.stderr
@@ -164,3 +171,35 @@ def test_delivered_torque_of_a_saved_run_matches_the_sensor(bundle, tmp_path):
                 seg["tau_r" + r[-1]], abs=0.1)
     fig = plot_emulation(saved, delivered=from_file, title="x")
     assert len(fig.get_axes()) == 7
+
+
+def test_emulate_with_an_independent_plant(bundle, scenario, tmp_path, datasets_dir):
+    out = tmp_path / "run.h5"
+    plant = datasets_dir / "plant.toml"
+    res = invoke("emulate", bundle, "--scenario", scenario, "--plant", plant, "-o", out, "--json")
+    assert res.exit_code == 0, res.stderr
+    summary = json.loads(res.stdout)
+    fid = summary["fidelity"]
+    assert fid["plant"] == str(plant) and fid["estimator"] == "observer"
+    assert "plant: built from the bundle" not in res.stderr
+    assert f"plant: {plant} (independent of the bundle" in res.stderr
+    # the one speed step of the scenario, emulated and hydraulic setup
+    assert [s["runner"] for s in fid["steps"]] == [1]
+    # the run file keeps the metadata: read back, the fidelity is the same
+    from rptcal.runtime.run import Run
+
+    back = Run.read(out)
+    assert back.meta["plant"] == str(plant)
+    assert back.fidelity()["steps"][0]["overshoot"] == pytest.approx(
+        fid["steps"][0]["overshoot"], rel=1e-12)
+
+
+def test_emulate_with_a_bad_plant_file(bundle, scenario, tmp_path, datasets_dir):
+    bad = tmp_path / "plant.toml"
+    bad.write_text((datasets_dir / "plant.toml").read_text().replace("J_pmsm = ", "J_pmms = ", 1))
+    out = tmp_path / "run.parquet"
+    res = invoke("emulate", bundle, "--scenario", scenario, "--plant", bad, "-o", out)
+    assert res.exit_code == 1
+    assert res.stderr.strip() == (f"error: {bad}: unknown key 'runner1.J_pmms' (did you mean "
+                                  "'runner1.J_pmsm'?)")
+    assert "Traceback" not in res.stderr and not out.exists()

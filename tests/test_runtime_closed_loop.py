@@ -44,7 +44,7 @@ def case(request, truth):
 def test_the_emulation_follows_the_hydraulic_setup(case):
     sc, params, run = case
     s = run.summary()
-    assert set(s) == {"steady", "tracking", "inertia", "timing"}
+    assert set(s) == {"steady", "tracking", "inertia", "fidelity", "timing"}
     assert run.first_fault() is None
     steps = s["tracking"]["before_release"]
     # target of the issue: speed RMS difference < 1 rad/s through the speed steps (here one
@@ -142,6 +142,10 @@ def test_quasi_static_conduit_gives_the_same_steady_state(truth):
                         profile=(ProfilePoint(0.0, 120.0, 114.0),
                                  ProfilePoint(0.5, 110.0, 104.5)))
     params = truth_params(truth, "pump", sc.fallhead, reference="shaft", rig=rig)
+    # the filtered-dω/dt estimator feeds the measured speeds to the conduit as they are (the
+    # load observer would feed its filtered speed estimate)
+    sc = dataclasses.replace(sc, emulator=dataclasses.replace(sc.emulator,
+                                                              estimator="derivative"))
     run = simulate(sc, params, truth_plant(truth), progress=False)
     assert run.first_fault() is None and run.summary()["inertia"] is None
     for seg in run.steady():

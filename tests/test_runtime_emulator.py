@@ -54,7 +54,8 @@ def test_steady_step_is_eq9_then_the_dtc_map(pump_params):
         tau_r = op[f"tau_h{i + 1}"] + p.friction_b[i](w) - p.friction_a[i](w)
         assert getattr(state, f"tau_r{i + 1}") == pytest.approx(tau_r, rel=1e-12)
         assert tau == pytest.approx(p.dtc[i](tau_r, w), rel=1e-12)
-        assert getattr(state, f"domega{i + 1}") == 0.0
+        # the load observer starts in the steady state: no acceleration beyond round-off
+        assert getattr(state, f"domega{i + 1}") == pytest.approx(0.0, abs=1e-9)
     # pump: the water loads the runners (SPEC §1)
     assert state.tau_h1 < 0 and state.tau_h2 < 0
 
@@ -62,7 +63,7 @@ def test_steady_step_is_eq9_then_the_dtc_map(pump_params):
 def test_eq9_inertia_term_on_a_speed_ramp(truth):
     """A ramp of ω1 at c rad/s²: the filtered dω/dt settles to c and τ_r gains (J_b − J_a)·c."""
     p = truth_params(truth, "turbine", 7.0, reference=None)   # no DTC: τ̂* = τ_r
-    emu = _emulator(p, derivative_filter=0.02)
+    emu = _emulator(p, derivative_filter=0.02, estimator="derivative")
     dt, c = 1e-3, 5.0
     w1, w2 = TURBINE
     emu.reset(w1, w2, bumpless=True)
@@ -116,7 +117,9 @@ def test_overspeed_and_infinite_speed_trip(pump_params, bad):
 
 def test_lambda_outside_the_tables_trips_after_the_fault_time(pump_params):
     """ζ far outside the table (ω2/ω1 = 0.4): finite held-boundary values, a trip after 0.3 s."""
-    emu = _emulator(pump_params, lambda_fault_time=0.3)
+    # the filtered-dω/dt estimator takes the measured speeds as they are (the observer would
+    # filter the jump of ω2 first)
+    emu = _emulator(pump_params, lambda_fault_time=0.3, estimator="derivative")
     emu.reset(*PUMP, bumpless=True)
     emu.step(*PUMP)
     outs = []
@@ -134,17 +137,24 @@ def test_lambda_outside_the_tables_trips_after_the_fault_time(pump_params):
     assert np.all(np.abs(taus) <= pump_params.rig.limits.torque_max)
 
 
-def test_release_zeroes_the_hydraulic_torque(pump_params):
-    emu = _emulator(pump_params)
+@pytest.mark.parametrize("estimator", ["derivative", "observer"])
+def test_release_zeroes_the_hydraulic_torque(pump_params, estimator):
+    emu = _emulator(pump_params, estimator=estimator)
     emu.reset(*PUMP, bumpless=True)
     before = emu.step(*PUMP)[2]
     emu.release()
     after = emu.step(*PUMP)[2]
     assert before.tau_h1 < -50 and after.tau_h1 == 0.0 and after.tau_h2 == 0.0
-    # eq. (9) keeps the friction correction: τ_r = τ_fb − τ_fa at constant speed
     p = pump_params
-    assert after.tau_r1 == pytest.approx(p.friction_b[0](PUMP[0]) - p.friction_a[0](PUMP[0]),
-                                         rel=1e-12)
+    fb, fa = p.friction_b[0](PUMP[0]), p.friction_a[0](PUMP[0])
+    if estimator == "derivative":
+        # eq. (9) keeps the friction correction: τ_r = τ_fb − τ_fa at constant measured speed
+        assert after.tau_r1 == pytest.approx(fb - fa, rel=1e-12)
+    else:
+        # the release is a known step of the load to τ_fb (τ_m = 0): the model-following torque
+        # makes the drivetrain decelerate as the hydraulic one, dω/dt = −τ_fa/J_a, i.e.
+        # τ_r = τ_fb + (J_b/J_a)·(0 − τ_fb + τ_fb − τ_fa) = τ_fb − (J_b/J_a)·τ_fa (hand value)
+        assert after.tau_r1 == pytest.approx(fb - p.J_b[0] / p.J_a[0] * fa, rel=1e-9)
     assert after.Q == pytest.approx(before.Q, rel=1e-6)     # the water column is still modelled
 
 
@@ -239,3 +249,101 @@ def test_compiled_and_interpreted_kernels_agree(tmp_path, datasets_dir):
         runs[backend] = out
     assert set(runs) == {"numba", "python"}
     assert runs["numba"] == runs["python"]
+
+
+# --- the measured inputs of SPEC §7.1 and the load observer ----------------------------------------
+
+def _split_params(params):
+    import dataclasses
+
+    return dataclasses.replace(params, J_im=(0.9, 0.88))
+
+
+@pytest.mark.parametrize("bad", ["tau_shaft1", "tau_shaft2", "theta1", "theta2"])
+@pytest.mark.parametrize("value", [math.nan, math.inf])
+def test_non_finite_optional_input_is_a_fault(pump_params, bad, value):
+    emu = _emulator(_split_params(pump_params))
+    emu.reset(*PUMP, bumpless=True)
+    kw = {"tau_shaft1": -100.0, "tau_shaft2": -80.0, "theta1": 0.0, "theta2": 0.0}
+    t1, t2, good = emu.step(*PUMP, **kw)
+    kw[bad] = value
+    a1, a2, st_ = emu.step(*PUMP, **kw)
+    assert st_.fault & FAULT_NONFINITE
+    assert math.isfinite(a1) and math.isfinite(a2)
+    assert abs(a1) <= abs(t1) and abs(a2) <= abs(t2)        # held, then ramped towards zero
+    assert st_.tau_r1 == good.tau_r1
+
+
+def test_wrapped_angles_equal_the_speeds_they_come_from(pump_params):
+    """An encoder angle wrapped to [0, 2π) gives what the count-difference speeds give: the
+    runtime unwraps it, and the running sum of ω·Δt is the same angle."""
+    rng = np.random.default_rng(4)
+    q = 2 * math.pi / 4096
+    a = _emulator(pump_params)
+    b = _emulator(pump_params)
+    for emu in (a, b):
+        emu.reset(*PUMP, bumpless=True)
+    theta = np.array([1.0, 2.0])
+    counts = np.floor(theta / q)
+    for k in range(300):
+        w_true = np.array(PUMP) + 2.0 * math.sin(k * 0.02) + rng.normal(0.0, 0.1, 2)
+        theta = theta + w_true * 1e-3
+        new = np.floor(theta / q)
+        w_meas = (new - counts) * q / 1e-3
+        counts = new
+        ra = a.step(*w_meas)
+        rb = b.step(*w_meas, theta1=float((new[0] * q) % (2 * math.pi)),
+                    theta2=float((new[1] * q) % (2 * math.pi)))
+        assert ra[0] == pytest.approx(rb[0], abs=1e-6) and ra[1] == pytest.approx(rb[1], abs=1e-6)
+
+
+@pytest.mark.parametrize("shaft", [False, True])
+def test_observer_finds_the_load_of_a_drivetrain_it_does_not_drive(shaft):
+    """The observer kernels on a simulated drivetrain J·dω/dt = τ_d − τ_L with a known drive
+    torque τ_d(t) (a 3 Hz sine) and a load τ_L that steps from 10 to 40 N·m: read through a
+    1024-ppr encoder (and a shaft sensor with 0.2 N·m noise), the load estimate settles to the
+    true load; with the shaft torque faster and tighter."""
+    from rptcal.integrator import kernel_buffer
+    from rptcal.runtime.lookup import Pack
+    from rptcal.runtime.observer import design_observer, observer_predict, observer_update
+
+    J, J_im, dt = 1.46, 0.9, 1e-3
+    q = 2 * math.pi / 4096
+    d = design_observer(J, dt, bandwidth=12.0, angle_quantum=q, shaft_noise=0.2,
+                        J_im=J_im if shaft else None)
+    assert np.all(np.abs(d.poles_angle) < 1.0)
+    pack = Pack(0)
+    from rptcal.runtime.observer import pack_observer_block
+
+    o = pack_observer_block(pack, d, J_b=J, J_im=J_im if shaft else None, drive_lag=0.0, dt=dt,
+                            horizon=0.0)
+    P = pack.buffer()
+    S = kernel_buffer(np.zeros(8))
+    S[1] = 100.0
+    S[2] = 10.0
+    rng = np.random.default_rng(1)
+    theta, w = 0.0, 100.0
+    est = []
+    for k in range(3000):
+        t = k * dt
+        load = 10.0 if t < 1.0 else 40.0
+        tau_d = 10.0 + 20.0 * math.sin(2 * math.pi * 3.0 * t)
+        # exact over the sample: constant torques
+        a = (tau_d - load) / J
+        theta += w * dt + 0.5 * a * dt * dt
+        w += a * dt
+        observer_predict(P, o, S, 0, tau_d)
+        meas = math.floor(theta / q) * q
+        shaft_reading = (J - J_im) / J * tau_d + J_im / J * load + rng.normal(0.0, 0.2)
+        y2 = shaft_reading - (J - J_im) / J * tau_d
+        observer_update(P, o, S, 0, meas, y2, shaft)
+        est.append((t, S[2], load))
+    est = np.array(est)
+    settled = est[(est[:, 0] > 1.5)]
+    tol = 0.3 if shaft else 2.0            # observed std 0.05 / 0.6 N·m
+    assert abs(np.mean(settled[:, 1]) - 40.0) < tol / 2
+    assert np.std(settled[:, 1]) < tol
+    # the step is found within 60 ms with the shaft torque, 250 ms from the angle alone
+    after = est[(est[:, 0] > 1.0)]
+    first = after[np.abs(after[:, 1] - 40.0) < 3.0][0, 0] - 1.0
+    assert first < (0.06 if shaft else 0.25)

@@ -92,6 +92,7 @@ def delivered_torque(bundle, run) -> dict[str, np.ndarray]:
 
 def emulate(bundle: str | os.PathLike, *, scenario: str | os.PathLike,
             output: str | os.PathLike, plot: str | os.PathLike | None = None,
+            plant: str | os.PathLike | None = None,
             force: bool = False, progress: bool = True) -> dict:
     """Run a scenario in closed loop against the emulator-rig plant and the hydraulic setup.
 
@@ -105,6 +106,10 @@ def emulate(bundle: str | os.PathLike, *, scenario: str | os.PathLike,
         The run, ``.csv``, ``.parquet`` or ``.h5`` (one row per sample, SPEC §6's columns).
     plot : path, optional
         A figure (``.png``, ``.pdf``, ``.svg``…): Fig. 9 and Fig. 10 analogues.
+    plant : path, optional
+        The emulator rig to run against (:mod:`rptcal.runtime.plant_file`: a plant TOML or the
+        ``truth.json`` of ``rptcal synth``); without it the plant is built from the bundle, which
+        hides every calibration error (the output says so).
     force : bool
         Overwrite existing outputs.
     progress : bool
@@ -131,23 +136,34 @@ def emulate(bundle: str | os.PathLike, *, scenario: str | os.PathLike,
     if out_path.suffix.lower() not in RUN_SUFFIXES:
         raise InputError(f"{out_path}: unknown run format '{out_path.suffix}' (use .csv, "
                          ".parquet or .h5)")
-    check_output(out_path, force, "output")
+    inputs = [bundle, scenario] + ([plant] if plant is not None else [])
+    check_output(out_path, force, "output", inputs)
     plot_path = Path(plot) if plot is not None else None
     plot_fmt = None
     if plot_path is not None:
         plot_fmt = plot_format(plot_path)
-        check_output(plot_path, force, "--plot")
+        check_output(plot_path, force, "--plot", inputs)
         if plot_path.resolve() == out_path.resolve():
             raise InputError(f"{plot_path}: --plot and -o name the same file")
 
     sc = load_scenario(scenario)
     b = load(bundle)
     params = EmulatorParams.from_bundle(b, sc.mode, sc.fallhead)
-    plant = EmulatorRig.from_bundle(b, drive_lag=sc.plant.drive_lag)
+    if plant is not None:
+        from rptcal.runtime.plant_file import load_plant
+
+        rig_plant = load_plant(plant)
+        info(f"plant: {plant} (independent of the bundle"
+             + (", with its own hydraulic setup as the reference" if rig_plant.hydraulic else "")
+             + ")")
+    else:
+        rig_plant = EmulatorRig.from_bundle(b, drive_lag=sc.plant.drive_lag)
+        warn("plant: built from the bundle itself (its J_b, friction and DTC error map), so "
+             "calibration errors cancel and are invisible; give --plant for an independent rig")
     info(f"{sc.source}: {sc.mode} mode, fallhead {sc.fallhead:g} m, {sc.duration:g} s at "
          f"dt = {sc.dt * 1e3:g} ms ({sc.n_steps} steps)"
          + (f", release at {sc.release_at:g} s" if sc.release_at is not None else ""))
-    run = simulate(sc, params, plant, progress=progress)
+    run = simulate(sc, params, rig_plant, progress=progress)
     run.meta["bundle"] = str(bundle)
 
     figure_bytes = None
@@ -161,11 +177,12 @@ def emulate(bundle: str | os.PathLike, *, scenario: str | os.PathLike,
         fig.savefig(buf, format=plot_fmt)
         figure_bytes = buf.getvalue()
 
-    run.save(out_path, force=force)
+    run.save(out_path, force=force, extras=True)
     if figure_bytes is not None:
         atomic_write_bytes(plot_path, figure_bytes, force=force)
 
     summary = run.summary()
+    summary["output"] = str(out_path)
     tr, tm = summary["tracking"], summary["timing"]
     info(f"wrote {out_path} ({len(run)} rows)" + (f" and {plot_path}" if plot_path else ""))
     info(f"tracking vs the hydraulic-setup model: ω1 RMS {tr['omega1']['rms']:.3g} rad/s "
@@ -175,6 +192,17 @@ def emulate(bundle: str | os.PathLike, *, scenario: str | os.PathLike,
         for r, v in summary["inertia"].items():
             info(f"{r}: inertia seen in the release {v['J_seen']:.4g} kg·m² vs J_a "
                  f"{v['J_a']:.4g} kg·m² ({100 * v['rel_error']:+.2f} %)")
+    fid = summary["fidelity"]
+    for s in fid["steps"]:
+        info(f"runner{s['runner']} step {s['from']:g} → {s['to']:g} rad/s at {s['t']:g} s: "
+             f"overshoot {s['overshoot']:.1f} % (hydraulic setup {s['overshoot_ref_model']:.1f} %), "
+             f"settling {s['settling_time']:.3g} s ({s['settling_time_ref_model']:.3g} s)")
+    if fid["frequency_response"]:
+        fr = fid["frequency_response"]
+        for r in ("runner1", "runner2"):
+            j = fr[r]["J_app"]
+            info(f"{r}: apparent inertia {min(j):.4g}…{max(j):.4g} kg·m² over "
+                 f"{fr['frequency'][0]:g}–{fr['frequency'][-1]:g} Hz")
     info(f"{tm['us_per_step']:.3g} µs per step ({tm['realtime_factor']:.3g}× real time, "
          f"{tm['backend']} kernels)")
     fault = run.first_fault()

@@ -40,7 +40,12 @@ from typing import Any
 
 import numpy as np
 
-from rptcal.commands.outputs import write_fragment_and_figure
+from rptcal.commands.outputs import (
+    check_fragment_output,
+    check_not_input,
+    check_output,
+    write_fragment_and_figure,
+)
 from rptcal.console import info, warn
 from rptcal.cores import usable_cores, worker_pool
 from rptcal.errors import ComputationError, InputError
@@ -54,7 +59,6 @@ from rptcal.friction import (
     friction_plateaus,
     table_from_plateaus,
 )
-from rptcal.io.atomic import ensure_can_write
 from rptcal.io.channels import load_channel_map
 from rptcal.io.fragment import make_fragment
 from rptcal.io.hdf5tree import Node
@@ -143,9 +147,11 @@ def _each_in_threads(fn, items: list) -> list:
     return [first, *(f.result() for f in rest)]  # re-raises a worker's error
 
 
-def check_outputs(output: str | os.PathLike, plot: str | os.PathLike | None, force: bool
+def check_outputs(output: str | os.PathLike, plot: str | os.PathLike | None, force: bool,
+                  inputs: Sequence[str | os.PathLike] = ()
                   ) -> tuple[Path, Path | None, str | None]:
-    """Check the fragment and figure outputs before any work (exists without --force, format).
+    """Check the fragment and figure outputs before any work (see
+    :func:`rptcal.commands.outputs.check_output`: not an input, suffix, exists without --force).
 
     Returns
     -------
@@ -153,12 +159,13 @@ def check_outputs(output: str | os.PathLike, plot: str | os.PathLike | None, for
         ``(output, plot or None, plot format or None)``.
     """
     out = Path(output)
-    ensure_can_write(out, force)
+    check_fragment_output(out, force, inputs)
     if plot is None:
         return out, None, None
     plot_path = Path(plot)
     if plot_path.resolve() == out.resolve():
         raise InputError(f"{plot_path}: the figure and the fragment cannot be the same file")
+    check_not_input(plot_path, inputs)
     fmt = plot_path.suffix.lower().lstrip(".")
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
@@ -167,7 +174,7 @@ def check_outputs(output: str | os.PathLike, plot: str | os.PathLike | None, for
     if fmt not in supported:
         raise InputError(f"{plot_path}: unknown figure format '.{fmt}' "
                          f"(use one of {', '.join('.' + k for k in sorted(supported))})")
-    ensure_can_write(plot_path, force)
+    check_output(plot_path, force, "--plot", inputs)
     return out, plot_path, fmt
 
 
@@ -210,12 +217,27 @@ def _summary(fit: FrictionFit, lut: tuple[np.ndarray, np.ndarray]) -> dict[str, 
             "lut_omega": lut[0].tolist(), "lut_tau": lut[1].tolist()}
 
 
+def _machine_inertia(parts: list, friction):
+    """The inertia of an emulator machine from the speed steps of its staircase logs
+    (:func:`rptcal.friction.step_inertia`), pooled over the logs by inverse variance; None if no
+    log has two usable steps."""
+    from rptcal.friction import StepInertia, step_inertia
+
+    found = [step_inertia(t, w, y, plats, friction) for t, w, y, plats in parts]
+    found = [f for f in found if np.isfinite(f.J) and f.J > 0.0]
+    if not found:
+        return None
+    weights = np.array([1.0 / max(f.J_std, 1e-12) ** 2 for f in found])
+    J = float(np.sum(weights * np.array([f.J for f in found])) / weights.sum())
+    return StepInertia(J, float(1.0 / np.sqrt(weights.sum())), sum(f.n_steps for f in found))
+
+
 def fit_friction(logs: Sequence[str | os.PathLike], *, setup: str, output: str | os.PathLike,
                  component: str | Sequence[str] | None = None,
                  plot: str | os.PathLike | None = None, channels: str | os.PathLike | None = None,
                  robust: str | None = None, f_scale: float | None = None, settle: float = 0.5,
                  min_duration: float = 1.0, omega_min: float = 1.0, merge_tol: float = 0.5,
-                 force: bool = False) -> dict[str, Any]:
+                 force: bool = False, rate: float | None = None) -> dict[str, Any]:
     """Identify friction from friction-step logs and write a ``friction`` fragment.
 
     Parameters
@@ -248,6 +270,9 @@ def fit_friction(logs: Sequence[str | os.PathLike], *, setup: str, output: str |
         Plateau speeds closer than this become one table breakpoint [rad/s].
     force : bool
         Overwrite existing outputs.
+    rate : float or None
+        MDF logs: resample the channels onto a uniform raster of this rate [Hz] instead of the
+        fastest channel's time stamps (:func:`rptcal.io.logs.read_log`).
 
     Returns
     -------
@@ -281,15 +306,17 @@ def fit_friction(logs: Sequence[str | os.PathLike], *, setup: str, output: str |
     if not paths:
         raise InputError("no log given")
     comps = _components(paths, setup, component)
-    out_path, plot_path, plot_fmt = check_outputs(output, plot, force)
+    out_path, plot_path, plot_fmt = check_outputs(
+        output, plot, force, [*paths, *([channels] if channels is not None else [])])
     cmap = load_channel_map(channels) if channels is not None else None
 
     # -- plateaus of every log, pooled per (runner, component) --------------------------------
     pooled: dict[tuple[int, str | None], list[FrictionPlateaus]] = {}
     sources: dict[tuple[int, str | None], list[str]] = {}
+    steps: dict[tuple[int, str], list] = {}     # emulator machines: their steps give J (eq. 8)
     hashes: dict[str, Future[str]] = {}
     for path, comp in zip(paths, comps, strict=True):
-        log = read_log(path, channels=cmap, keep_float32=True)
+        log = read_log(path, channels=cmap, keep_float32=True, rate=rate)
         # hash it for the provenance while its plateaus are found (its bytes are in the cache)
         if str(path) not in hashes:
             hashes[str(path)] = file_sha256_later(path)
@@ -319,6 +346,9 @@ def fit_friction(logs: Sequence[str | os.PathLike], *, setup: str, output: str |
                  + (f" ({'; '.join(dropped)})" if dropped else ""))
             pooled.setdefault((r, comp), []).append(plats)
             sources.setdefault((r, comp), []).append(str(path))
+            if comp is not None:
+                steps.setdefault((r, comp), []).append((log.t, log[f"omega{r}"], log[f"tau{r}"],
+                                                        plats))
 
     # -- fits and tables ---------------------------------------------------------------------
     fits: dict[tuple[int, str | None], FrictionFit] = {}
@@ -380,6 +410,14 @@ def fit_friction(logs: Sequence[str | os.PathLike], *, setup: str, output: str |
             node.datasets[f"omega_{c}"] = lut[0]
             node.datasets[f"tau_{c}"] = lut[1]
             node.datasets.update(_plateau_datasets(p, f"_{c}"))
+            inertia = _machine_inertia(steps.get((r, c), []), FrictionTable(*lut))
+            if inertia is not None:
+                node.attrs[f"J_{c}"] = inertia.J
+                node.attrs[f"J_{c}_std"] = inertia.J_std
+                node.attrs[f"J_{c}_n_steps"] = inertia.n_steps
+                info(f"{name} {c}: inertia from the {inertia.n_steps} speed steps "
+                     f"J_{c} = {inertia.J:.4g} ± {inertia.J_std:.2g} kg·m² (the torque-sensor "
+                     "side split the load observer of the emulator uses)")
             if plot_path is not None:
                 series.append(FrictionSeries(f"emulator {c}", p.omega, p.tau, p.std,
                                              FrictionTable(*lut), "emulator", panel=name))
@@ -434,7 +472,8 @@ def fit_friction(logs: Sequence[str | os.PathLike], *, setup: str, output: str |
                "components": {str(p): c for p, c in zip(paths, comps, strict=True) if c},
                "loss": loss, "f_scale": f_scale, "settle": settle, "min_duration": min_duration,
                "omega_min": omega_min, "merge_tol": merge_tol,
-               "channels": str(channels) if channels is not None else None}
+               "channels": str(channels) if channels is not None else None,
+               **({"rate": rate} if rate is not None else {})}
     inputs: list[str | os.PathLike] = list(paths) + ([channels] if channels is not None else [])
     fragment = make_fragment("friction", groups, inputs, options=options,
                              command="rptcal.fit_friction", hashes=hashes)

@@ -4,15 +4,33 @@ from __future__ import annotations
 
 import json
 import os
-import shutil
-import tempfile
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from rptcal.commands.outputs import MARKER, check_output_folder, write_marker
 from rptcal.console import info
 from rptcal.errors import InputError, OutputExistsError
+from rptcal.io.atomic import atomic_dir
 from rptcal.report import html as H
+
+
+def _legacy_report(folder: Path) -> set[str] | None:
+    """The files of a report written by an rptcal without the output marker, or None.
+
+    Such a report is ``index.html`` (titled "rptcal report") and PNG figures in ``figures/``.
+    """
+    files = {p.relative_to(folder).as_posix() for p in folder.rglob("*")
+             if p.is_file() or p.is_symlink()}
+    if "index.html" not in files or any(f != "index.html" and not (
+            f.startswith("figures/") and f.endswith(".png") and f.count("/") == 1)
+            for f in files):
+        return None
+    try:
+        head = (folder / "index.html").read_text(encoding="utf-8", errors="replace")[:4096]
+    except OSError:
+        return None
+    return files if "<title>rptcal report" in head else None
 
 
 def _save(fig, folder: Path, name: str) -> str:
@@ -150,11 +168,40 @@ def _run_section(bundle, path: Path, figdir: Path, idx: int) -> str:
              "τ_h1 [N·m]", "τ_h2 [N·m]", "τ_r1 [N·m]", "τ_r2 [N·m]"],
             [[f"{s['t_start']:.2f}–{s['t_end']:.2f}", s["omega1"], s["omega2"], s["Q"],
               s["Q_ref_model"], s["tau_h1"], s["tau_h2"], s["tau_r1"], s["tau_r2"]] for s in steady]))
+    fid = run.fidelity()
+    parts.append(f"<p>Plant: <code>{H.esc(fid['plant'])}</code>"
+                 + (" — built from the bundle itself, so calibration errors cancel and are "
+                    "invisible here" if fid["plant"] == "bundle" else " (independent of the bundle)")
+                 + f"; estimator: {H.esc(fid['estimator'] or '?')}"
+                 + (", with the shaft torque" if fid["shaft_torque_used"] else "") + ".</p>")
+    if fid["steps"]:
+        parts.append("<p>Speed steps, emulated against the hydraulic setup (fidelity):</p>")
+        parts.append(H.table(
+            ["runner", "step [rad/s]", "t [s]", "overshoot [%]", "hydraulic [%]", "gap [points]",
+             "settling [s]", "hydraulic [s]", "damping", "hydraulic", "target"],
+            [[f"runner{st['runner']}", f"{st['from']:g} → {st['to']:g}", st["t"], st["overshoot"],
+              st["overshoot_ref_model"], st["overshoot_gap"], st["settling_time"],
+              st["settling_time_ref_model"], st["damping"], st["damping_ref_model"],
+              H.verdict(abs(st["overshoot_gap"]) <= 5.0, "(±5 points)")]
+             for st in fid["steps"]]))
+    if fid["noise"]:
+        parts.append("<p>Steady windows: speed ripple (std) and setpoint noise:</p>")
+        parts.append(H.table(
+            ["window [s]", "ω1 std [rad/s]", "hydraulic", "ω2 std [rad/s]", "hydraulic",
+             "τ̂*1 std [N·m]", "τ_m1 std [N·m]", "target"],
+            [[f"{n['t_start']:.2f}–{n['t_end']:.2f}", n["omega1_std"], n["omega1_std_ref_model"],
+              n["omega2_std"], n["omega2_std_ref_model"], n["tau_set1_std"], n["tau_m1_std"],
+              H.verdict(max(n["omega1_std"] - n["omega1_std_ref_model"],
+                            n["omega2_std"] - n["omega2_std_ref_model"]) <= 0.02,
+                        "(+0.02 rad/s)")] for n in fid["noise"]]))
     figs = run_figures(bundle, run, name)
     for key, caption in (("fig9", "Speeds, hydraulic torques τ_h and runner torque setpoints τ_r, "
                                   "emulated (solid) against the hydraulic-setup reference model"),
                          ("fig10", "DTC calibration over the constant-speed segments: setpoint τ_r, "
-                                   "calibrated setpoint τ̂*, measured torque")):
+                                   "calibrated setpoint τ̂*, measured torque"),
+                         ("frequency", "Apparent inertia Im Z/ω and damping Re Z of the drivetrain "
+                                       "under the multisine, Z = (τ_h − τ_m)/ω: emulated against "
+                                       "the hydraulic setup, with J_a ± 5 %")):
         if figs.get(key) is not None:
             parts.append(H.figure(_save(figs[key], figdir, f"run{idx}_{key}"), f"{name}: {caption}"))
     return "".join(parts)
@@ -194,6 +241,8 @@ def report(bundle: str | os.PathLike, runs: Sequence[str | os.PathLike] = (), *,
     out = Path(output)
     if out.exists() and not force:
         raise OutputExistsError(f"{out}: output exists (use --force to overwrite)")
+    check_output_folder(out, "report", force=force, replace=True, legacy=_legacy_report,
+                        inputs=[bundle, *runs, *([truth] if truth is not None else [])])
     b = load(bundle)
     run_paths = [Path(p) for p in runs]
     for p in run_paths:
@@ -208,9 +257,7 @@ def report(bundle: str | os.PathLike, runs: Sequence[str | os.PathLike] = (), *,
         except json.JSONDecodeError as exc:
             raise InputError(f"{truth}: not valid JSON (line {exc.lineno}: {exc.msg})") from None
 
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", suffix=".tmp", dir=out.parent))
-    try:
+    with atomic_dir(out, force=force) as tmp:
         figdir = tmp / "figures"
         figdir.mkdir()
         a = b.attrs
@@ -274,16 +321,7 @@ def report(bundle: str | os.PathLike, runs: Sequence[str | os.PathLike] = (), *,
         title = f"rptcal report — {a.get('name', b.path.stem)} v{a.get('version', '?')}"
         (tmp / "index.html").write_text(H.page(title, meta, sections), encoding="utf-8")
         figs = sorted(p.name for p in figdir.iterdir())
-        if out.exists():
-            old = out.with_name(f".{out.name}.old")
-            shutil.rmtree(old, ignore_errors=True)
-            out.rename(old)
-            tmp.rename(out)
-            shutil.rmtree(old, ignore_errors=True)
-        else:
-            tmp.rename(out)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
+        write_marker(tmp, "report", [p.relative_to(tmp).as_posix() for p in tmp.rglob("*")
+                                     if p.is_file() and p.name != MARKER], merge=False)
     info(f"report: {out / 'index.html'} ({len(figs)} figures)")
     return {"index": str(out / "index.html"), "figures": [str(out / "figures" / f) for f in figs]}

@@ -171,3 +171,48 @@ def plot_emulation(run, *, measured_offset: Mapping[str, np.ndarray] | None = No
     if title:
         fig.suptitle(title)
     return fig
+
+
+def plot_frequency_response(response: Mapping, J_a: Sequence[float] | None = None, *,
+                            title: str | None = None) -> Figure:
+    """Apparent inertia and damping against frequency, emulated vs hydraulic setup.
+
+    Parameters
+    ----------
+    response : mapping
+        :func:`rptcal.runtime.fidelity.apparent_inertia`'s result (``frequency`` [Hz],
+        ``runner1``/``runner2`` with ``J_app``, ``J_app_ref_model`` [kg·m²], ``damping``,
+        ``damping_ref_model`` [N·m·s/rad]).
+    J_a : (float, float), optional
+        The hydraulic setup's inertia, drawn with a ±5 % band [kg·m²].
+    title : str, optional
+        Title.
+
+    Returns
+    -------
+    Figure
+    """
+    f = np.asarray(response["frequency"], dtype=float)
+    fig = Figure(figsize=(11, 6.5), layout="constrained")
+    ax = fig.subplots(2, 2, sharex=True)
+    for col, r in enumerate(("runner1", "runner2")):
+        d = response[r]
+        a_j, a_c = ax[0, col], ax[1, col]
+        if J_a is not None:
+            ja = float(J_a[col])
+            a_j.axhspan(0.95 * ja, 1.05 * ja, color="0.9", label="J_a ± 5 %")
+            a_j.axhline(ja, color="0.5", lw=0.8)
+        a_j.semilogx(f, d["J_app"], "o-", color="C0", label="emulated drivetrain")
+        a_c.semilogx(f, d["damping"], "o-", color="C0", label="emulated drivetrain")
+        if "J_app_ref_model" in d:
+            a_j.semilogx(f, d["J_app_ref_model"], "s--", color="C1", label="hydraulic setup")
+            a_c.semilogx(f, d["damping_ref_model"], "s--", color="C1", label="hydraulic setup")
+        a_j.set_title(r)
+        a_j.set_ylabel("apparent inertia Im Z/ω [kg·m²]")
+        a_c.set_ylabel("damping Re Z [N·m·s/rad]")
+        a_c.set_xlabel("frequency [Hz]")
+        a_j.legend(fontsize=8)
+        for a in (a_j, a_c):
+            a.grid(True, which="both", alpha=0.3)
+    fig.suptitle(title or "Apparent inertia and damping against frequency, Z = (τ_h − τ_m)/ω")
+    return fig

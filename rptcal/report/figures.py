@@ -121,6 +121,17 @@ def run_figures(bundle, run, name: str) -> dict[str, Figure]:
     figs = {"fig9": plot_emulation_run(run, title=f"{name}: emulated vs hydraulic setup "
                                                   "(Fig. 9 analogue)")}
     delivered = delivered_torque(bundle, run) if bundle.has("/dtc/runner1") else None
+    plant = run.meta.get("plant", "bundle")
+    check = ("the drive's true response (independent plant)" if plant != "bundle" else
+             "the bundle's own error map — circular, it cannot show a calibration error")
     figs["fig10"] = plot_dtc_check(run, delivered=delivered,
-                                   title=f"{name}: DTC calibration check (Fig. 10 analogue)")
+                                   title=f"{name}: DTC calibration check (Fig. 10 analogue), "
+                                         f"delivered torque from {check}")
+    fid = run.fidelity()
+    if fid["frequency_response"]:
+        from rptcal.report.emulate_plot import plot_frequency_response
+
+        figs["frequency"] = plot_frequency_response(
+            fid["frequency_response"], run.J_a,
+            title=f"{name}: apparent inertia and damping against frequency")
     return figs

@@ -24,7 +24,8 @@ from __future__ import annotations
 from rptcal.integrator import kernel
 from rptcal.runtime.lookup import lookup1d, lookup2d
 
-__all__ = ["linear_friction", "friction_table_torque", "runner_torque", "calibrated_setpoint"]
+__all__ = ["linear_friction", "friction_table_torque", "runner_torque", "model_following_torque",
+           "calibrated_setpoint"]
 
 
 @kernel
@@ -103,6 +104,33 @@ def runner_torque(tau_h, J_a, J_b, domega, tau_fb, tau_fa):
         τ_r [N·m].
     """
     return tau_h + (J_b - J_a) * domega + (tau_fb - tau_fa)
+
+
+@kernel
+def model_following_torque(tau_h, J_a, J_b, tau_load, tau_fb, tau_fa):
+    """Eq. (9) in model-following form: ``τ_r = τ_L + (J_b/J_a)·(τ_h − τ_L + τ_fb − τ_fa)``.
+
+    With the emulator drivetrain's ``J_b·dω/dt = τ_r − τ_L`` (τ_L: every torque on the shaft but
+    the drive's, i.e. τ_m + τ_fb) this is eq. (9) with J_b·dω/dt written as τ_r − τ_L, so that
+    it needs the load τ_L (from :mod:`rptcal.runtime.observer`) instead of a differentiated speed.
+
+    Parameters
+    ----------
+    tau_h : float
+        Hydraulic torque, eq. (3) [N·m].
+    J_a, J_b : float
+        Inertia of the hydraulic and of the emulator drivetrain [kg·m²].
+    tau_load : float
+        Load torque estimate τ_L (predicted over the drive's lag) [N·m].
+    tau_fb, tau_fa : float
+        Friction of the emulator and of the hydraulic drivetrain [N·m].
+
+    Returns
+    -------
+    float
+        τ_r [N·m].
+    """
+    return tau_load + (J_b / J_a) * (tau_h - tau_load + tau_fb - tau_fa)
 
 
 @kernel

@@ -49,10 +49,22 @@ from rptcal.runtime.correction import (
     calibrated_setpoint,
     friction_table_torque,
     linear_friction,
+    model_following_torque,
     runner_torque,
 )
 from rptcal.runtime.derivative import filter_coefficient, filtered_derivative
 from rptcal.runtime.lookup import Pack, pack_table1d, pack_table2d
+from rptcal.runtime.observer import (
+    O_CD,
+    O_HORIZON,
+    O_LAG,
+    O_LAGMEAN,
+    O_SHAFT_OK,
+    design_observer,
+    observer_predict,
+    observer_update,
+    pack_observer_block,
+)
 from rptcal.runtime.rpt import R_Q_MIN, RPT_BASE, operating_point
 from rptcal.runtime.safety import (
     FAULT_LAMBDA,
@@ -73,6 +85,13 @@ __all__ = [
     "pack_emulator",
     "reset_emulator_state",
     "emulator_step",
+    "emulator_step_measured",
+    "observer_drive_lag",
+    "HAVE_SHAFT1",
+    "HAVE_SHAFT2",
+    "HAVE_THETA1",
+    "HAVE_THETA2",
+    "ESTIMATORS",
 ]
 
 _water_column_step = rk4_kernel(water_column_derivative)
@@ -98,7 +117,14 @@ E_STEP_MAX = 15      # torque_rate_max·Δt [N·m]
 E_OMEGA_MAX = 16     # [rad/s]
 E_LAMBDA_STEPS = 17  # samples outside the stability limits allowed before a trip
 E_RAMP_STEP = 18     # fault ramp per step [N·m]
-EMU_SIZE = 20
+E_ESTIMATOR = 19     # 0: filtered dω/dt (eq. 9 as printed), 1: load observer (model following)
+E_OBS1 = 20          # offsets of the load-observer blocks (rptcal.runtime.observer)
+E_OBS2 = 21
+E_FI1 = 22           # offsets of the IM friction tables (−1: none), for the shaft measurement
+E_FI2 = 23
+E_AIRGAP1 = 24       # 1: the drive torque τ_d is an air-gap torque (τ_fb is the whole drivetrain)
+E_AIRGAP2 = 25
+EMU_SIZE = 32
 #: Fixed size of an emulator parameter buffer (hydraulic blocks + emulator block).
 EMULATOR_SIZE = EMU_BASE + EMU_SIZE
 
@@ -119,7 +145,30 @@ S_BUMPLESS = 28      # 1: the next setpoint is not rate-limited
 S_OUT = 29           # last valid outputs: Q, λ1, λ2, ζ, Ch1, Ch2, η1, η2, h1, h2, τh1, τh2, τr1, τr2
 S_F1 = 43            # first section of the dω/dt filters [rad/s²]
 S_F2 = 44
-ES_SIZE = 46
+S_OX1 = 46           # load observer state [θ, ω, τ_L, ρ, b], runner 1 and 2
+S_OX2 = 51
+S_TD1 = 56           # the drive torque τ_d the observer assumes now [N·m]
+S_TD2 = 57
+S_CP1 = 58           # steady torque the last setpoints will deliver [N·m]
+S_CP2 = 59
+S_TH1 = 60           # measured angle (unwrapped, or the running sum of ω·Δt) [rad]
+S_TH2 = 61
+S_TI1 = 62           # previous angle input [rad]
+S_TI2 = 63
+S_THS1 = 64          # 1: an angle input has been seen
+S_THS2 = 65
+S_RELDONE = 66       # 1: the observers know of the release (the AF-PMSM torque is zero)
+ES_SIZE = 68
+
+#: Bits of ``have`` in :func:`emulator_step_measured`: which optional measurements are given.
+HAVE_SHAFT1 = 1
+HAVE_SHAFT2 = 2
+HAVE_THETA1 = 4
+HAVE_THETA2 = 8
+#: Estimators of eq. (9)'s inertia term.
+ESTIMATORS = ("observer", "derivative")
+#: Above this angle the observer's angle and the measured angle are shifted back together [rad].
+_THETA_REBASE = 1.0e4
 
 EmulatorState = namedtuple(
     "EmulatorState",
@@ -160,6 +209,17 @@ class EmulatorParams:
         τ_fb, the friction table eq. (9) uses (consistent with the DTC reference, SPEC §6).
     dtc : (DTCCalibration or None, DTCCalibration or None)
         The DTC calibration of each drive (None: the setpoint is τ_r itself).
+    airgap : (bool, bool)
+        Whether τ_fb is the whole drivetrain's friction, i.e. the drive torque of eq. (9) is an
+        air-gap torque (``eq9_friction = "drivetrain"``); False: τ_fb is the AF-PMSM's and the
+        drive torque is the torque at the shaft sensor (``"pmsm"``, a ``shaft`` DTC reference).
+    J_im : (float or None, float or None)
+        Inertia on the IM side of the torque sensor (None: unknown; the shaft torque is then not
+        used by the load observer) [kg·m²].
+    friction_im : (FrictionTable or None, FrictionTable or None)
+        IM friction, for the shaft-torque measurement with an air-gap drive torque [N·m].
+    drive_lag : (float or None, float or None)
+        Identified torque lag of each drive (None: unknown, the options' value is used) [s].
     """
 
     rig: object
@@ -171,6 +231,10 @@ class EmulatorParams:
     J_b: tuple[float, float]
     friction_b: tuple[FrictionTable, FrictionTable]
     dtc: tuple[DTCCalibration | None, DTCCalibration | None] = (None, None)
+    airgap: tuple[bool, bool] = (True, True)
+    J_im: tuple[float | None, float | None] = (None, None)
+    friction_im: tuple[FrictionTable | None, FrictionTable | None] = (None, None)
+    drive_lag: tuple[float | None, float | None] = (None, None)
 
     def __post_init__(self) -> None:
         if self.mode not in MODES:
@@ -184,6 +248,13 @@ class EmulatorParams:
         for i, f in enumerate(self.friction_a):
             if not (f.alpha >= 0.0 and f.beta >= 0.0):
                 raise InputError(f"τ_fa of runner{i + 1}: α and β must be ≥ 0")
+        for i, (jim, jb) in enumerate(zip(self.J_im, self.J_b, strict=True)):
+            if jim is not None and not (math.isfinite(jim) and 0.0 < jim < jb):
+                raise InputError(f"J_im of runner{i + 1} = {jim!r}: must be in (0, J_b = "
+                                 f"{jb:g}) kg·m²")
+        for i, lag in enumerate(self.drive_lag):
+            if lag is not None and not (math.isfinite(lag) and 0.0 <= lag <= 1.0):
+                raise InputError(f"drive_lag of runner{i + 1} = {lag!r}: must be in [0, 1] s")
 
     @classmethod
     def from_bundle(cls, bundle, mode: str, fallhead: float) -> EmulatorParams:
@@ -217,6 +288,7 @@ class EmulatorParams:
             raise BundleError(f"{where}: no /tables/{mode} groups (the emulator needs the "
                               f"{mode}-mode C_h, η tables)")
         J_a, J_b, fa, fb, dtc = [], [], [], [], []
+        airgap, J_im, f_im, lags = [], [], [], []
         for r in ("runner1", "runner2"):
             J_a.append(_attr(bundle, f"/inertia/hydraulic/{r}", "J", "J_a"))
             J_b.append(_attr(bundle, f"/inertia/emulator/{r}", "J", "J_b"))
@@ -231,23 +303,59 @@ class EmulatorParams:
                 fb.append(FrictionTable(node.datasets["omega_fb"], node.datasets["tau_fb"]))
             except InputError as exc:
                 raise BundleError(f"{where}: /friction/emulator/{r}: {exc}") from None
+            airgap.append(node.attrs.get("eq9_friction", "drivetrain") != "pmsm")
+            f_im.append(FrictionTable(node.datasets["omega_im"], node.datasets["tau_im"])
+                        if "omega_im" in node.datasets and "tau_im" in node.datasets else None)
+            J_im.append(_inertia_split(bundle, f"/friction/emulator/{r}", J_b[-1]))
             gp = f"/dtc/{r}"
             if bundle.has(gp):
                 try:
                     dtc.append(DTCCalibration.from_node(bundle.group(gp)))
                 except InputError as exc:
                     raise BundleError(f"{where}: {gp}: {exc}") from None
+                lags.append(_optional_attr(bundle, gp, "drive_lag"))
             else:
                 dtc.append(None)
+                lags.append(None)
+        J_im = [j if j is not None and 0.0 < j < jb else None for j, jb in zip(J_im, J_b,
+                                                                                strict=True)]
         return cls(rig=bundle.rig, mode=mode, fallhead=float(fallhead), tables=tables[mode],
                    J_a=tuple(J_a), friction_a=tuple(fa), J_b=tuple(J_b), friction_b=tuple(fb),
-                   dtc=tuple(dtc))
+                   dtc=tuple(dtc), airgap=tuple(airgap), J_im=tuple(J_im),
+                   friction_im=tuple(f_im), drive_lag=tuple(lags))
 
 
 def _group(bundle, path: str, what: str):
     if not bundle.has(path):
         raise BundleError(f"{bundle.path}: no group {path} (the emulator needs {what})")
     return bundle.group(path)
+
+
+def _inertia_split(bundle, path: str, J_b: float) -> float | None:
+    """The IM side of the drivetrain inertia, J_im, from the machines' step inertias that
+    ``fit-friction`` stores (``J_im``, ``J_pmsm``): with both, J_b·J_im/(J_im + J_pmsm) (their
+    ratio, so that a common error of the method cancels); with one, J_im or J_b − J_pmsm."""
+    j_im = _optional_attr(bundle, path, "J_im")
+    j_pm = _optional_attr(bundle, path, "J_pmsm")
+    if j_im is not None and j_pm is not None and j_im > 0.0 and j_pm > 0.0:
+        return J_b * j_im / (j_im + j_pm)
+    if j_im is not None and 0.0 < j_im < J_b:
+        return j_im
+    if j_pm is not None and 0.0 < j_pm < J_b:
+        return J_b - j_pm
+    return None
+
+
+def _optional_attr(bundle, path: str, name: str) -> float | None:
+    """A finite numeric attribute if the group has it, else None."""
+    if not bundle.has(path):
+        return None
+    value = bundle.group(path).attrs.get(name)
+    try:
+        value = float(value)
+    except (TypeError, ValueError):
+        return None
+    return value if math.isfinite(value) else None
 
 
 def _attr(bundle, path: str, name: str, what: str) -> float:
@@ -281,12 +389,39 @@ class EmulatorOptions:
     fault_ramp_time : float
         Time to ramp a setpoint of ``torque_max`` to zero after a trip (the ramp rate is
         ``torque_max/fault_ramp_time``, at most ``torque_rate_max``) [s].
+    estimator : {"observer", "derivative"}
+        How eq. (9)'s inertia term is formed: the load observer with the model-following form
+        (:mod:`rptcal.runtime.observer`, the default) or the filtered dω/dt of
+        :mod:`rptcal.runtime.derivative` (eq. 9 as printed, for comparison).
+    observer_bandwidth : float or None
+        Bandwidth f_o of the load observer (None: :data:`BANDWIDTH_SHAFT` when the shaft torque
+        is used, :data:`BANDWIDTH_ANGLE` from the encoder alone) [Hz].
+    encoder_ppr : int
+        Pulses per revolution of the encoder whose angle or count-difference speed the emulator
+        receives (quadrature, 4·ppr counts); sets the observer's angle noise [-].
+    shaft_noise : float
+        Standard deviation of the shaft-torque sensor's noise [N·m].
+    drive_lag : float or None
+        The drives' torque lag used by the observer when the bundle has none identified
+        (None: 4 ms, a typical DTC torque response) [s].
+    prediction : bool
+        Predict the load over the drive's lag and the sample delay (``h = T_d + 1.5·Δt``).
+    use_shaft_torque : bool
+        Use the shaft torque when :meth:`Emulator.step` receives it (and the bundle knows the
+        drivetrain's IM/AF-PMSM inertia split).
     """
 
     dt: float = 1e-3
     derivative_filter: float = 0.02
     lambda_fault_time: float = 0.5
     fault_ramp_time: float = 0.5
+    estimator: str = "observer"
+    observer_bandwidth: float | None = None
+    encoder_ppr: int = 1024
+    shaft_noise: float = 0.2
+    drive_lag: float | None = None
+    prediction: bool = True
+    use_shaft_torque: bool = True
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.dt) and 0.0 < self.dt <= 0.1):
@@ -295,6 +430,23 @@ class EmulatorOptions:
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0.0):
                 raise InputError(f"{name} = {v!r}: must be a finite number ≥ 0 s")
+        if self.estimator not in ESTIMATORS:
+            raise InputError(f"estimator = {self.estimator!r}: expected 'observer' or "
+                             "'derivative'")
+        if self.observer_bandwidth is not None and not (
+                math.isfinite(self.observer_bandwidth) and
+                0.0 < self.observer_bandwidth < 0.25 / self.dt):
+            raise InputError(f"observer_bandwidth = {self.observer_bandwidth!r}: must be in "
+                             f"(0, {0.25 / self.dt:g}) Hz (a quarter of the sample rate)")
+        if isinstance(self.encoder_ppr, bool) or int(self.encoder_ppr) != self.encoder_ppr \
+                or not 1 <= self.encoder_ppr <= 10**7:
+            raise InputError(f"encoder_ppr = {self.encoder_ppr!r}: must be a whole number in "
+                             "[1, 10000000]")
+        if not (math.isfinite(self.shaft_noise) and self.shaft_noise > 0.0):
+            raise InputError(f"shaft_noise = {self.shaft_noise!r}: must be > 0 N·m")
+        if self.drive_lag is not None and not (math.isfinite(self.drive_lag)
+                                               and 0.0 <= self.drive_lag <= 1.0):
+            raise InputError(f"drive_lag = {self.drive_lag!r}: must be in [0, 1] s")
 
 
 def _friction_table(pack: Pack, table, name: str) -> int:
@@ -342,6 +494,46 @@ def pack_emulator(pack: Pack, params: EmulatorParams, options: EmulatorOptions) 
     pack.set(e + E_LAMBDA_STEPS, math.ceil(options.lambda_fault_time / dt - 1e-9))
     ramp = lim.torque_max / options.fault_ramp_time if options.fault_ramp_time > 0 else math.inf
     pack.set(e + E_RAMP_STEP, min(ramp, lim.torque_rate_max) * dt)
+    pack.set(e + E_ESTIMATOR, 1.0 if options.estimator == "observer" else 0.0)
+    quantum = 2.0 * math.pi / (4.0 * options.encoder_ppr)
+    for i, (so, sf, sa) in enumerate(((E_OBS1, E_FI1, E_AIRGAP1), (E_OBS2, E_FI2, E_AIRGAP2))):
+        r = f"runner{i + 1}"
+        J_im = params.J_im[i] if options.use_shaft_torque else None
+        bandwidth = options.observer_bandwidth
+        if bandwidth is None:
+            bandwidth = BANDWIDTH_SHAFT if J_im is not None else BANDWIDTH_ANGLE
+        design = design_observer(params.J_b[i], dt, bandwidth=bandwidth,
+                                 angle_quantum=quantum, shaft_noise=options.shaft_noise,
+                                 J_im=J_im)
+        lag = observer_drive_lag(params, options, i)
+        horizon = lag + 1.5 * dt if options.prediction else 0.0
+        pack.set(e + so, pack_observer_block(pack, design, J_b=params.J_b[i], J_im=J_im,
+                                             drive_lag=lag, dt=dt, horizon=horizon))
+        im = params.friction_im[i]
+        pack.set(e + sf, -1.0 if im is None else _friction_table(pack, im, f"{r} IM friction"))
+        pack.set(e + sa, 1.0 if params.airgap[i] else 0.0)
+
+
+#: Default observer bandwidth with the shaft torque [Hz]: the sensor measures the load directly,
+#: the angle only anchors it, so the bandwidth is limited by the drive's lag, not by noise.
+BANDWIDTH_SHAFT = 16.0
+#: Default observer bandwidth from the encoder angle alone [Hz]: the load is then the second
+#: difference of a quantised angle, and its noise, ∝ f_o², sets the limit (docs/inertia-emulation.md).
+BANDWIDTH_ANGLE = 12.0
+#: The drive lag the observer assumes when neither the bundle nor the options give one [s].
+DEFAULT_DRIVE_LAG = 4e-3
+
+
+def observer_drive_lag(params: EmulatorParams, options: EmulatorOptions, index: int) -> float:
+    """The drive torque lag the load observer assumes for drivetrain ``index`` (0 or 1) [s].
+
+    The options' ``drive_lag`` if set, else the bundle's identified lag (``/dtc/runner{i}``
+    attribute ``drive_lag``), else :data:`DEFAULT_DRIVE_LAG`.
+    """
+    if options.drive_lag is not None:
+        return float(options.drive_lag)
+    lag = params.drive_lag[index]
+    return float(lag) if lag is not None else DEFAULT_DRIVE_LAG
 
 
 def reset_emulator_state(P, S, omega1: float, omega2: float, *, bumpless: bool = False) -> bool:
@@ -349,7 +541,9 @@ def reset_emulator_state(P, S, omega1: float, omega2: float, *, bumpless: bool =
 
     The flow starts at the steady (quasi-static) value for these speeds, the derivative filter at
     zero acceleration, the fault is cleared and the setpoints start at zero; with ``bumpless`` the
-    first step's setpoint is not rate-limited (for simulations that start in steady state).
+    first step's setpoint is not rate-limited and the load observer starts in the steady state of
+    these speeds (load = drive torque = the steady eq. (9) torque), for simulations that start in
+    steady state.
 
     Parameters
     ----------
@@ -358,7 +552,7 @@ def reset_emulator_state(P, S, omega1: float, omega2: float, *, bumpless: bool =
     omega1, omega2 : float
         Speeds at the start [rad/s].
     bumpless : bool
-        Skip the rate limit on the first step.
+        Skip the rate limit on the first step and start the observer in steady state.
 
     Returns
     -------
@@ -375,14 +569,82 @@ def reset_emulator_state(P, S, omega1: float, omega2: float, *, bumpless: bool =
         S[S_WP1] = w1
         S[S_WP2] = w2
         S[S_STARTED] = 1.0
+        S[S_OX1 + 1] = w1
+        S[S_OX2 + 1] = w2
     S[S_Q] = max(float(q), float(P[RPT_BASE + R_Q_MIN]))
     S[S_BUMPLESS] = 1.0 if bumpless else 0.0
+    if bumpless and S[S_STARTED] > 0.5:
+        steady_load(P, S, w1, w2)
     return bool(ok)
 
 
 @kernel
+def steady_load(P, S, omega1, omega2):
+    """Put the load observers in the steady state of these speeds: τ_L = τ_d = steady τ_r."""
+    e = EMU_BASE
+    op = operating_point(P, S[S_Q], omega1, omega2)
+    t1 = op[9] + (friction_table_torque(P, int(P[e + E_FB1]), omega1)
+                  - linear_friction(P[e + E_ALPHA1], P[e + E_BETA1], omega1))
+    t2 = op[10] + (friction_table_torque(P, int(P[e + E_FB2]), omega2)
+                   - linear_friction(P[e + E_ALPHA2], P[e + E_BETA2], omega2))
+    if math.isfinite(t1) and math.isfinite(t2):
+        S[S_OX1 + 2] = t1
+        S[S_OX2 + 2] = t2
+        S[S_TD1] = t1
+        S[S_TD2] = t2
+        S[S_CP1] = t1
+        S[S_CP2] = t2
+
+
+@kernel
+def _angle(S, sth, sti, sths, omega, theta, use_theta, dt):
+    """The measured angle now: the unwrapped ``theta`` or, without it, the sum of ω·Δt [rad]."""
+    if use_theta:
+        if S[sths] > 0.5:
+            d = theta - S[sti]
+            d = d - 2.0 * math.pi * math.floor(d / (2.0 * math.pi) + 0.5)
+            S[sth] = S[sth] + d
+        else:
+            S[sths] = 1.0
+            S[sth] = S[sth] + omega * dt
+        S[sti] = theta
+    else:
+        S[sth] = S[sth] + omega * dt
+    return S[sth]
+
+
+@kernel
+def _observe(P, o, S, ox, std, scp, theta, shaft, use_shaft, tau_fim):
+    """One sample of a drivetrain's load observer: drive lag, time and measurement update.
+
+    ``shaft`` is the measured shaft torque [N·m] (used if ``use_shaft``), ``tau_fim`` the IM
+    friction to add to it (0 with a shaft-referred drive torque) [N·m].
+    """
+    c = S[scp]
+    td = S[std]
+    mean = c + (td - c) * P[o + O_LAGMEAN]
+    S[std] = c + (td - c) * P[o + O_LAG]
+    observer_predict(P, o, S, ox, mean)
+    y2 = 0.0
+    if use_shaft:
+        y2 = shaft + tau_fim - P[o + O_CD] * S[std]
+    observer_update(P, o, S, ox, theta, y2, use_shaft)
+    if abs(S[ox]) > _THETA_REBASE:
+        shift = S[ox]
+        S[ox] = 0.0
+        return shift
+    return 0.0
+
+
+@kernel
 def emulator_step(P, S, omega1, omega2):
-    """One emulator sample: measured speeds → setpoints and the model's state.
+    """One emulator sample from the measured speeds alone (see :func:`emulator_step_measured`)."""
+    return emulator_step_measured(P, S, omega1, omega2, 0.0, 0.0, 0.0, 0.0, 0)
+
+
+@kernel
+def emulator_step_measured(P, S, omega1, omega2, tau_shaft1, tau_shaft2, theta1, theta2, have):
+    """One emulator sample: measured speeds (and optionally shaft torques, angles) → setpoints.
 
     Parameters
     ----------
@@ -391,7 +653,14 @@ def emulator_step(P, S, omega1, omega2):
     S : buffer
         State buffer (:func:`reset_emulator_state`), updated in place.
     omega1, omega2 : float
-        Measured runner speeds [rad/s].
+        Measured runner speeds [rad/s] (count difference over the last sample).
+    tau_shaft1, tau_shaft2 : float
+        Measured shaft torques, positive when the IM drives the AF-PMSM [N·m].
+    theta1, theta2 : float
+        Encoder angles, wrapped or unwrapped [rad].
+    have : int
+        Which of the optional inputs are given: bits :data:`HAVE_SHAFT1`, :data:`HAVE_SHAFT2`,
+        :data:`HAVE_THETA1`, :data:`HAVE_THETA2`.
 
     Returns
     -------
@@ -403,29 +672,64 @@ def emulator_step(P, S, omega1, omega2):
     e = EMU_BASE
     dt = P[e + E_DT]
     code = input_fault(omega1, omega2, P[e + E_OMEGA_MAX])
+    use_s1 = (have & HAVE_SHAFT1) != 0
+    use_s2 = (have & HAVE_SHAFT2) != 0
+    use_t1 = (have & HAVE_THETA1) != 0
+    use_t2 = (have & HAVE_THETA2) != 0
+    if ((use_s1 and not math.isfinite(tau_shaft1)) or (use_s2 and not math.isfinite(tau_shaft2))
+            or (use_t1 and not math.isfinite(theta1)) or (use_t2 and not math.isfinite(theta2))):
+        code = code | FAULT_NONFINITE
+    observer = P[e + E_ESTIMATOR] > 0.5
+    o1 = int(P[e + E_OBS1])
+    o2 = int(P[e + E_OBS2])
     inside = False
     d1 = S[S_D1]
     d2 = S[S_D2]
     c1 = 0.0
     c2 = 0.0
-    if code != FAULT_NONFINITE:
-        # 2. derivative of the measured speeds
+    tr1 = 0.0
+    tr2 = 0.0
+    if code & FAULT_NONFINITE == 0:
         if S[S_STARTED] < 0.5:
             S[S_WP1] = omega1
             S[S_WP2] = omega2
             S[S_STARTED] = 1.0
+            S[S_OX1 + 1] = omega1
+            S[S_OX2 + 1] = omega2
+        # 2. the inertia term: filtered dω/dt, or the load observers
         a = P[e + E_FILTER_A]
         f1, d1 = filtered_derivative(S[S_F1], S[S_D1], omega1, S[S_WP1], dt, a)
         f2, d2 = filtered_derivative(S[S_F2], S[S_D2], omega2, S[S_WP2], dt, a)
+        wq1 = omega1
+        wq2 = omega2
+        if observer:
+            th_1 = _angle(S, S_TH1, S_TI1, S_THS1, omega1, theta1, use_t1, dt)
+            th_2 = _angle(S, S_TH2, S_TI2, S_THS2, omega2, theta2, use_t2, dt)
+            sh1 = use_s1 and P[o1 + O_SHAFT_OK] > 0.5
+            sh2 = use_s2 and P[o2 + O_SHAFT_OK] > 0.5
+            fim1 = 0.0
+            fim2 = 0.0
+            if sh1 and P[e + E_AIRGAP1] > 0.5 and P[e + E_FI1] >= 0.0:
+                fim1 = friction_table_torque(P, int(P[e + E_FI1]), omega1)
+            if sh2 and P[e + E_AIRGAP2] > 0.5 and P[e + E_FI2] >= 0.0:
+                fim2 = friction_table_torque(P, int(P[e + E_FI2]), omega2)
+            S[S_TH1] = S[S_TH1] - _observe(P, o1, S, S_OX1, S_TD1, S_CP1, th_1, tau_shaft1, sh1,
+                                           fim1)
+            S[S_TH2] = S[S_TH2] - _observe(P, o2, S, S_OX2, S_TD2, S_CP2, th_2, tau_shaft2, sh2,
+                                           fim2)
+            wq1 = S[S_OX1 + 1]
+            wq2 = S[S_OX2 + 1]
+            d1 = (S[S_TD1] - S[S_OX1 + 2]) / P[e + E_JB1]
+            d2 = (S[S_TD2] - S[S_OX2 + 2]) / P[e + E_JB2]
         # 3. flow rate
         q_old = S[S_Q]
         if P[CON_BASE + C_WATER_INERTIA] > 0.5:
-            S[S_Q + 1] = omega1
-            S[S_Q + 2] = omega2
+            S[S_Q + 1] = wq1
+            S[S_Q + 2] = wq2
             _water_column_step(0.0, dt, P, S, S_Q, 3, S_SCR)
             q = S[S_Q]
         else:
-            q, ok = quasi_static_flow(P, omega1, omega2, q_old)
+            q, ok = quasi_static_flow(P, wq1, wq2, q_old)
         qmin = P[RPT_BASE + R_Q_MIN]
         if not math.isfinite(q):
             q = q_old
@@ -435,21 +739,35 @@ def emulator_step(P, S, omega1, omega2):
         S[S_Q] = q
         # 4. QSS RPT model
         (lam1, lam2, zeta, ch1, ch2, eta1, eta2, h1, h2, th1, th2,
-         inside) = operating_point(P, q, omega1, omega2)
+         inside) = operating_point(P, q, wq1, wq2)
         released = S[S_RELEASED] > 0.5
         if released:
             th1 = 0.0
             th2 = 0.0
         # 5. eq. (9)
-        tr1 = runner_torque(th1, P[e + E_JA1], P[e + E_JB1], d1,
-                            friction_table_torque(P, int(P[e + E_FB1]), omega1),
-                            linear_friction(P[e + E_ALPHA1], P[e + E_BETA1], omega1))
-        tr2 = runner_torque(th2, P[e + E_JA2], P[e + E_JB2], d2,
-                            friction_table_torque(P, int(P[e + E_FB2]), omega2),
-                            linear_friction(P[e + E_ALPHA2], P[e + E_BETA2], omega2))
+        fb1 = friction_table_torque(P, int(P[e + E_FB1]), wq1)
+        fb2 = friction_table_torque(P, int(P[e + E_FB2]), wq2)
+        if released and observer and S[S_RELDONE] < 0.5:
+            # the release sets the AF-PMSM torque to zero: a known step of the load, which the
+            # observers take at once instead of discovering it from the angle
+            S[S_RELDONE] = 1.0
+            S[S_OX1 + 2] = fb1
+            S[S_OX1 + 3] = 0.0
+            S[S_OX2 + 2] = fb2
+            S[S_OX2 + 3] = 0.0
+        fa1 = linear_friction(P[e + E_ALPHA1], P[e + E_BETA1], wq1)
+        fa2 = linear_friction(P[e + E_ALPHA2], P[e + E_BETA2], wq2)
+        if observer:
+            tr1 = model_following_torque(th1, P[e + E_JA1], P[e + E_JB1],
+                                         S[S_OX1 + 2] + P[o1 + O_HORIZON] * S[S_OX1 + 3], fb1, fa1)
+            tr2 = model_following_torque(th2, P[e + E_JA2], P[e + E_JB2],
+                                         S[S_OX2 + 2] + P[o2 + O_HORIZON] * S[S_OX2 + 3], fb2, fa2)
+        else:
+            tr1 = runner_torque(th1, P[e + E_JA1], P[e + E_JB1], d1, fb1, fa1)
+            tr2 = runner_torque(th2, P[e + E_JA2], P[e + E_JB2], d2, fb2, fa2)
         # 6. DTC calibration
-        c1 = calibrated_setpoint(P, int(P[e + E_DTC1]), tr1, omega1)
-        c2 = calibrated_setpoint(P, int(P[e + E_DTC2]), tr2, omega2)
+        c1 = calibrated_setpoint(P, int(P[e + E_DTC1]), tr1, wq1)
+        c2 = calibrated_setpoint(P, int(P[e + E_DTC2]), tr2, wq2)
         if not (math.isfinite(c1) and math.isfinite(c2) and math.isfinite(d1)
                 and math.isfinite(d2)):
             code = code | FAULT_NONFINITE
@@ -489,6 +807,8 @@ def emulator_step(P, S, omega1, omega2):
     if fault != 0:
         set1 = ramp_to_zero(last1, P[e + E_RAMP_STEP])
         set2 = ramp_to_zero(last2, P[e + E_RAMP_STEP])
+        S[S_CP1] = set1
+        S[S_CP2] = set2
     else:
         step = P[e + E_STEP_MAX]
         if S[S_BUMPLESS] > 0.5:
@@ -496,6 +816,9 @@ def emulator_step(P, S, omega1, omega2):
             S[S_BUMPLESS] = 0.0
         set1 = limit_setpoint(c1, last1, P[e + E_TORQUE_MAX], step)
         set2 = limit_setpoint(c2, last2, P[e + E_TORQUE_MAX], step)
+        # the steady torque these setpoints deliver, in the terms of τ_r (calibration slope ≈ 1)
+        S[S_CP1] = tr1 + (set1 - c1)
+        S[S_CP2] = tr2 + (set2 - c2)
     S[S_SET1] = set1
     S[S_SET2] = set2
     o = S_OUT
@@ -593,23 +916,51 @@ class Emulator:
         self._started = True
         return reset_emulator_state(self.P, self.S, omega1, omega2, bumpless=bumpless)
 
-    def step(self, omega1: float, omega2: float) -> tuple[float, float, EmulatorState]:
-        """One sample: measured speeds → DTC-calibrated, limited torque setpoints.
+    def step(self, omega1: float, omega2: float, *, tau_shaft1: float | None = None,
+             tau_shaft2: float | None = None, theta1: float | None = None,
+             theta2: float | None = None) -> tuple[float, float, EmulatorState]:
+        """One sample: measurements → DTC-calibrated, limited torque setpoints.
 
         Parameters
         ----------
         omega1, omega2 : float
-            Measured runner speeds [rad/s].
+            Measured runner speeds (the encoder's count difference over the last sample)
+            [rad/s].
+        tau_shaft1, tau_shaft2 : float, optional
+            Shaft torques of the sensors between each IM and its AF-PMSM, positive when the IM
+            drives the AF-PMSM (the sign of τ_r); used by the load observer when the bundle knows
+            the drivetrain's inertia split [N·m].
+        theta1, theta2 : float, optional
+            Encoder angles, wrapped or unwrapped (the runtime unwraps); without them the angle
+            is the running sum of the speeds [rad].
 
         Returns
         -------
         (float, float, EmulatorState)
             ``tau_set1``, ``tau_set2`` [N·m] (always finite, within the drive limits) and the
-            model's state.
+            model's state. A non-finite optional input is a fault like a non-finite speed.
         """
         if not self._started:
             self.reset(omega1, omega2)
-        r = emulator_step(self.P, self.S, float(omega1), float(omega2))
+        have = 0
+        s1 = s2 = t1 = t2 = 0.0
+        if tau_shaft1 is not None:
+            have |= HAVE_SHAFT1
+            s1 = float(tau_shaft1)
+        if tau_shaft2 is not None:
+            have |= HAVE_SHAFT2
+            s2 = float(tau_shaft2)
+        if theta1 is not None:
+            have |= HAVE_THETA1
+            t1 = float(theta1)
+        if theta2 is not None:
+            have |= HAVE_THETA2
+            t2 = float(theta2)
+        if have:
+            r = emulator_step_measured(self.P, self.S, float(omega1), float(omega2), s1, s2, t1,
+                                       t2, have)
+        else:
+            r = emulator_step(self.P, self.S, float(omega1), float(omega2))
         return r[0], r[1], _new_state(EmulatorState, r[2:])
 
     def release(self) -> None:

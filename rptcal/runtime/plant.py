@@ -73,6 +73,8 @@ __all__ = [
     "reference_measure",
     "reference_control",
     "reference_advance",
+    "plant_angles",
+    "Cogging",
 ]
 
 # --- parameter blocks -----------------------------------------------------------------------------
@@ -95,7 +97,18 @@ PL_KP2 = 14
 PL_KI2 = 15
 PL_TMAX2 = 16
 PL_DT = 17           # sample time [s]
-PLANT_SIZE = 20
+PL_JIM1 = 18         # inertia on the IM side of the torque sensor (0: unknown) [kg·m²]
+PL_JIM2 = 19
+PL_AIRGAP = 20       # 1: the error maps are air-gap errors e (τ_air = τ̂ + e), IM friction apart
+PL_COG1 = 21         # cogging of AF-PMSM 1: amplitude [N·m], periods per rev [-], phase [rad]
+PL_COG2 = 24
+PL_PMSM_LAG = 27     # torque lag of the AF-PMSM drives (both setups) [s]
+PL_NOISE = 28        # shaft-torque sensor noise, std [N·m]
+PL_OFF1 = 29         # shaft-torque sensor zero offsets [N·m]
+PL_OFF2 = 30
+PL_HAVE = 31         # what the emulator is given (bits of rptcal.runtime.emulator.HAVE_*)
+PL_SEED = 32         # seed of the sensor-noise generator
+PLANT_SIZE = 40
 
 REF_BASE = PLANT_BASE + PLANT_SIZE
 RF_J1 = 0            # J_a [kg·m²]
@@ -126,7 +139,12 @@ PS_C2 = 34
 PS_WM1 = 35          # measured speeds [rad/s]
 PS_WM2 = 36
 PS_RELEASED = 37
-PS_SIZE = 40
+PS_TMA1 = 38         # AF-PMSM torque acting at the start of the sample (its lag) [N·m]
+PS_TMA2 = 39
+PS_RNG = 40          # state of the sensor-noise generator
+PS_SH1 = 41          # shaft-torque sensor readings now [N·m]
+PS_SH2 = 42
+PS_SIZE = 44
 
 RS_BASE = PS_BASE + PS_SIZE
 RS_X = 0             # [θ1, ω1, θ2, ω2, Q]
@@ -141,7 +159,10 @@ RS_WM1 = 36
 RS_WM2 = 37
 RS_RELEASED = 38
 RS_QGUESS = 39       # warm start of the quasi-static solve [m³/s]
-RS_SIZE = 42
+RS_TMA1 = 40         # AF-PMSM torque acting at the start of the sample [N·m]
+RS_TMA2 = 41
+RS_T0 = 42           # start of the current sample [s]
+RS_SIZE = 44
 #: Size of a closed-loop state buffer (emulator, plant, reference).
 STATE_SIZE = RS_BASE + RS_SIZE
 
@@ -198,6 +219,25 @@ def _filled_error_map(node, where: str) -> DTCErrorMap:
 
 
 @dataclass(frozen=True)
+class Cogging:
+    """Cogging torque of an AF-PMSM, ``A·sin(N·θ + φ)``, positive when braking.
+
+    Parameters
+    ----------
+    amplitude : float
+        A, ≥ 0 [N·m].
+    periods_per_rev : float
+        N, ≥ 0 [-].
+    phase : float
+        φ [rad].
+    """
+
+    amplitude: float = 0.0
+    periods_per_rev: float = 0.0
+    phase: float = 0.0
+
+
+@dataclass(frozen=True)
 class EmulatorRig:
     """The emulator-rig plant (see the module notes).
 
@@ -208,11 +248,40 @@ class EmulatorRig:
     friction_pmsm : (FrictionTable, FrictionTable)
         Friction beyond the torque sensor (the AF-PMSM) [N·m] over ω [rad/s].
     error_map : (DTCErrorMap or None, DTCErrorMap or None)
-        The drive's measured torque error ε(τ̂, ω): sensor torque τ = τ̂ + ε.
+        The drive's torque error: with ``error_reference = "sensor"`` the measured
+        ε(τ̂, ω) = τ − τ̂ at the sensor (the bundle's map, which includes the IM friction); with
+        ``"airgap"`` the true estimator error e(τ̂, ω) = τ_air − τ̂ of the air-gap torque.
     friction_im : (FrictionTable or None, FrictionTable or None)
-        IM friction, used only without an error map (then τ = τ̂ − τ_f,IM).
+        IM friction: subtracted from the air-gap torque with ``"airgap"``; with ``"sensor"``
+        used only without an error map (then τ = τ̂ − τ_f,IM).
     drive_lag : float
-        Time constant of the drive's torque response, ≥ 0 [s].
+        Time constant of the drives' torque response, ≥ 0 [s] (``drive_lags`` overrides it per
+        drive).
+    J_im : (float or None, float or None)
+        Inertia on the IM side of the torque sensor (None: unknown; the sensor then reads the
+        lagged drive torque) [kg·m²].
+    error_reference : {"sensor", "airgap"}
+        What ``error_map`` is relative to (see above).
+    cogging : (Cogging, Cogging)
+        Cogging of each AF-PMSM.
+    pmsm_lag : float
+        Torque (current-loop) lag of the AF-PMSM drives, both setups, ≥ 0 [s].
+    shaft_noise : float
+        Standard deviation of the torque sensors' white noise, ≥ 0 [N·m].
+    shaft_offset : (float, float)
+        Zero offsets of the torque sensors [N·m].
+    drive_lags : (float or None, float or None)
+        Per-drive torque lag (None: ``drive_lag``) [s].
+    encoder_ppr : int or None
+        Encoder pulses per revolution of both setups' AF-PMSMs (None: the scenario's
+        ``plant.encoder_ppr``).
+    hydraulic : HydraulicSetup or None
+        The true hydraulic setup, the reference the emulation must follow (None: the bundle's
+        J_a, τ_fa).
+    source : str
+        Where the plant came from (``"bundle"`` or the plant file), for the output.
+    seed : int
+        Seed of the sensor-noise generator.
     """
 
     J_b: tuple[float, float]
@@ -220,24 +289,57 @@ class EmulatorRig:
     error_map: tuple[DTCErrorMap | None, DTCErrorMap | None] = (None, None)
     friction_im: tuple[FrictionTable | None, FrictionTable | None] = (None, None)
     drive_lag: float = 3e-3
+    J_im: tuple[float | None, float | None] = (None, None)
+    error_reference: str = "sensor"
+    cogging: tuple[Cogging, Cogging] = (Cogging(), Cogging())
+    pmsm_lag: float = 0.0
+    shaft_noise: float = 0.0
+    shaft_offset: tuple[float, float] = (0.0, 0.0)
+    drive_lags: tuple[float | None, float | None] = (None, None)
+    encoder_ppr: int | None = None
+    hydraulic: HydraulicSetup | None = None
+    source: str = "bundle"
+    seed: int = 0
 
     def __post_init__(self) -> None:
         for i, j in enumerate(self.J_b):
             if not (math.isfinite(j) and j > 0.0):
                 raise InputError(f"emulator rig: J_b of runner{i + 1} = {j!r} must be > 0 kg·m²")
-        if not (math.isfinite(self.drive_lag) and self.drive_lag >= 0.0):
-            raise InputError(f"emulator rig: drive_lag = {self.drive_lag!r} must be ≥ 0 s")
+        for i, j in enumerate(self.J_im):
+            if j is not None and not (math.isfinite(j) and 0.0 < j < self.J_b[i]):
+                raise InputError(f"emulator rig: J_im of runner{i + 1} = {j!r} must be in "
+                                 f"(0, J_b = {self.J_b[i]:g}) kg·m²")
+        for name, v in (("drive_lag", self.drive_lag), ("pmsm_lag", self.pmsm_lag),
+                        ("shaft_noise", self.shaft_noise)):
+            if not (math.isfinite(v) and v >= 0.0):
+                raise InputError(f"emulator rig: {name} = {v!r} must be a finite number ≥ 0")
+        for i, v in enumerate(self.drive_lags):
+            if v is not None and not (math.isfinite(v) and v >= 0.0):
+                raise InputError(f"emulator rig: drive_lag of runner{i + 1} = {v!r} must be ≥ 0 s")
+        if self.error_reference not in ("sensor", "airgap"):
+            raise InputError(f"emulator rig: error_reference = {self.error_reference!r}, "
+                             "expected 'sensor' or 'airgap'")
+
+    def lag(self, index: int) -> float:
+        """The torque lag of drive ``index`` (0 or 1) [s]."""
+        v = self.drive_lags[index]
+        return float(self.drive_lag if v is None else v)
 
     @classmethod
     def from_bundle(cls, bundle, drive_lag: float = 3e-3) -> EmulatorRig:
         """The plant from a bundle: J_b, the AF-PMSM (and IM) friction, the measured error map.
+
+        A plant made of the bundle under test hides every calibration error (the emulator's
+        corrections cancel its own parameters by construction); ``rptcal emulate --plant``
+        (:mod:`rptcal.runtime.plant_file`) gives an independent one.
 
         Parameters
         ----------
         bundle : rptcal.bundle.Bundle
             A loaded bundle.
         drive_lag : float
-            Drive torque lag [s] (not part of the bundle).
+            Drive torque lag [s] (the bundle's identified lag, ``/dtc/runner{i}`` attribute
+            ``drive_lag``, is used where present).
 
         Raises
         ------
@@ -245,7 +347,7 @@ class EmulatorRig:
             A group the plant needs is missing (named in the message).
         """
         where = str(bundle.path)
-        J, fp, em, fi = [], [], [], []
+        J, fp, em, fi, lags, jim = [], [], [], [], [], []
         for r in ("runner1", "runner2"):
             gp = f"/inertia/emulator/{r}"
             if not bundle.has(gp) or "J" not in bundle.group(gp).attrs:
@@ -265,13 +367,20 @@ class EmulatorRig:
                                   "the AF-PMSM friction table)")
             fi.append(FrictionTable(ds["omega_im"], ds["tau_im"])
                       if "omega_im" in ds and "tau_im" in ds else None)
+            j_im = attrs.get("J_im")
+            jim.append(float(j_im) if j_im is not None and 0.0 < float(j_im) < J[-1] else None)
             gp = f"/dtc/{r}"
+            lag = None
             if bundle.has(gp) and "error" in bundle.group(gp).datasets:
                 em.append(_filled_error_map(bundle.group(gp), f"{where}: {gp}"))
+                value = bundle.group(gp).attrs.get("drive_lag")
+                lag = float(value) if value is not None and math.isfinite(float(value)) else None
             else:
                 em.append(None)
+            lags.append(lag)
         return cls(J_b=tuple(J), friction_pmsm=tuple(fp), error_map=tuple(em),
-                   friction_im=tuple(fi), drive_lag=float(drive_lag))
+                   friction_im=tuple(fi), drive_lag=float(drive_lag), drive_lags=tuple(lags),
+                   J_im=tuple(jim), source="bundle")
 
 
 @dataclass(frozen=True)
@@ -293,7 +402,7 @@ class HydraulicSetup:
 # --- packing -------------------------------------------------------------------------------------------
 
 def pack_plant(pack: Pack, rig: EmulatorRig, controllers: tuple[SpeedController, SpeedController],
-               dt: float, encoder_ppr: int = 0) -> None:
+               dt: float, encoder_ppr: int = 0, have: int = 0) -> None:
     """Fill the plant block (at :data:`PLANT_BASE`).
 
     Parameters
@@ -308,6 +417,9 @@ def pack_plant(pack: Pack, rig: EmulatorRig, controllers: tuple[SpeedController,
         Sample time [s].
     encoder_ppr : int
         Encoder pulses per revolution (quadrature: 4·ppr counts); 0 for exact speeds.
+    have : int
+        Which measurements besides the speeds the loop passes to the emulator (bits
+        ``HAVE_*`` of :mod:`rptcal.runtime.emulator`).
     """
     b = PLANT_BASE
     pack.set(b + PL_DT, dt)
@@ -322,8 +434,8 @@ def pack_plant(pack: Pack, rig: EmulatorRig, controllers: tuple[SpeedController,
                               f"{r} DTC error map"))
         im = rig.friction_im[i]
         pack.set(b + si, -1.0 if im is None else _friction_table(pack, im, f"{r} IM friction"))
-    pack.set(b + PL_LAG1, rig.drive_lag)
-    pack.set(b + PL_LAG2, rig.drive_lag)
+    pack.set(b + PL_LAG1, rig.lag(0))
+    pack.set(b + PL_LAG2, rig.lag(1))
     if encoder_ppr < 0:
         raise InputError(f"encoder_ppr = {encoder_ppr!r}: must be ≥ 0")
     pack.set(b + PL_QUANTUM, 2.0 * math.pi / (4.0 * encoder_ppr) if encoder_ppr else 0.0)
@@ -332,6 +444,19 @@ def pack_plant(pack: Pack, rig: EmulatorRig, controllers: tuple[SpeedController,
         pack.set(b + kp, c.kp)
         pack.set(b + ki, c.ki)
         pack.set(b + tm, c.torque_max)
+    pack.set(b + PL_JIM1, rig.J_im[0] or 0.0)
+    pack.set(b + PL_JIM2, rig.J_im[1] or 0.0)
+    pack.set(b + PL_AIRGAP, 1.0 if rig.error_reference == "airgap" else 0.0)
+    for slot, cog in ((PL_COG1, rig.cogging[0]), (PL_COG2, rig.cogging[1])):
+        pack.set(b + slot, cog.amplitude)
+        pack.set(b + slot + 1, cog.periods_per_rev)
+        pack.set(b + slot + 2, cog.phase)
+    pack.set(b + PL_PMSM_LAG, rig.pmsm_lag)
+    pack.set(b + PL_NOISE, rig.shaft_noise)
+    pack.set(b + PL_OFF1, rig.shaft_offset[0])
+    pack.set(b + PL_OFF2, rig.shaft_offset[1])
+    pack.set(b + PL_HAVE, float(have))
+    pack.set(b + PL_SEED, float(1 + (int(rig.seed) % 2147483645)))
 
 
 def pack_reference(pack: Pack, setup: HydraulicSetup) -> None:
@@ -416,10 +541,15 @@ def encoder_speed(theta, omega, count_prev, quantum, dt):
 
 @kernel
 def drive_response(P, o_err, o_im, tau_set, omega):
-    """Steady sensor torque of a drive for the setpoint τ̂ at ω: τ̂ + ε(τ̂, ω) [N·m]."""
+    """Steady drive torque for the setpoint τ̂ at ω [N·m].
+
+    With sensor-referred error maps (``PL_AIRGAP`` = 0) the torque the sensor reads,
+    τ̂ + ε(τ̂, ω) (or τ̂ − τ_f,IM without a map); with air-gap maps the air-gap torque τ̂ + e(τ̂, ω)
+    (the IM friction acts apart, in :func:`plant_derivative`).
+    """
     if o_err >= 0:
         return tau_set + lookup2d(P, o_err, tau_set, omega)
-    if o_im >= 0:
+    if o_im >= 0 and P[PLANT_BASE + PL_AIRGAP] < 0.5:
         return tau_set - friction_table_torque(P, o_im, omega)
     return tau_set
 
@@ -433,26 +563,44 @@ def _lagged(target, start, lag, s):
 
 
 @kernel
+def _rig_torques(P, S, s, theta, omega, i):
+    """Drive torque, AF-PMSM torque and the losses of emulator drivetrain ``i`` (0, 1) at time
+    ``s`` into the sample: ``(τ_drive, τ_m, τ_f,PMSM + cogging, τ_f,IM)`` [N·m]."""
+    b = PLANT_BASE
+    ts = _lagged(S[PS_BASE + PS_TT1 + i], S[PS_BASE + PS_TS1 + i], P[b + PL_LAG1 + i], s)
+    tm = _lagged(S[PS_BASE + PS_TM1 + i], S[PS_BASE + PS_TMA1 + i], P[b + PL_PMSM_LAG], s)
+    cog = b + PL_COG1 + 3 * i
+    pm = friction_table_torque(P, int(P[b + PL_FP1 + i]), omega)
+    if P[cog] > 0.0:
+        pm = pm + P[cog] * math.sin(P[cog + 1] * theta + P[cog + 2])
+    im = 0.0
+    if P[b + PL_AIRGAP] > 0.5 and P[b + PL_IM1 + i] >= 0.0:
+        im = friction_table_torque(P, int(P[b + PL_IM1 + i]), omega)
+    return ts, tm, pm, im
+
+
+@kernel
 def plant_derivative(t, S, xo, P, do):
-    """Emulator rig: ``[θ1, ω1, θ2, ω2]``, J_b·dω/dt = τ_s(t) − τ_f,PMSM(ω) − τ_m."""
+    """Emulator rig: ``[θ1, ω1, θ2, ω2]``, J_b·dω/dt = τ_drive − τ_f,IM − τ_f,PMSM − τ_cog − τ_m.
+
+    τ_drive is the drive's torque through its lag (the sensor-referred torque with the bundle's
+    error map, so τ_f,IM is then inside it), τ_m the AF-PMSM torque through its lag.
+    """
     b = PLANT_BASE
     s = t - S[PS_BASE + PS_T0]
-    ts1 = _lagged(S[PS_BASE + PS_TT1], S[PS_BASE + PS_TS1], P[b + PL_LAG1], s)
-    ts2 = _lagged(S[PS_BASE + PS_TT2], S[PS_BASE + PS_TS2], P[b + PL_LAG2], s)
-    w1 = S[xo + 1]
-    w2 = S[xo + 3]
-    S[do] = w1
-    S[do + 1] = (ts1 - friction_table_torque(P, int(P[b + PL_FP1]), w1)
-                 - S[PS_BASE + PS_TM1]) / P[b + PL_J1]
-    S[do + 2] = w2
-    S[do + 3] = (ts2 - friction_table_torque(P, int(P[b + PL_FP2]), w2)
-                 - S[PS_BASE + PS_TM2]) / P[b + PL_J2]
+    for i in range(2):
+        th = S[xo + 2 * i]
+        w = S[xo + 2 * i + 1]
+        ts, tm, pm, im = _rig_torques(P, S, s, th, w, i)
+        S[do + 2 * i] = w
+        S[do + 2 * i + 1] = (ts - im - pm - tm) / P[b + PL_J1 + i]
 
 
 @kernel
 def reference_derivative(t, S, xo, P, do):
     """Hydraulic setup: ``[θ1, ω1, θ2, ω2, Q]``, eq. (7) per runner and the water column."""
     r = REF_BASE
+    b = PLANT_BASE
     w1 = S[xo + 1]
     w2 = S[xo + 3]
     q = S[xo + 4]
@@ -465,12 +613,13 @@ def reference_derivative(t, S, xo, P, do):
     if S[RS_BASE + RS_RELEASED] > 0.5:
         th1 = 0.0
         th2 = 0.0
+    s = t - S[RS_BASE + RS_T0]
+    tm1 = _lagged(S[RS_BASE + RS_TM1], S[RS_BASE + RS_TMA1], P[b + PL_PMSM_LAG], s)
+    tm2 = _lagged(S[RS_BASE + RS_TM2], S[RS_BASE + RS_TMA2], P[b + PL_PMSM_LAG], s)
     S[do] = w1
-    S[do + 1] = (th1 - S[RS_BASE + RS_TM1]
-                 - linear_friction(P[r + RF_ALPHA1], P[r + RF_BETA1], w1)) / P[r + RF_J1]
+    S[do + 1] = (th1 - tm1 - linear_friction(P[r + RF_ALPHA1], P[r + RF_BETA1], w1)) / P[r + RF_J1]
     S[do + 2] = w2
-    S[do + 3] = (th2 - S[RS_BASE + RS_TM2]
-                 - linear_friction(P[r + RF_ALPHA2], P[r + RF_BETA2], w2)) / P[r + RF_J2]
+    S[do + 3] = (th2 - tm2 - linear_friction(P[r + RF_ALPHA2], P[r + RF_BETA2], w2)) / P[r + RF_J2]
     if water:
         if P[RPT_BASE + R_TURBINE] > 0.5:
             drive = P[CON_BASE] - op[7] - op[8]
@@ -502,9 +651,59 @@ def _measure(P, S, x, c, wm):
 
 
 @kernel
+def _uniform(S, slot):
+    """Next number in (0, 1) of the Park–Miller generator whose state is ``S[slot]``."""
+    x = S[slot]
+    if x < 1.0:
+        x = 12345.0
+    x = (16807.0 * x) % 2147483647.0
+    S[slot] = x
+    return x / 2147483647.0
+
+
+@kernel
+def _gauss(S, slot):
+    """A standard normal number (Box–Muller on two uniforms of :func:`_uniform`)."""
+    u1 = _uniform(S, slot)
+    u2 = _uniform(S, slot)
+    return math.sqrt(-2.0 * math.log(u1)) * math.cos(2.0 * math.pi * u2)
+
+
+@kernel
 def plant_measure(P, S):
-    """Encoder speeds of the emulator rig now (stored and returned) [rad/s]."""
-    return _measure(P, S, PS_BASE + PS_X, PS_BASE + PS_C1, PS_BASE + PS_WM1)
+    """Encoder speeds of the emulator rig now (stored and returned) [rad/s].
+
+    Also reads the shaft-torque sensors (stored at ``PS_SH1``, ``PS_SH2``): the torque the
+    AF-PMSM side takes, J_pmsm·dω/dt + τ_f,PMSM + τ_cog + τ_m, plus the sensor's offset and noise
+    (without a known inertia split, the lagged drive torque).
+    """
+    b = PLANT_BASE
+    x = PS_BASE + PS_X
+    for i in range(2):
+        th = S[x + 2 * i]
+        w = S[x + 2 * i + 1]
+        ts, tm, pm, im = _rig_torques(P, S, 0.0, th, w, i)
+        jim = P[b + PL_JIM1 + i]
+        if jim > 0.0:
+            jb = P[b + PL_J1 + i]
+            acc = (ts - im - pm - tm) / jb
+            shaft = (jb - jim) * acc + pm + tm
+        else:
+            shaft = ts
+        if P[b + PL_NOISE] > 0.0:
+            shaft = shaft + P[b + PL_NOISE] * _gauss(S, PS_BASE + PS_RNG)
+        S[PS_BASE + PS_SH1 + i] = shaft + P[b + PL_OFF1 + i]
+    return _measure(P, S, x, PS_BASE + PS_C1, PS_BASE + PS_WM1)
+
+
+@kernel
+def plant_angles(P, S):
+    """The encoder angles of the emulator rig now: count × quantum (the exact angle without an
+    encoder) [rad]."""
+    q = P[PLANT_BASE + PL_QUANTUM]
+    if q > 0.0:
+        return S[PS_BASE + PS_C1] * q, S[PS_BASE + PS_C2] * q
+    return S[PS_BASE + PS_X], S[PS_BASE + PS_X + 2]
 
 
 @kernel
@@ -520,14 +719,18 @@ def _control(P, S, so, ref1, ref2, wm1, wm2):
 
 
 @kernel
-def plant_control(P, S, ref1, ref2):
-    """AF-PMSM torques τ_m of the emulator rig for this sample (0 after the release) [N·m]."""
+def plant_control(P, S, ref1, ref2, extra):
+    """AF-PMSM torques τ_m of the emulator rig for this sample (0 after the release) [N·m].
+
+    ``extra`` is a torque added to both (a test excitation) [N·m]."""
     if S[PS_BASE + PS_RELEASED] > 0.5:
         tm1 = 0.0
         tm2 = 0.0
     else:
         tm1, tm2 = _control(P, S, PS_BASE + PS_I1, ref1, ref2, S[PS_BASE + PS_WM1],
                             S[PS_BASE + PS_WM2])
+        tm1 = tm1 + extra
+        tm2 = tm2 + extra
     S[PS_BASE + PS_TM1] = tm1
     S[PS_BASE + PS_TM2] = tm2
     return tm1, tm2
@@ -547,6 +750,9 @@ def plant_advance(P, S, t, tau_set1, tau_set2):
     _plant_step(t, dt, P, S, x, 4, PS_BASE + PS_SCR)
     S[PS_BASE + PS_TS1] = _lagged(S[PS_BASE + PS_TT1], S[PS_BASE + PS_TS1], P[b + PL_LAG1], dt)
     S[PS_BASE + PS_TS2] = _lagged(S[PS_BASE + PS_TT2], S[PS_BASE + PS_TS2], P[b + PL_LAG2], dt)
+    lag = P[b + PL_PMSM_LAG]
+    S[PS_BASE + PS_TMA1] = _lagged(S[PS_BASE + PS_TM1], S[PS_BASE + PS_TMA1], lag, dt)
+    S[PS_BASE + PS_TMA2] = _lagged(S[PS_BASE + PS_TM2], S[PS_BASE + PS_TMA2], lag, dt)
 
 
 @kernel
@@ -556,14 +762,17 @@ def reference_measure(P, S):
 
 
 @kernel
-def reference_control(P, S, ref1, ref2):
-    """AF-PMSM torques τ_m of the hydraulic setup for this sample (0 after the release)."""
+def reference_control(P, S, ref1, ref2, extra):
+    """AF-PMSM torques τ_m of the hydraulic setup for this sample (0 after the release), with
+    the test excitation ``extra`` added [N·m]."""
     if S[RS_BASE + RS_RELEASED] > 0.5:
         tm1 = 0.0
         tm2 = 0.0
     else:
         tm1, tm2 = _control(P, S, RS_BASE + RS_I1, ref1, ref2, S[RS_BASE + RS_WM1],
                             S[RS_BASE + RS_WM2])
+        tm1 = tm1 + extra
+        tm2 = tm2 + extra
     S[RS_BASE + RS_TM1] = tm1
     S[RS_BASE + RS_TM2] = tm2
     return tm1, tm2
@@ -571,9 +780,14 @@ def reference_control(P, S, ref1, ref2):
 
 @kernel
 def reference_advance(P, S, t):
-    """Advance the hydraulic setup over one sample with τ_m held."""
+    """Advance the hydraulic setup over one sample with τ_m held (through the AF-PMSM lag)."""
     x = RS_BASE + RS_X
-    _reference_step(t, P[PLANT_BASE + PL_DT], P, S, x, 5, RS_BASE + RS_SCR)
+    dt = P[PLANT_BASE + PL_DT]
+    S[RS_BASE + RS_T0] = t
+    _reference_step(t, dt, P, S, x, 5, RS_BASE + RS_SCR)
+    lag = P[PLANT_BASE + PL_PMSM_LAG]
+    S[RS_BASE + RS_TMA1] = _lagged(S[RS_BASE + RS_TM1], S[RS_BASE + RS_TMA1], lag, dt)
+    S[RS_BASE + RS_TMA2] = _lagged(S[RS_BASE + RS_TM2], S[RS_BASE + RS_TMA2], lag, dt)
     if P[CON_BASE + C_WATER_INERTIA] < 0.5:
         q, ok = quasi_static_flow(P, S[x + 1], S[x + 3], S[RS_BASE + RS_QGUESS])
         S[x + 4] = q

@@ -42,7 +42,8 @@ RUN_COLUMNS = ("t", "omega_ref1", "omega_ref2", "omega1", "omega2", "domega1", "
                "lambda1", "lambda2", "zeta", "Ch1", "Ch2", "eta1", "eta2", "h1", "h2", "tau_h1",
                "tau_h2", "tau_r1", "tau_r2", "tau_set1", "tau_set2", "tau_m1", "tau_m2", "fault",
                "omega1_ref_model", "omega2_ref_model", "Q_ref_model")
-EXTRA_COLUMNS = ("tau1", "tau2")
+EXTRA_COLUMNS = ("tau1", "tau2", "excitation", "tau_h1_ref_model", "tau_h2_ref_model",
+                 "tau_m1_ref_model", "tau_m2_ref_model")
 #: Relative change of a reference below which it counts as constant (reading a run file).
 _CONST_RTOL = 1e-9
 #: The coast-down of eq. (11) ends at this fraction of the release speed (or the end of the run).
@@ -155,7 +156,12 @@ class Run:
         -------
         Path
         """
-        return write_table(self.to_frame(extras=extras), path, force=force)
+        import json
+
+        meta = {"meta": self.meta, "release_at": self.release_at,
+                "fidelity": self.fidelity()}
+        text = json.dumps(meta, default=_plain_json, allow_nan=True)
+        return write_table(self.to_frame(extras=extras), path, force=force, metadata=text)
 
     @classmethod
     def read(cls, path: str | os.PathLike, **kwargs) -> Run:
@@ -170,12 +176,27 @@ class Run:
             ``release_at``, ``J_a``, ``friction_a``… as for the constructor (a file does not hold
             them; without ``release_at`` the release is found where τ_m1 = τ_m2 = 0 to the end).
         """
+        import json
+
+        from rptcal.io.tables import read_table_metadata
+
         df = read_table(path, required=RUN_COLUMNS)
         data = {c: np.asarray(df[c].to_numpy(), dtype=float) for c in df.columns
                 if c in RUN_COLUMNS or c in EXTRA_COLUMNS}
         data["fault"] = data["fault"].astype(np.int64)
+        stored: dict[str, Any] = {}
+        try:
+            text = read_table_metadata(path)
+            stored = json.loads(text) if text else {}
+        except (OSError, ValueError):
+            stored = {}
+        if not isinstance(stored, dict):
+            stored = {}
         if "release_at" not in kwargs:
-            kwargs["release_at"] = _find_release(data)
+            kwargs["release_at"] = stored.get("release_at", _find_release(data)) \
+                if "release_at" in stored else _find_release(data)
+        if "meta" not in kwargs and isinstance(stored.get("meta"), dict):
+            kwargs["meta"] = stored["meta"]
         return cls(data, **kwargs)
 
     # -- summary -------------------------------------------------------------------------------
@@ -325,10 +346,53 @@ class Run:
                 "realtime_factor": duration / wall if wall else math.nan,
                 "backend": self.backend}
 
+    def fidelity(self) -> dict[str, Any]:
+        """What the emulated drivetrain does next to the hydraulic setup
+        (:mod:`rptcal.runtime.fidelity`).
+
+        Returns
+        -------
+        dict
+            ``plant`` (where the emulator rig came from; ``"bundle"`` hides calibration errors),
+            ``estimator``, ``shaft_torque_used``; ``steps`` (per speed step overshoot [%],
+            settling time [s], damping [-], emulated and ``_ref_model``, and the
+            ``overshoot_gap`` [points]); ``worst_overshoot_gap`` [points]; ``noise`` (per settled
+            window the speed std [rad/s] of both and the setpoint and AF-PMSM torque std [N·m]);
+            ``worst_added_ripple`` (largest emulated minus hydraulic speed std) [rad/s];
+            ``frequency_response`` (J_app and damping against frequency, under an excitation,
+            else None).
+        """
+        from rptcal.runtime.fidelity import apparent_inertia, steady_noise, step_responses
+
+        steps = step_responses(self.data, self.release_at)
+        windows = self._windows()
+        exc = self.meta.get("excitation")
+        if exc:
+            exc = dict(exc)
+            if exc.get("stop") is None:
+                exc["stop"] = self.release_at if self.release_at is not None else \
+                    float(self.data["t"][-1])
+            # the multisine windows are not steady: keep the windows outside the excitation
+            windows = [(a, b) for a, b in windows if b <= exc["start"] or a >= exc["stop"]]
+        noise = steady_noise(self.data, windows)
+        gaps = [abs(s["overshoot_gap"]) for s in steps if math.isfinite(s["overshoot_gap"])]
+        ripple = [n[f"omega{i}_std"] - n[f"omega{i}_std_ref_model"] for n in noise
+                  for i in (1, 2)]
+        freq = None
+        if exc and all(c in self.data for c in ("tau_h1_ref_model", "tau_m1_ref_model")):
+            freq = apparent_inertia(self.data, exc)
+        return {"plant": self.meta.get("plant", "bundle"),
+                "estimator": self.meta.get("estimator", ""),
+                "shaft_torque_used": bool(self.meta.get("shaft_torque_used", False)),
+                "steps": steps, "worst_overshoot_gap": max(gaps) if gaps else math.nan,
+                "noise": noise, "worst_added_ripple": max(ripple) if ripple else math.nan,
+                "frequency_response": freq}
+
     def summary(self) -> dict[str, Any]:
-        """The ``--json`` summary of ``rptcal emulate``: ``steady, tracking, inertia, timing``."""
+        """The ``--json`` summary of ``rptcal emulate``: ``steady, tracking, inertia, fidelity,
+        timing``."""
         return {"steady": self.steady(), "tracking": self.tracking(), "inertia": self.inertia(),
-                "timing": self.timing()}
+                "fidelity": self.fidelity(), "timing": self.timing()}
 
     def first_fault(self) -> tuple[float, int] | None:
         """Time and code of the first faulted sample, or None if the emulator never tripped."""
@@ -337,6 +401,15 @@ class Run:
         if not first.size:
             return None
         return float(self.data["t"][first[0]]), int(faults[first[0]])
+
+
+def _plain_json(value):
+    """JSON for numpy scalars and arrays in the run's metadata."""
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    return str(value)
 
 
 def _find_release(data: dict[str, np.ndarray]) -> float | None:

@@ -34,10 +34,30 @@
 
     [plant]                       # optional; every key optional
     encoder_ppr = 1024            # encoder pulses per revolution (quadrature), 0: exact speed
-    drive_lag = 0.003             # torque lag of the emulating drives [s]
+    drive_lag = 0.003             # torque lag of the emulating drives [s] (a bundle plant only)
     derivative_filter = 0.02      # time constant of the emulator's dω/dt filter [s]
     lambda_fault_time = 0.5       # time outside the stability limits before the emulator trips [s]
     fault_ramp_time = 0.5         # time to ramp torque_max to zero after a trip [s]
+
+    [emulator]                    # optional: how the emulator forms eq. (9)'s inertia term
+    estimator = "observer"        # "observer" (load observer, model following) or "derivative"
+    observer_bandwidth = 16.0     # [Hz] (default: 16 with the shaft torque, 12 without)
+    use_shaft_torque = true       # use the torque sensors (needs the bundle's inertia split)
+    prediction = true             # predict the load over the drive lag
+    encoder_ppr = 1024            # the encoder the observer assumes (default: plant.encoder_ppr,
+                                  # or 1024 with exact speeds)
+    shaft_noise = 0.2             # torque-sensor noise the observer assumes [N·m]
+    drive_lag = 0.004             # drive lag the observer assumes (default: the bundle's) [s]
+
+    [excitation]                  # optional: a multisine or chirp for the frequency response
+    signal = "multisine"          # "multisine" (log-spaced lines, Schroeder phases) or "chirp"
+    target = "torque"             # added to the AF-PMSM torques, or "speed": to the references
+    amplitude = 5.0               # per line (multisine) or of the sweep [N·m or rad/s]
+    f_min = 0.1                   # [Hz]
+    f_max = 5.0                   # [Hz]
+    lines = 12                    # multisine lines (log-spaced between f_min and f_max)
+    start = 2.0                   # [s]
+    stop = 42.0                   # [s] (default: the release, or the end of the run)
 
 Unknown keys are an error that suggests the closest known key; every value is checked against its
 range; every error is one line naming the file and the key.
@@ -60,15 +80,21 @@ from rptcal.errors import ConfigError
 from rptcal.runtime.emulator import EmulatorOptions
 from rptcal.runtime.plant import SpeedController
 
-__all__ = ["ProfilePoint", "PlantOptions", "Scenario", "load_scenario", "INTERPS"]
+__all__ = ["ProfilePoint", "PlantOptions", "EmulatorSettings", "Excitation", "Scenario",
+           "load_scenario", "INTERPS"]
 
 INTERPS = ("step", "ramp")
 _TOP_KEYS = ("mode", "fallhead", "duration", "dt", "release_at", "interp", "profile", "pmsm1",
-             "pmsm2", "plant", "description")
+             "pmsm2", "plant", "emulator", "excitation", "description")
 _POINT_KEYS = ("t", "omega1", "omega2", "interp")
 _PMSM_KEYS = ("kp", "ki", "torque_max")
 _PLANT_KEYS = ("encoder_ppr", "drive_lag", "derivative_filter", "lambda_fault_time",
                "fault_ramp_time")
+_EMULATOR_KEYS = ("estimator", "observer_bandwidth", "use_shaft_torque", "prediction",
+                  "encoder_ppr", "shaft_noise", "drive_lag")
+_EXCITATION_KEYS = ("signal", "target", "amplitude", "f_min", "f_max", "lines", "start", "stop")
+SIGNALS = ("multisine", "chirp")
+TARGETS = ("torque", "speed")
 #: Largest number of steps of a scenario (duration/dt).
 MAX_STEPS = 20_000_000
 #: Longest constant-reference window averaged for the steady values [s].
@@ -121,6 +147,94 @@ class PlantOptions:
 
 
 @dataclass(frozen=True)
+class EmulatorSettings:
+    """The ``[emulator]`` table: how the emulator estimates eq. (9)'s inertia term.
+
+    Parameters
+    ----------
+    estimator : {"observer", "derivative"}
+        Load observer with the model-following eq. (9), or the filtered dω/dt.
+    observer_bandwidth : float or None
+        [Hz] (None: 16 Hz with the shaft torque, 12 Hz from the encoder alone).
+    use_shaft_torque : bool
+        Use the torque sensors.
+    prediction : bool
+        Predict the load over the drive's lag.
+    encoder_ppr : int or None
+        The encoder the observer assumes (None: the plant's, or 1024 with exact speeds).
+    shaft_noise : float
+        Torque-sensor noise the observer assumes [N·m].
+    drive_lag : float or None
+        Drive lag the observer assumes (None: the bundle's identified lag) [s].
+    """
+
+    estimator: str = "observer"
+    observer_bandwidth: float | None = None
+    use_shaft_torque: bool = True
+    prediction: bool = True
+    encoder_ppr: int | None = None
+    shaft_noise: float = 0.2
+    drive_lag: float | None = None
+
+
+@dataclass(frozen=True)
+class Excitation:
+    """The ``[excitation]`` table: a broadband test signal for the frequency response.
+
+    Parameters
+    ----------
+    signal : {"multisine", "chirp"}
+        Log-spaced sines with Schroeder phases, or a logarithmic sweep.
+    target : {"torque", "speed"}
+        Added to both AF-PMSM torques (both setups) [N·m], or to the speed references [rad/s].
+    amplitude : float
+        Amplitude of each line or of the sweep [N·m or rad/s].
+    f_min, f_max : float
+        Frequency band [Hz].
+    lines : int
+        Multisine lines.
+    start, stop : float
+        Time window; ``stop`` None: the release or the end [s].
+    """
+
+    signal: str = "multisine"
+    target: str = "torque"
+    amplitude: float = 5.0
+    f_min: float = 0.1
+    f_max: float = 5.0
+    lines: int = 12
+    start: float = 0.0
+    stop: float | None = None
+
+    def frequencies(self) -> np.ndarray:
+        """The multisine's line frequencies [Hz]: log-spaced in [f_min, f_max], each rounded to a
+        harmonic of f_min, so that the signal repeats every 1/f_min and a DFT over whole periods
+        is leakage-free (coinciding lines merge)."""
+        f = np.geomspace(self.f_min, self.f_max, int(self.lines))
+        k = np.unique(np.maximum(1, np.round(f / self.f_min)))
+        return k * self.f_min
+
+    def signal_at(self, t: np.ndarray, end: float) -> np.ndarray:
+        """The excitation at times ``t`` (zero outside [start, stop)) [N·m or rad/s]."""
+        stop = self.stop if self.stop is not None else end
+        out = np.zeros_like(t, dtype=float)
+        sel = (t >= self.start) & (t < stop)
+        tau = t[sel] - self.start
+        window = stop - self.start
+        if self.signal == "multisine":
+            f = self.frequencies()
+            n = f.size
+            phases = -np.pi * np.arange(1, n + 1) * np.arange(n) / n       # Schroeder
+            out[sel] = self.amplitude * np.sin(2 * np.pi * f[:, None] * tau[None, :]
+                                               + phases[:, None]).sum(axis=0)
+        else:
+            rate = np.log(self.f_max / self.f_min) / window
+            phase = 2 * np.pi * self.f_min * (np.exp(rate * tau) - 1.0) / rate
+            out[sel] = self.amplitude * np.sin(phase)
+        return out
+
+
+@dataclass(frozen=True)
 class Scenario:
     """A closed-loop test case (see the module documentation).
 
@@ -158,6 +272,8 @@ class Scenario:
     plant: PlantOptions = field(default_factory=PlantOptions)
     description: str = ""
     source: str = "<scenario>"
+    emulator: EmulatorSettings = field(default_factory=EmulatorSettings)
+    excitation: Excitation | None = None
 
     @property
     def n_steps(self) -> int:
@@ -211,12 +327,37 @@ class Scenario:
             out.append((end - min(STEADY_WINDOW, 0.5 * length), end))
         return out
 
-    def emulator_options(self) -> EmulatorOptions:
-        """The emulator's runtime options of this scenario."""
+    def emulator_options(self, plant_ppr: int | None = None) -> EmulatorOptions:
+        """The emulator's runtime options of this scenario.
+
+        Parameters
+        ----------
+        plant_ppr : int, optional
+            The plant's encoder (pulses per revolution; 0: exact speeds), the default of the
+            encoder the observer assumes.
+        """
         p = self.plant
+        e = self.emulator
+        ppr = e.encoder_ppr
+        if ppr is None:
+            ppr = plant_ppr if plant_ppr is not None else p.encoder_ppr
+            ppr = ppr or 1024
         return EmulatorOptions(dt=self.dt, derivative_filter=p.derivative_filter,
                                lambda_fault_time=p.lambda_fault_time,
-                               fault_ramp_time=p.fault_ramp_time)
+                               fault_ramp_time=p.fault_ramp_time, estimator=e.estimator,
+                               observer_bandwidth=e.observer_bandwidth, encoder_ppr=int(ppr),
+                               shaft_noise=e.shaft_noise, drive_lag=e.drive_lag,
+                               prediction=e.prediction, use_shaft_torque=e.use_shaft_torque)
+
+    def excitation_signals(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Per sample: (torque added to both AF-PMSMs [N·m], speed added to the references
+        [rad/s]); zeros without an ``[excitation]``."""
+        zero = np.zeros_like(t, dtype=float)
+        if self.excitation is None:
+            return zero, zero.copy()
+        end = self.release_at if self.release_at is not None else self.duration
+        x = self.excitation.signal_at(t, end)
+        return (x, zero) if self.excitation.target == "torque" else (zero, x)
 
     def check_rig(self, rig) -> None:
         """Check the profile against the rig's limits (``omega_max``).
@@ -245,6 +386,10 @@ class Scenario:
         for i, c in enumerate(self.pmsm, start=1):
             d[f"pmsm{i}"] = {"kp": c.kp, "ki": c.ki, "torque_max": c.torque_max}
         d["plant"] = dict(self.plant.__dict__)
+        d["emulator"] = {k: v for k, v in self.emulator.__dict__.items() if v is not None}
+        if self.excitation is not None:
+            d["excitation"] = {k: v for k, v in self.excitation.__dict__.items()
+                               if v is not None}
         if self.description:
             d["description"] = self.description
         return d
@@ -403,9 +548,85 @@ def scenario_from_dict(data: Mapping[str, Any], source: str = "<scenario>") -> S
     description = data.get("description", "")
     if not isinstance(description, str):
         raise ConfigError(f"{w}: 'description' must be a string")
+    emulator = _emulator_settings(w, _table(w, "emulator", data.get("emulator", {})), dt)
+    excitation = None
+    if "excitation" in data:
+        end = release if release is not None else duration
+        excitation = _excitation(w, _table(w, "excitation", data["excitation"]), end, dt)
     return Scenario(mode=str(mode), fallhead=fallhead, duration=duration, dt=dt,
                     profile=tuple(points), pmsm=(ctrl[0], ctrl[1]), release_at=release,
-                    plant=plant, description=description, source=source)
+                    plant=plant, description=description, source=source, emulator=emulator,
+                    excitation=excitation)
+
+
+def _choice(where: str, key: str, value: Any, allowed: tuple[str, ...]) -> str:
+    if value not in allowed:
+        close = difflib.get_close_matches(str(value), allowed, n=1)
+        hint = f" (did you mean '{close[0]}'?)" if close else ""
+        raise ConfigError(f"{where}: '{key}' must be one of {', '.join(repr(a) for a in allowed)}, "
+                          f"got {value!r}{hint}")
+    return str(value)
+
+
+def _bool(where: str, key: str, value: Any) -> bool:
+    if not isinstance(value, bool):
+        raise ConfigError(f"{where}: '{key}' must be true or false, got {value!r}")
+    return value
+
+
+def _whole(where: str, key: str, value: Any, lo: int, hi: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral) or not lo <= value <= hi:
+        raise ConfigError(f"{where}: '{key}' must be a whole number in [{lo}, {hi}], got {value!r}")
+    return int(value)
+
+
+def _emulator_settings(w: str, raw: Mapping, dt: float) -> EmulatorSettings:
+    _unknown(w, "emulator", raw.keys(), _EMULATOR_KEYS)
+    d = EmulatorSettings()
+    ppr = raw.get("encoder_ppr")
+    lag = raw.get("drive_lag")
+    return EmulatorSettings(
+        estimator=_choice(w, "emulator.estimator", raw.get("estimator", d.estimator),
+                          ("observer", "derivative")),
+        observer_bandwidth=None if raw.get("observer_bandwidth") is None else
+        _number(w, "emulator.observer_bandwidth", raw["observer_bandwidth"], 0.0, 0.25 / dt, "Hz",
+                lo_open=True),
+        use_shaft_torque=_bool(w, "emulator.use_shaft_torque",
+                               raw.get("use_shaft_torque", d.use_shaft_torque)),
+        prediction=_bool(w, "emulator.prediction", raw.get("prediction", d.prediction)),
+        encoder_ppr=None if ppr is None else _whole(w, "emulator.encoder_ppr", ppr, 1, 10**7),
+        shaft_noise=_number(w, "emulator.shaft_noise", raw.get("shaft_noise", d.shaft_noise),
+                            0.0, 1e3, "N·m", lo_open=True),
+        drive_lag=None if lag is None else _number(w, "emulator.drive_lag", lag, 0.0, 1.0, "s"),
+    )
+
+
+def _excitation(w: str, raw: Mapping, end: float, dt: float) -> Excitation:
+    _unknown(w, "excitation", raw.keys(), _EXCITATION_KEYS)
+    d = Excitation()
+    signal = _choice(w, "excitation.signal", raw.get("signal", d.signal), SIGNALS)
+    target = _choice(w, "excitation.target", raw.get("target", d.target), TARGETS)
+    amp = _number(w, "excitation.amplitude", raw.get("amplitude", d.amplitude), 0.0, 1e4,
+                  "N·m or rad/s", lo_open=True)
+    nyq = 0.5 / dt
+    f_min = _number(w, "excitation.f_min", raw.get("f_min", d.f_min), 0.0, nyq, "Hz",
+                    lo_open=True)
+    f_max = _number(w, "excitation.f_max", raw.get("f_max", d.f_max), 0.0, nyq, "Hz",
+                    lo_open=True)
+    if not f_max > f_min:
+        raise ConfigError(f"{w}: 'excitation.f_max' = {f_max:g} Hz must be above 'f_min' = "
+                          f"{f_min:g} Hz")
+    lines = _whole(w, "excitation.lines", raw.get("lines", d.lines), 1, 1000)
+    start = _number(w, "excitation.start", raw.get("start", d.start), 0.0, end, "s")
+    stop = raw.get("stop")
+    if stop is not None:
+        stop = _number(w, "excitation.stop", stop, 0.0, end, "s")
+    window = (stop if stop is not None else end) - start
+    if not window * f_min >= 1.0:
+        raise ConfigError(f"{w}: the excitation window ({window:g} s from 'excitation.start' to "
+                          f"its stop) must hold at least one period of f_min = {f_min:g} Hz")
+    return Excitation(signal=signal, target=target, amplitude=amp, f_min=f_min, f_max=f_max,
+                      lines=lines, start=start, stop=stop)
 
 
 def load_scenario(path: str | os.PathLike) -> Scenario:

@@ -32,10 +32,15 @@ from rptcal.integrator import kernel, kernel_backend, kernel_buffer
 from rptcal.runtime.conduit import HydraulicSystem
 from rptcal.runtime.correction import friction_table_torque, linear_friction
 from rptcal.runtime.emulator import (
+    HAVE_SHAFT1,
+    HAVE_SHAFT2,
+    HAVE_THETA1,
+    HAVE_THETA2,
     S_Q,
     S_RELEASED,
     EmulatorParams,
     emulator_step,
+    emulator_step_measured,
     pack_emulator,
     reset_emulator_state,
 )
@@ -46,9 +51,11 @@ from rptcal.runtime.plant import (
     PL_ERR2,
     PL_FP1,
     PL_FP2,
+    PL_HAVE,
     PL_IM1,
     PL_IM2,
     PL_QUANTUM,
+    PL_SEED,
     PL_TMAX1,
     PL_TMAX2,
     PLANT_BASE,
@@ -58,6 +65,13 @@ from rptcal.runtime.plant import (
     PS_I1,
     PS_I2,
     PS_RELEASED,
+    PS_RNG,
+    PS_SH1,
+    PS_SH2,
+    PS_TM1,
+    PS_TM2,
+    PS_TMA1,
+    PS_TMA2,
     PS_TS1,
     PS_TS2,
     PS_TT1,
@@ -75,15 +89,21 @@ from rptcal.runtime.plant import (
     RS_I2,
     RS_QGUESS,
     RS_RELEASED,
+    RS_TM1,
+    RS_TM2,
+    RS_TMA1,
+    RS_TMA2,
     RS_X,
     SIM_SIZE,
     STATE_SIZE,
     EmulatorRig,
     HydraulicSetup,
+    _rig_torques,
     drive_response,
     pack_plant,
     pack_reference,
     plant_advance,
+    plant_angles,
     plant_control,
     plant_measure,
     reference_advance,
@@ -91,13 +111,14 @@ from rptcal.runtime.plant import (
     reference_measure,
 )
 from rptcal.runtime.rpt import operating_point
-from rptcal.runtime.run import EXTRA_COLUMNS, RUN_COLUMNS, Run
+from rptcal.runtime.run import RUN_COLUMNS, Run
 from rptcal.runtime.scenario import Scenario
 
 __all__ = ["COLUMNS", "closed_loop", "closed_loop_init", "simulate"]
 
 #: Column order of the loop's output buffer: SPEC §6's columns, then the sensor torques.
-COLUMNS = RUN_COLUMNS + EXTRA_COLUMNS
+COLUMNS = RUN_COLUMNS + ("tau1", "tau2", "tau_h1_ref_model", "tau_h2_ref_model",
+                         "tau_m1_ref_model", "tau_m2_ref_model")
 NCOL = len(COLUMNS)
 _CHUNK = 2000
 
@@ -121,29 +142,38 @@ def closed_loop_init(P, S, omega1, omega2):
     """
     b = PLANT_BASE
     dt = P[b + PL_DT]
-    r = emulator_step(P, S, omega1, omega2)
+    q = P[b + PL_QUANTUM]
     x = PS_BASE + PS_X
     S[x] = 0.0
     S[x + 1] = omega1
     S[x + 2] = 0.0
     S[x + 3] = omega2
+    if q > 0.0:
+        S[PS_BASE + PS_C1] = math.floor(-omega1 * dt / q)
+        S[PS_BASE + PS_C2] = math.floor(-omega2 * dt / q)
+        S[RS_BASE + RS_C1] = math.floor(-omega1 * dt / q)
+        S[RS_BASE + RS_C2] = math.floor(-omega2 * dt / q)
+    S[PS_BASE + PS_RNG] = P[b + PL_SEED]
+    r = emulator_step(P, S, omega1, omega2)
     ts1 = drive_response(P, int(P[b + PL_ERR1]), int(P[b + PL_IM1]), r[0], omega1)
     ts2 = drive_response(P, int(P[b + PL_ERR2]), int(P[b + PL_IM2]), r[1], omega2)
     S[PS_BASE + PS_TS1] = ts1
     S[PS_BASE + PS_TT1] = ts1
     S[PS_BASE + PS_TS2] = ts2
     S[PS_BASE + PS_TT2] = ts2
-    # τ_m = τ_s − τ_f,PMSM holds the speed; the PI integrator is u = −τ_m at zero error
-    tm1 = ts1 - friction_table_torque(P, int(P[b + PL_FP1]), omega1)
-    tm2 = ts2 - friction_table_torque(P, int(P[b + PL_FP2]), omega2)
-    S[PS_BASE + PS_I1] = _clamp(-tm1, P[b + PL_TMAX1])
-    S[PS_BASE + PS_I2] = _clamp(-tm2, P[b + PL_TMAX2])
-    q = P[b + PL_QUANTUM]
-    if q > 0.0:
-        S[PS_BASE + PS_C1] = math.floor(-omega1 * dt / q)
-        S[PS_BASE + PS_C2] = math.floor(-omega2 * dt / q)
-        S[RS_BASE + RS_C1] = math.floor(-omega1 * dt / q)
-        S[RS_BASE + RS_C2] = math.floor(-omega2 * dt / q)
+    # τ_m = τ_drive − τ_f,IM − τ_f,PMSM holds the speed; the PI integrator is u = −τ_m at zero error
+    d1, tm_unused1, pm1, im1 = _rig_torques(P, S, 0.0, 0.0, omega1, 0)
+    d2, tm_unused2, pm2, im2 = _rig_torques(P, S, 0.0, 0.0, omega2, 1)
+    tm1 = _clamp(ts1 - im1 - friction_table_torque(P, int(P[b + PL_FP1]), omega1),
+                 P[b + PL_TMAX1])
+    tm2 = _clamp(ts2 - im2 - friction_table_torque(P, int(P[b + PL_FP2]), omega2),
+                 P[b + PL_TMAX2])
+    S[PS_BASE + PS_I1] = -tm1
+    S[PS_BASE + PS_I2] = -tm2
+    S[PS_BASE + PS_TM1] = tm1
+    S[PS_BASE + PS_TM2] = tm2
+    S[PS_BASE + PS_TMA1] = tm1
+    S[PS_BASE + PS_TMA2] = tm2
     # the hydraulic setup: same flow, τ_m = τ_h − τ_fa
     y = RS_BASE + RS_X
     flow = S[S_Q]
@@ -155,15 +185,21 @@ def closed_loop_init(P, S, omega1, omega2):
     S[RS_BASE + RS_QGUESS] = flow
     op = operating_point(P, flow, omega1, omega2)
     rb = REF_BASE
-    S[RS_BASE + RS_I1] = _clamp(-(op[9] - linear_friction(P[rb + RF_ALPHA1], P[rb + RF_BETA1],
-                                                          omega1)), P[b + PL_TMAX1])
-    S[RS_BASE + RS_I2] = _clamp(-(op[10] - linear_friction(P[rb + RF_ALPHA2], P[rb + RF_BETA2],
-                                                           omega2)), P[b + PL_TMAX2])
+    rm1 = _clamp(op[9] - linear_friction(P[rb + RF_ALPHA1], P[rb + RF_BETA1], omega1),
+                 P[b + PL_TMAX1])
+    rm2 = _clamp(op[10] - linear_friction(P[rb + RF_ALPHA2], P[rb + RF_BETA2], omega2),
+                 P[b + PL_TMAX2])
+    S[RS_BASE + RS_I1] = -rm1
+    S[RS_BASE + RS_I2] = -rm2
+    S[RS_BASE + RS_TM1] = rm1
+    S[RS_BASE + RS_TM2] = rm2
+    S[RS_BASE + RS_TMA1] = rm1
+    S[RS_BASE + RS_TMA2] = rm2
     return r[0], r[1]
 
 
 @kernel
-def closed_loop(P, S, ref1, ref2, k0, k1, release_step, out):
+def closed_loop(P, S, ref1, ref2, extra, k0, k1, release_step, out):
     """Run samples k0 … k1 − 1 of the closed loop, writing rows into ``out``.
 
     Parameters
@@ -172,6 +208,8 @@ def closed_loop(P, S, ref1, ref2, k0, k1, release_step, out):
         Closed-loop parameter and state buffers.
     ref1, ref2 : buffer
         Speed references per sample [rad/s].
+    extra : buffer
+        Torque added to both AF-PMSMs of both setups per sample (a test excitation) [N·m].
     k0, k1 : int
         First and one-past-last sample.
     release_step : int
@@ -180,6 +218,7 @@ def closed_loop(P, S, ref1, ref2, k0, k1, release_step, out):
         Flat output, :data:`NCOL` values per sample (column order :data:`COLUMNS`).
     """
     dt = P[PLANT_BASE + PL_DT]
+    have = int(P[PLANT_BASE + PL_HAVE])
     for k in range(k0, k1):
         t = k * dt
         if k == release_step:
@@ -187,10 +226,12 @@ def closed_loop(P, S, ref1, ref2, k0, k1, release_step, out):
             S[PS_BASE + PS_RELEASED] = 1.0
             S[RS_BASE + RS_RELEASED] = 1.0
         wm1, wm2 = plant_measure(P, S)
-        r = emulator_step(P, S, wm1, wm2)
-        tm1, tm2 = plant_control(P, S, ref1[k], ref2[k])
+        th1, th2 = plant_angles(P, S)
+        r = emulator_step_measured(P, S, wm1, wm2, S[PS_BASE + PS_SH1], S[PS_BASE + PS_SH2],
+                                   th1, th2, have)
+        tm1, tm2 = plant_control(P, S, ref1[k], ref2[k], extra[k])
         reference_measure(P, S)
-        reference_control(P, S, ref1[k], ref2[k])
+        rm1, rm2 = reference_control(P, S, ref1[k], ref2[k], extra[k])
         o = k * NCOL
         x = PS_BASE + PS_X
         y = RS_BASE + RS_X
@@ -223,8 +264,14 @@ def closed_loop(P, S, ref1, ref2, k0, k1, release_step, out):
         out[o + 26] = S[y + 1]
         out[o + 27] = S[y + 3]
         out[o + 28] = S[y + 4]
-        out[o + 29] = S[PS_BASE + PS_TS1]
-        out[o + 30] = S[PS_BASE + PS_TS2]
+        out[o + 29] = S[PS_BASE + PS_SH1]
+        out[o + 30] = S[PS_BASE + PS_SH2]
+        opr = operating_point(P, S[y + 4], S[y + 1], S[y + 3])
+        released = S[RS_BASE + RS_RELEASED] > 0.5
+        out[o + 31] = 0.0 if released else opr[9]
+        out[o + 32] = 0.0 if released else opr[10]
+        out[o + 33] = rm1
+        out[o + 34] = rm2
         plant_advance(P, S, t, r[0], r[1])
         reference_advance(P, S, t)
 
@@ -271,11 +318,16 @@ def simulate(scenario: Scenario, params: EmulatorParams, plant: EmulatorRig, *,
             f"{scenario.mode} mode (flow range inside the limits {lo:.4g} to {hi:.4g} m³/s); "
             "choose other speeds or another fallhead") from None
 
-    options = scenario.emulator_options()
+    ppr = plant.encoder_ppr if plant.encoder_ppr is not None else scenario.plant.encoder_ppr
+    options = scenario.emulator_options(ppr)
+    hydraulic = plant.hydraulic or HydraulicSetup(params.J_a, params.friction_a)
+    have = HAVE_THETA1 | HAVE_THETA2
+    if options.use_shaft_torque:
+        have |= HAVE_SHAFT1 | HAVE_SHAFT2
     pack = Pack(SIM_SIZE)
     pack_emulator(pack, params, options)
-    pack_plant(pack, plant, scenario.pmsm, scenario.dt, scenario.plant.encoder_ppr)
-    pack_reference(pack, HydraulicSetup(params.J_a, params.friction_a))
+    pack_plant(pack, plant, scenario.pmsm, scenario.dt, ppr, have=have)
+    pack_reference(pack, hydraulic)
     P = pack.buffer()
     S = kernel_buffer(np.zeros(STATE_SIZE))
     reset_emulator_state(P, S, w10, w20, bumpless=True)
@@ -284,19 +336,21 @@ def simulate(scenario: Scenario, params: EmulatorParams, plant: EmulatorRig, *,
     n = scenario.n_steps
     t = scenario.time()
     r1, r2 = scenario.reference(t)
-    ref1, ref2 = kernel_buffer(r1), kernel_buffer(r2)
+    torque_exc, speed_exc = scenario.excitation_signals(t)
+    ref1, ref2 = kernel_buffer(r1 + speed_exc), kernel_buffer(r2 + speed_exc)
+    extra = kernel_buffer(torque_exc)
     out = kernel_buffer(np.zeros(n * NCOL))
     release_step = -1
     if scenario.release_at is not None:
         release_step = int(np.searchsorted(t, scenario.release_at - 1e-9 * scenario.dt))
 
-    closed_loop(P, S, ref1, ref2, 0, 0, release_step, out)     # compile (if numba) untimed
+    closed_loop(P, S, ref1, ref2, extra, 0, 0, release_step, out)   # compile (if numba) untimed
     wall = 0.0
     bar = Progress(f"emulate {scenario.mode}", n) if progress else None
     for k0 in range(0, n, _CHUNK):
         k1 = min(n, k0 + _CHUNK)
         start = time.perf_counter()
-        closed_loop(P, S, ref1, ref2, k0, k1, release_step, out)
+        closed_loop(P, S, ref1, ref2, extra, k0, k1, release_step, out)
         wall += time.perf_counter() - start
         if bar is not None:
             bar.advance(k1 - k0)
@@ -305,7 +359,13 @@ def simulate(scenario: Scenario, params: EmulatorParams, plant: EmulatorRig, *,
     table = np.asarray(out, dtype=float).reshape(n, NCOL)
     data = {name: table[:, i].copy() for i, name in enumerate(COLUMNS)}
     data["fault"] = data["fault"].astype(np.int64)
+    data["excitation"] = np.asarray(torque_exc + speed_exc, dtype=float)
     return Run(data, release_at=scenario.release_at, steady_windows=scenario.steady_windows(),
-               J_a=params.J_a, friction_a=params.friction_a, wall_time=wall,
+               J_a=hydraulic.J_a, friction_a=hydraulic.friction_a, wall_time=wall,
                backend=kernel_backend(),
-               meta={"scenario": scenario.to_dict(), "source": scenario.source})
+               meta={"scenario": scenario.to_dict(), "source": scenario.source,
+                     "plant": plant.source, "estimator": options.estimator,
+                     "shaft_torque_used": bool(options.use_shaft_torque and all(
+                         j is not None for j in params.J_im)),
+                     "excitation": None if scenario.excitation is None else
+                     dict(scenario.excitation.__dict__)})

@@ -50,7 +50,7 @@ __all__ = [
 ]
 
 #: Every file :func:`generate` writes, in the order it writes them.
-OUTPUT_FILES = ("cfd_runs.parquet", *LOG_FILES, "rig.toml", "truth.json")
+OUTPUT_FILES = ("cfd_runs.parquet", *LOG_FILES, "rig.toml", "plant.toml", "truth.json")
 
 #: ``progress(stage, done, total)``: stage ``"simulate"`` (samples) or ``"write"`` (files).
 ProgressFn = Callable[[str, int, int], None]
@@ -118,6 +118,20 @@ def ground_truth(rig: ReferenceRig, plan: ExperimentPlan) -> dict:
     return _plain({"friction": friction, "inertia": inertia, "dtc": dtc})
 
 
+def plant_text(rig: ReferenceRig, measured: dict, seed: int) -> str:
+    """``plant.toml``: the true emulator rig for ``rptcal emulate --plant`` (its drivetrains, the
+    drives' true torque response and lag, the encoder and the torque sensors of the DTC-map log)."""
+    from rptcal.runtime.plant_file import plant_dict, plant_toml
+
+    offsets = (measured.get("torque_offsets") or {}).get("emulator") or {}
+    d = plant_dict(rig, encoder_ppr=int(measured.get("encoder_ppr", 1024)),
+                   shaft_noise=float(measured.get("torque_noise_std", 0.0)),
+                   offsets=(float(offsets.get("runner1", 0.0)),
+                            float(offsets.get("runner2", 0.0))),
+                   seed=seed, description=f"synthetic reference rig of rptcal synth, seed {seed}")
+    return plant_toml(d)
+
+
 def _cfd():
     """The CFD result-set generator (imported late: its own module, its own author)."""
     from rptcal.synth import cfd
@@ -128,7 +142,8 @@ def _cfd():
 def generate(outdir: str | os.PathLike, *, seed: int = 0, force: bool = False,
              plan: ExperimentPlan | None = None, rig: ReferenceRig | None = None,
              measurement: MeasurementModel | None = None,
-             progress: ProgressFn | None = None) -> dict:
+             progress: ProgressFn | None = None,
+             before_write: Callable[[], None] | None = None) -> dict:
     """Write the synthetic reference datasets, their rig file and their ground truth.
 
     Parameters
@@ -148,6 +163,9 @@ def generate(outdir: str | os.PathLike, *, seed: int = 0, force: bool = False,
         The acquisition (default :class:`MeasurementModel` ``()``).
     progress : callable, optional
         ``progress(stage, done, total)``.
+    before_write : callable, optional
+        Called once, after the simulation and right before the first file is written (the
+        command records its output marker there).
 
     Returns
     -------
@@ -208,6 +226,8 @@ def generate(outdir: str | os.PathLike, *, seed: int = 0, force: bool = False,
         if progress is not None:
             progress("write", len(written), len(paths))
 
+    if before_write is not None:
+        before_write()
     write_table(cfd_frame, out / "cfd_runs.parquet", force=force)
     wrote(out / "cfd_runs.parquet")
     for log in logs:
@@ -215,6 +235,8 @@ def generate(outdir: str | os.PathLike, *, seed: int = 0, force: bool = False,
         wrote(out / log.name)
     atomic_write_text(out / "rig.toml", load_rig(None).to_toml(), force=force)
     wrote(out / "rig.toml")
+    atomic_write_text(out / "plant.toml", plant_text(rig, measured, seed), force=force)
+    wrote(out / "plant.toml")
     atomic_write_text(out / "truth.json", text, force=force)
     wrote(out / "truth.json")
     return {"files": written, "truth": json.loads(text)}
