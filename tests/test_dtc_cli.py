@@ -78,7 +78,10 @@ def test_json_fragment_and_plot(log, tmp_path):
     summary = json.loads(res.stdout)
     assert list(summary) == ["runner1"]
     r1 = summary["runner1"]
-    assert set(r1) == {"omega_range", "tau_range", "raw_rmse", "calibrated_rmse"}
+    # SPEC §4 keys, plus the drive lag identified from the setpoint steps where there are steps
+    assert {"omega_range", "tau_range", "raw_rmse", "calibrated_rmse"} <= set(r1)
+    assert set(r1) - {"omega_range", "tau_range", "raw_rmse", "calibrated_rmse"} <= {
+        "drive_lag", "drive_lag_std", "J_im_steps"}
     # omega noise 0.3 rad/s averaged over ~400 samples: the holds within 0.05 rad/s.
     np.testing.assert_allclose(r1["omega_range"], [SPEEDS[0], SPEEDS[-1]], atol=0.05)
     assert 1.0 < r1["raw_rmse"] < 3.0
@@ -326,3 +329,19 @@ def test_dataset_error_map_and_precision(dataset_fits, truth, truth_rig, runner)
     d, om = np.meshgrid(np.linspace(tg[0], tg[-1], 161), np.linspace(w[0], w[-1], 81))
     err = truth_rig.true_drive_torque(runner, cal.evaluate(d, om), om) - d
     assert np.sqrt(np.mean((err + offset) ** 2)) < 0.03
+
+
+def test_the_drive_lag_goes_into_the_fragment_and_the_summary(datasets_dir, truth, tmp_path):
+    out = tmp_path / "dtc.h5"
+    res = invoke("calibrate-dtc", datasets_dir / "dtc_map.parquet", "-o", out, "--json")
+    assert res.exit_code == 0, res.stderr
+    summary = json.loads(res.stdout)
+    frag = read_fragment(out)
+    for r in (1, 2):
+        lag = truth["rig_model"]["emulator"][f"runner{r}"]["drive"]["lag"]
+        node = frag.groups[f"/dtc/runner{r}"]
+        # identified from the setpoint steps (tests/test_dtc_lag.py): within 5 % of the truth
+        assert node.attrs["drive_lag"] == pytest.approx(lag, rel=0.05)
+        assert summary[f"runner{r}"]["drive_lag"] == node.attrs["drive_lag"]
+        assert node.attrs["drive_lag_n_steps"] > 200
+        assert "drive torque lag" in res.stderr

@@ -18,6 +18,7 @@ import numpy as np
 from rptcal.commands.outputs import check_fragment_output, check_output, plot_format
 from rptcal.console import info, warn
 from rptcal.dtc import (
+    identify_drive_lag,
     DEFAULT_OMEGA_TOL,
     DEFAULT_SETTLE,
     DEFAULT_TAU_TOL,
@@ -181,6 +182,7 @@ def calibrate_dtc(logs: list[str | os.PathLike], *, output: str | os.PathLike,
         warn(f"{friction}: --friction is only used with --reference airgap; ignored")
 
     per_runner: dict[int, list[SteadySegments]] = {}
+    lags: dict[int, list] = {}
     for path in logs:
         log = read_log(path, channels=channels, rate=rate)
         for note in log.notes:
@@ -191,6 +193,8 @@ def calibrate_dtc(logs: list[str | os.PathLike], *, output: str | os.PathLike,
                                   source=str(log.path),
                                   channels=(f"omega{r}", f"tau_set{r}", f"tau{r}"))
             per_runner.setdefault(r, []).append(seg)
+            lags.setdefault(r, []).append(identify_drive_lag(
+                log.t, log[f"tau_set{r}"], log[f"tau{r}"], log[f"omega{r}"]))
 
     fits: dict[int, DTCFit] = {}
     for r in sorted(per_runner):
@@ -227,6 +231,24 @@ def calibrate_dtc(logs: list[str | os.PathLike], *, output: str | os.PathLike,
                "channels": str(channels) if channels is not None else None,
                **({"rate": rate} if rate is not None else {})}
     groups = {f"/dtc/runner{r}": f.to_node() for r, f in fits.items()}
+    lag_found: dict[int, tuple[float, float, float, int]] = {}
+    for r in fits:
+        found = [g for g in lags.get(r, []) if math.isfinite(g.lag)]
+        if not found:
+            warn(f"runner{r}: no clean setpoint step in the DTC logs: the drive's torque lag is "
+                 "not identified (the emulator then assumes 4 ms)")
+            continue
+        n = sum(g.n_steps for g in found)
+        lag = sum(g.lag * g.n_steps for g in found) / n
+        std = math.sqrt(sum((g.lag_std * g.n_steps) ** 2 for g in found)) / n
+        j_im = float(np.nanmedian([g.J_im for g in found]))
+        lag_found[r] = (lag, std, j_im, n)
+        node = groups[f"/dtc/runner{r}"]
+        node.attrs["drive_lag"] = lag
+        node.attrs["drive_lag_std"] = std
+        node.attrs["drive_lag_n_steps"] = n
+        if math.isfinite(j_im):
+            node.attrs["J_im_steps"] = j_im
     fragment = make_fragment("dtc", groups, inputs, options=options,
                              command="rptcal.calibrate_dtc")
     write_fragment(output, fragment, force=force)
@@ -250,5 +272,11 @@ def calibrate_dtc(logs: list[str | os.PathLike], *, output: str | os.PathLike,
         info(f"runner{r}: reference {reference}; uncalibrated error RMS {f.raw_rmse:.3g} N·m, "
              f"calibrated {cal}")
         summary[f"runner{r}"] = f.summary()
+        if r in lag_found:
+            lag, std, j_im, n = lag_found[r]
+            info(f"runner{r}: drive torque lag {1e3 * lag:.3g} ± {1e3 * std:.2g} ms from {n} "
+                 f"setpoint steps (IM-side inertia seen in them {j_im:.3g} kg·m²)")
+            summary[f"runner{r}"].update({"drive_lag": lag, "drive_lag_std": std,
+                                          "J_im_steps": j_im})
     info(f"wrote {output}" + (f" and {plot_path}" if plot_path is not None else ""))
     return summary
