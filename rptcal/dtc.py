@@ -27,11 +27,10 @@ direction. A segment *motors* when τ̂·ω ≥ 0 and *generates* otherwise.
 
 from __future__ import annotations
 
+import math
 from bisect import bisect_right
 from collections.abc import Callable
 from dataclasses import dataclass, field
-
-import math
 
 import numpy as np
 import pandas as pd

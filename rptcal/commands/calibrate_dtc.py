@@ -18,7 +18,6 @@ import numpy as np
 from rptcal.commands.outputs import check_fragment_output, check_output, plot_format
 from rptcal.console import info, warn
 from rptcal.dtc import (
-    identify_drive_lag,
     DEFAULT_OMEGA_TOL,
     DEFAULT_SETTLE,
     DEFAULT_TAU_TOL,
@@ -27,6 +26,7 @@ from rptcal.dtc import (
     SteadySegments,
     concat_segments,
     fit_dtc,
+    identify_drive_lag,
     steady_segments,
 )
 from rptcal.errors import BundleError, InputError
