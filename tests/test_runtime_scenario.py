@@ -138,3 +138,46 @@ def test_scenario_to_dict_round_trips(tmp_path):
     sc = load_scenario(_write(tmp_path, _BASE))
     back = scenario_from_dict(sc.to_dict(), source=sc.source)
     assert back == sc
+
+
+def test_trip_at_zeroes_the_pmsm_torque_and_the_water_keeps_acting(truth):
+    """A load rejection (turbine, trip at 1 s): from the trip on τ_m = 0 in both setups, τ_h
+    does not vanish, both drivetrains accelerate, the setpoints stay finite and within limits."""
+    import dataclasses
+
+    import numpy as np
+    from test_runtime_helpers import short_scenario, truth_params, truth_plant
+
+    from rptcal.runtime import simulate
+
+    sc = dataclasses.replace(short_scenario("turbine", duration=1.4, release_at=None),
+                             trip_at=1.2)
+    params = truth_params(truth, "turbine", sc.fallhead, reference="airgap")
+    run = simulate(sc, params, truth_plant(truth, reference="airgap"), progress=False)
+    t = run["t"]
+    after = t >= 1.2
+    assert np.all(run["tau_m1"][after] == 0.0) and np.all(run["tau_m2"][after] == 0.0)
+    assert np.all(run["tau_m1"][~after][-10:] != 0.0)
+    assert np.all(run["tau_h1"][after] > 0.0)                   # the water still drives
+    for w in ("omega1", "omega1_ref_model"):
+        assert run[w][-1] > run[w][t.searchsorted(1.2)] + 1.0      # runaway begins
+    lim = params.rig.limits.torque_max
+    assert np.all(np.isfinite(run["tau_set1"])) and np.all(np.abs(run["tau_set1"]) <= lim)
+
+
+@pytest.mark.parametrize("line,message", [
+    ("trip_at = 25.0", "'trip_at' = 25.0 is out of range"),
+    ("trip_at = 20.0", "'trip_at' = 20 s must be before the end of the run"),
+    ("trip_at = -1.0", "'trip_at' = -1.0 is out of range"),
+    ("trip_at = 16.0", "'trip_at' = 16 s must be before 'release_at' = 15 s"),
+])
+def test_bad_trip_at_names_the_key(datasets_dir, tmp_path, line, message):
+    from rptcal.errors import ConfigError
+    from rptcal.runtime.scenario import load_scenario
+
+    text = (datasets_dir / "scenarios" / "pump.toml").read_text()
+    bad = tmp_path / "s.toml"
+    bad.write_text(text.replace("release_at = 15.0", f"release_at = 15.0\n{line}", 1))
+    with pytest.raises(ConfigError) as exc:
+        load_scenario(bad)
+    assert str(exc.value).startswith(f"{bad}: ") and message in str(exc.value)

@@ -29,7 +29,8 @@ integrates k_i·e only while u is not saturated or e drives it back (I itself is
 quantisation: the speed each controller and the emulator see is the count difference of a
 quadrature encoder (4·``encoder_ppr`` counts per revolution) over one sample.
 
-After the release (``release_at``) τ_m = 0 in both setups and τ_h = 0 in the reference (the
+After a trip (``trip_at``) τ_m = 0 in both setups while the water keeps acting (pump trip, load
+rejection). After the release (``release_at``) τ_m = 0 in both setups and τ_h = 0 in the reference (the
 emulator zeroes its own τ_h), so both drivetrains coast down under friction alone (paper §5).
 
 Both models advance with the project's one integrator (:func:`rptcal.integrator.rk4_kernel`) at
@@ -144,6 +145,7 @@ PS_TMA2 = 39
 PS_RNG = 40          # state of the sensor-noise generator
 PS_SH1 = 41          # shaft-torque sensor readings now [N·m]
 PS_SH2 = 42
+PS_TRIPPED = 43      # 1: the AF-PMSM torques are zero (a trip), the water keeps acting
 PS_SIZE = 44
 
 RS_BASE = PS_BASE + PS_SIZE
@@ -162,6 +164,7 @@ RS_QGUESS = 39       # warm start of the quasi-static solve [m³/s]
 RS_TMA1 = 40         # AF-PMSM torque acting at the start of the sample [N·m]
 RS_TMA2 = 41
 RS_T0 = 42           # start of the current sample [s]
+RS_TRIPPED = 43      # 1: the AF-PMSM torques are zero (a trip), τ_h keeps acting
 RS_SIZE = 44
 #: Size of a closed-loop state buffer (emulator, plant, reference).
 STATE_SIZE = RS_BASE + RS_SIZE
@@ -722,8 +725,9 @@ def _control(P, S, so, ref1, ref2, wm1, wm2):
 def plant_control(P, S, ref1, ref2, extra):
     """AF-PMSM torques τ_m of the emulator rig for this sample (0 after the release) [N·m].
 
-    ``extra`` is a torque added to both (a test excitation) [N·m]."""
-    if S[PS_BASE + PS_RELEASED] > 0.5:
+    ``extra`` is a torque added to both (a test excitation) [N·m]. After a trip or the release
+    the AF-PMSM torques are zero."""
+    if S[PS_BASE + PS_RELEASED] > 0.5 or S[PS_BASE + PS_TRIPPED] > 0.5:
         tm1 = 0.0
         tm2 = 0.0
     else:
@@ -764,8 +768,8 @@ def reference_measure(P, S):
 @kernel
 def reference_control(P, S, ref1, ref2, extra):
     """AF-PMSM torques τ_m of the hydraulic setup for this sample (0 after the release), with
-    the test excitation ``extra`` added [N·m]."""
-    if S[RS_BASE + RS_RELEASED] > 0.5:
+    the test excitation ``extra`` added [N·m]; zero after a trip or the release."""
+    if S[RS_BASE + RS_RELEASED] > 0.5 or S[RS_BASE + RS_TRIPPED] > 0.5:
         tm1 = 0.0
         tm2 = 0.0
     else:

@@ -364,7 +364,8 @@ class Run:
         """
         from rptcal.runtime.fidelity import apparent_inertia, steady_noise, step_responses
 
-        steps = step_responses(self.data, self.release_at)
+        ends = [x for x in (self.release_at, self.meta.get("trip_at")) if x is not None]
+        steps = step_responses(self.data, min(ends) if ends else None)
         windows = self._windows()
         exc = self.meta.get("excitation")
         if exc:

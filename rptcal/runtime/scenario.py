@@ -8,6 +8,8 @@
     duration = 20.0               # [s]
     dt = 0.001                    # sample time of the emulator and the models [s]
     release_at = 15.0             # optional: τ_m and τ_h are zero from here on (coast-down) [s]
+    trip_at = 12.0                # optional: τ_m is zero from here on, the water keeps acting
+                                  # (pump trip, load rejection) [s]
     interp = "step"               # default of the profile points: "step" or "ramp"
 
     [[profile]]                   # speed references of the AF-PMSMs, the first point at t = 0
@@ -84,8 +86,8 @@ __all__ = ["ProfilePoint", "PlantOptions", "EmulatorSettings", "Excitation", "Sc
            "load_scenario", "INTERPS"]
 
 INTERPS = ("step", "ramp")
-_TOP_KEYS = ("mode", "fallhead", "duration", "dt", "release_at", "interp", "profile", "pmsm1",
-             "pmsm2", "plant", "emulator", "excitation", "description")
+_TOP_KEYS = ("mode", "fallhead", "duration", "dt", "release_at", "trip_at", "interp", "profile",
+             "pmsm1", "pmsm2", "plant", "emulator", "excitation", "description")
 _POINT_KEYS = ("t", "omega1", "omega2", "interp")
 _PMSM_KEYS = ("kp", "ki", "torque_max")
 _PLANT_KEYS = ("encoder_ppr", "drive_lag", "derivative_filter", "lambda_fault_time",
@@ -254,6 +256,8 @@ class Scenario:
         The AF-PMSM controllers.
     release_at : float or None
         Start of the coast-down [s].
+    trip_at : float or None
+        From here on the AF-PMSM torques are zero and the water keeps acting [s].
     plant : PlantOptions
         Model and emulator options.
     description : str
@@ -274,6 +278,7 @@ class Scenario:
     source: str = "<scenario>"
     emulator: EmulatorSettings = field(default_factory=EmulatorSettings)
     excitation: Excitation | None = None
+    trip_at: float | None = None
 
     @property
     def n_steps(self) -> int:
@@ -301,7 +306,7 @@ class Scenario:
 
     def constant_segments(self) -> list[tuple[float, float]]:
         """Intervals with a constant reference (before the release), as (start, end) [s]."""
-        end_all = self.release_at if self.release_at is not None else self.duration
+        end_all = min(x for x in (self.release_at, self.trip_at, self.duration) if x is not None)
         segs = []
         pts = self.profile
         for i, pt in enumerate(pts):
@@ -381,6 +386,8 @@ class Scenario:
                              "duration": self.duration, "dt": self.dt}
         if self.release_at is not None:
             d["release_at"] = self.release_at
+        if self.trip_at is not None:
+            d["trip_at"] = self.trip_at
         d["profile"] = [{"t": p.t, "omega1": p.omega1, "omega2": p.omega2, "interp": p.interp}
                         for p in self.profile]
         for i, c in enumerate(self.pmsm, start=1):
@@ -489,6 +496,15 @@ def scenario_from_dict(data: Mapping[str, Any], source: str = "<scenario>") -> S
         if release >= duration:
             raise ConfigError(f"{w}: 'release_at' = {release:g} s must be before the end of the "
                               f"run (duration = {duration:g} s)")
+    trip = data.get("trip_at")
+    if trip is not None:
+        trip = _number(w, "trip_at", trip, 0.0, duration, "s", lo_open=True)
+        if trip >= duration:
+            raise ConfigError(f"{w}: 'trip_at' = {trip:g} s must be before the end of the run "
+                              f"(duration = {duration:g} s)")
+        if release is not None and trip >= release:
+            raise ConfigError(f"{w}: 'trip_at' = {trip:g} s must be before 'release_at' = "
+                              f"{release:g} s (the release already zeroes τ_m)")
     default_interp = _interp(w, "interp", data.get("interp", "step"))
     raw = _require(w, data, "profile", "profile")
     if isinstance(raw, Mapping) or not isinstance(raw, list) or not raw:
@@ -556,7 +572,7 @@ def scenario_from_dict(data: Mapping[str, Any], source: str = "<scenario>") -> S
     return Scenario(mode=str(mode), fallhead=fallhead, duration=duration, dt=dt,
                     profile=tuple(points), pmsm=(ctrl[0], ctrl[1]), release_at=release,
                     plant=plant, description=description, source=source, emulator=emulator,
-                    excitation=excitation)
+                    excitation=excitation, trip_at=trip)
 
 
 def _choice(where: str, key: str, value: Any, allowed: tuple[str, ...]) -> str:

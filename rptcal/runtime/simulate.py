@@ -11,6 +11,8 @@ Each sample k (t = k·Δt) of :func:`closed_loop`:
 5. the row k is recorded;
 6. both models advance over the sample with their inputs held (the project's one integrator).
 
+At ``trip_at`` both setups' AF-PMSM torques drop to zero while the water keeps acting (pump trip,
+load rejection); the emulator is not told (a real emulator does not know of a grid fault).
 At ``release_at`` the emulator zeroes τ_h, both setups' AF-PMSMs zero τ_m and the reference
 model zeroes its τ_h (the coast-down of the paper's Fig. 9 at 15 s).
 
@@ -65,6 +67,7 @@ from rptcal.runtime.plant import (
     PS_I1,
     PS_I2,
     PS_RELEASED,
+    PS_TRIPPED,
     PS_RNG,
     PS_SH1,
     PS_SH2,
@@ -89,6 +92,7 @@ from rptcal.runtime.plant import (
     RS_I2,
     RS_QGUESS,
     RS_RELEASED,
+    RS_TRIPPED,
     RS_TM1,
     RS_TM2,
     RS_TMA1,
@@ -199,7 +203,7 @@ def closed_loop_init(P, S, omega1, omega2):
 
 
 @kernel
-def closed_loop(P, S, ref1, ref2, extra, k0, k1, release_step, out):
+def closed_loop(P, S, ref1, ref2, extra, k0, k1, release_step, trip_step, out):
     """Run samples k0 … k1 − 1 of the closed loop, writing rows into ``out``.
 
     Parameters
@@ -214,6 +218,8 @@ def closed_loop(P, S, ref1, ref2, extra, k0, k1, release_step, out):
         First and one-past-last sample.
     release_step : int
         Sample of the release (−1: none).
+    trip_step : int
+        Sample of the trip: the AF-PMSM torques of both setups zero from there on (−1: none).
     out : buffer
         Flat output, :data:`NCOL` values per sample (column order :data:`COLUMNS`).
     """
@@ -225,6 +231,9 @@ def closed_loop(P, S, ref1, ref2, extra, k0, k1, release_step, out):
             S[S_RELEASED] = 1.0
             S[PS_BASE + PS_RELEASED] = 1.0
             S[RS_BASE + RS_RELEASED] = 1.0
+        if k == trip_step:
+            S[PS_BASE + PS_TRIPPED] = 1.0
+            S[RS_BASE + RS_TRIPPED] = 1.0
         wm1, wm2 = plant_measure(P, S)
         th1, th2 = plant_angles(P, S)
         r = emulator_step_measured(P, S, wm1, wm2, S[PS_BASE + PS_SH1], S[PS_BASE + PS_SH2],
@@ -344,13 +353,16 @@ def simulate(scenario: Scenario, params: EmulatorParams, plant: EmulatorRig, *,
     if scenario.release_at is not None:
         release_step = int(np.searchsorted(t, scenario.release_at - 1e-9 * scenario.dt))
 
-    closed_loop(P, S, ref1, ref2, extra, 0, 0, release_step, out)   # compile (if numba) untimed
+    trip_step = -1
+    if scenario.trip_at is not None:
+        trip_step = int(np.searchsorted(t, scenario.trip_at - 1e-9 * scenario.dt))
+    closed_loop(P, S, ref1, ref2, extra, 0, 0, release_step, trip_step, out)   # compile, untimed
     wall = 0.0
     bar = Progress(f"emulate {scenario.mode}", n) if progress else None
     for k0 in range(0, n, _CHUNK):
         k1 = min(n, k0 + _CHUNK)
         start = time.perf_counter()
-        closed_loop(P, S, ref1, ref2, extra, k0, k1, release_step, out)
+        closed_loop(P, S, ref1, ref2, extra, k0, k1, release_step, trip_step, out)
         wall += time.perf_counter() - start
         if bar is not None:
             bar.advance(k1 - k0)
@@ -365,6 +377,7 @@ def simulate(scenario: Scenario, params: EmulatorParams, plant: EmulatorRig, *,
                backend=kernel_backend(),
                meta={"scenario": scenario.to_dict(), "source": scenario.source,
                      "plant": plant.source, "estimator": options.estimator,
+                     "trip_at": scenario.trip_at,
                      "shaft_torque_used": bool(options.use_shaft_torque and all(
                          j is not None for j in params.J_im)),
                      "excitation": None if scenario.excitation is None else
