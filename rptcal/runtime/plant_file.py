@@ -342,20 +342,9 @@ def load_plant(path: str | os.PathLike):
         Missing or unreadable file, syntax error, or an invalid plant (one line naming the file
         and the key).
     """
-    name = os.fspath(path)
-    try:
-        with open(name, "rb") as fh:
-            raw = fh.read()
-    except FileNotFoundError:
-        raise ConfigError(f"{name}: file not found") from None
-    except IsADirectoryError:
-        raise ConfigError(f"{name}: is a folder, expected a plant file") from None
-    except OSError as exc:
-        raise ConfigError(f"{name}: cannot read file ({exc.strerror or exc})") from None
-    try:
-        text = raw.decode("utf-8")
-    except UnicodeDecodeError:
-        raise ConfigError(f"{name}: not valid UTF-8 text") from None
+    from rptcal.io.textfile import read_text
+
+    name, text = read_text(path, "a plant file")
     if name.lower().endswith(".json"):
         try:
             data = json.loads(text)
@@ -368,6 +357,6 @@ def load_plant(path: str | os.PathLike):
     else:
         try:
             data = tomllib.loads(text)
-        except tomllib.TOMLDecodeError as exc:
+        except tomllib.TOMLDecodeError as exc:   # the same message as rptcal.io.textfile's
             raise ConfigError(f"{name}: TOML syntax error: {exc}") from None
     return plant_from_dict(data, source=name)

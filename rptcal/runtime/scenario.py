@@ -71,7 +71,6 @@ import difflib
 import math
 import numbers
 import os
-import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
@@ -662,20 +661,7 @@ def load_scenario(path: str | os.PathLike) -> Scenario:
     ConfigError
         Missing or unreadable file, TOML syntax error (with the line), or an invalid scenario.
     """
-    name = os.fspath(path)
-    try:
-        with open(name, "rb") as fh:
-            raw = fh.read()
-    except FileNotFoundError:
-        raise ConfigError(f"{name}: file not found") from None
-    except IsADirectoryError:
-        raise ConfigError(f"{name}: is a folder, expected a scenario file") from None
-    except OSError as exc:
-        raise ConfigError(f"{name}: cannot read file ({exc.strerror or exc})") from None
-    try:
-        data = tomllib.loads(raw.decode("utf-8"))
-    except UnicodeDecodeError:
-        raise ConfigError(f"{name}: not valid UTF-8 text") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{name}: TOML syntax error: {exc}") from None
+    from rptcal.io.textfile import read_toml
+
+    name, data = read_toml(path, "a scenario file")
     return scenario_from_dict(data, source=name)
