@@ -142,7 +142,9 @@ def test_release_from_speed_alone_and_given_t0():
     f = LinearFriction(0.025, 2.5)
     by_speed = analyse_coastdown(t, omega, f)
     assert by_speed.release_by == "speed"
-    assert 2.0 < by_speed.T0 < 2.2  # the first 0.3 rad/s below the top speed
+    # the deceleration ratio is a central difference over 0.5 s: it is within 10 % of 1/J
+    # about 0.2 s after the release, and half the span is added so the start is never early
+    assert 2.0 < by_speed.T0 < 2.6
     assert by_speed.J == pytest.approx(0.5, rel=0.002)
     given = analyse_coastdown(t, omega, f, t0=5.0)  # any later start is also a free coast-down
     assert given.T0 == 5.0 and given.release_by == "given"
@@ -220,9 +222,10 @@ def test_inertia_method_exact_with_true_friction(datasets_dir, truth):
 
 def test_release_from_speed_alone_on_the_datasets(datasets_dir, truth):
     # The emulator's torque sensor keeps reading the AF-PMSM side after the release, so without
-    # tau_set the release is taken from the speed: detected 0.1–0.13 s late (0.3 rad/s below the
-    # top at ~2.4 rad/s²), which eq. (11) does not mind: with the true drivetrain friction J is
-    # within 0.1 % (measured ≤ 0.02 %).
+    # tau_set the release is taken from the speed: where the deceleration becomes the
+    # friction-only one, found ≤ 0.5 s late (the 0.5 s differentiation span: within 10 % after
+    # about 0.2 s, plus half the span so it is never early), which eq. (11) does not mind: with
+    # the true drivetrain friction J is within 0.1 % (measured ≤ 0.02 %).
     from rptcal.io.logs import read_log
     from rptcal.synth.rig_model import ReferenceRig
 
@@ -233,5 +236,5 @@ def test_release_from_speed_alone_on_the_datasets(datasets_dir, truth):
         table = FrictionTable(grid, rig.true_friction("emulator", r, "drivetrain", grid))
         cd = analyse_coastdown(log.t, log[f"omega{r}"], table, omega_end=35.0)
         t0 = truth["logs"]["coastdown_emulator_2.parquet"]["T0"][f"runner{r}"]
-        assert cd.release_by == "speed" and t0 < cd.T0 < t0 + 0.2
+        assert cd.release_by == "speed" and t0 < cd.T0 < t0 + 0.55
         assert cd.J == pytest.approx(truth["inertia"]["emulator"][f"runner{r}"], rel=1e-3)

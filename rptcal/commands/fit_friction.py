@@ -14,13 +14,24 @@ Which machine a log of the emulator setup characterises (``component``) is given
 * or not at all: each log's file name must then contain ``im`` or ``pmsm`` as a word
   (separated by ``_``, ``-``, ``.`` or the like), e.g. ``friction_emulator_im.parquet``.
 
-Zero offset of the torque sensor: when the plateaus cover both directions of rotation, a constant
-torque is fitted with α and β (friction is odd in ω, an offset even), so the offset does not bias
-β; it is stored as ``fit_offset``. With one direction only it cannot be told apart from β. The
-tables keep the measured plateau torques as they are: in the emulator setup the IM and the AF-PMSM
-are characterised through the same sensor with opposite signs, so its offset cancels in the
-drivetrain sum. (The torque read at standstill is no zero reference: static friction, the speed
-controller and the AF-PMSM's cogging all hold torque at rest.)
+Zero offset of the torque sensor (``--offset auto|none|VALUE``): with ``auto``, when the plateaus
+cover both directions of rotation, a constant torque is fitted with α and β (friction is odd in
+ω, an offset even); else the stretches of at least 2 s at standstill (speed exactly 0, the first
+and last 0.25 s left out; not in ``pmsm`` logs, where the AF-PMSM's cogging holds torque at rest)
+give it, as their mean with a standard error from 0.1-s block means. With neither, β includes the
+offset and a warning says so; ``VALUE`` gives it (hydraulic setup), e.g. the sensor at standstill
+with the drive off after a coast-down (``identify-inertia`` reports it). The offset, its standard
+error and its source are stored (``offset``, ``offset_std``, ``offset_source``; emulator
+``offset_im`` …). Hydraulic setup: the offset is taken off the plateau torques, so it is kept
+out of β. The emulator tables keep the measured plateau torques as they are: the IM and the
+AF-PMSM are characterised through the same sensor with opposite signs, so its offset cancels in
+the drivetrain sum.
+
+Fit-quality gate: fewer than 6 plateaus, plateaus covering less than half the top speed, or (eq.
+10 of the hydraulic setup) a standard error of α or β above 2 % make a marginal fit (a warning,
+listed under ``warnings`` in the summary and the fragment); a standard error above 10 % a bad
+one, an error unless ``--accept-poor-fit``. ``tau_u_im``, ``tau_u_pmsm``: the standard
+uncertainty of a table torque (the median plateau standard error).
 
 Logs of the same component and drivetrain are pooled. With both components in one call the
 fragment holds the drivetrain table ``omega``, ``tau`` and ``alpha``, ``beta`` too (their sums);
@@ -217,6 +228,112 @@ def _summary(fit: FrictionFit, lut: tuple[np.ndarray, np.ndarray]) -> dict[str, 
             "lut_omega": lut[0].tolist(), "lut_tau": lut[1].tolist()}
 
 
+#: Shortest standstill (speed exactly 0) used as a zero reference of the torque sensor [s];
+#: the first and last 0.25 s of it are left out (the drive settling).
+STANDSTILL_MIN = 2.0
+#: Relative standard error of alpha or beta above which the fit is marginal / bad [-].
+REL_STD_LIMITS = (0.02, 0.1)
+#: Fewest plateaus, and least relative speed coverage (max|ω| − min|ω|)/max|ω|, of a good fit.
+MIN_GOOD_PLATEAUS = 6
+MIN_COVERAGE = 0.5
+
+
+def parse_offset(value) -> str | float:
+    """``--offset``: ``"auto"``, ``"none"`` or a torque [N·m] (InputError otherwise)."""
+    if value is None:
+        return "auto"
+    if isinstance(value, (int, float)) and not isinstance(value, bool):
+        v = float(value)
+    else:
+        text = str(value).strip().lower()
+        if text in ("auto", "none"):
+            return text
+        try:
+            v = float(text)
+        except ValueError:
+            raise InputError(f"--offset '{value}': expected auto, none or a torque [N·m]"
+                             ) from None
+    if not math.isfinite(v):
+        raise InputError(f"--offset '{value}': expected a finite torque [N·m]")
+    return v
+
+
+def standstill_zero(t, omega, tau) -> tuple[float, float, float] | None:
+    """Zero level of the torque sensor from the standstill stretches of a log.
+
+    Stretches of at least :data:`STANDSTILL_MIN` s in which the encoder speed is exactly 0,
+    less 0.25 s at each end; their samples' mean, with a standard error from 0.1-s block means
+    (the torque noise may be coloured by a speed controller).
+
+    Parameters
+    ----------
+    t : array_like
+        Time [s].
+    omega : array_like
+        Encoder speed [rad/s].
+    tau : array_like
+        Sensor torque [N·m].
+
+    Returns
+    -------
+    tuple of float or None
+        ``(offset, standard error, seconds used)`` [N·m], [N·m], [s]; None without a usable
+        standstill.
+    """
+    t = np.asarray(t, dtype=float)
+    w = np.asarray(omega)
+    y = np.asarray(tau, dtype=float)
+    z = np.concatenate(([0], (w == 0).astype(np.int8), [0]))
+    d = np.diff(z)
+    starts, stops = np.flatnonzero(d == 1), np.flatnonzero(d == -1)
+    blocks = []
+    used = 0.0
+    for a, b in zip(starts, stops, strict=True):
+        if b - a < 2 or t[b - 1] - t[a] < STANDSTILL_MIN:
+            continue
+        sel = (t[a:b] >= t[a] + 0.25) & (t[a:b] <= t[b - 1] - 0.25)
+        seg = y[a:b][sel]
+        seg = seg[np.isfinite(seg)]
+        med = np.median(seg)
+        mad = 1.4826 * np.median(np.abs(seg - med)) + 1e-12
+        seg = seg[np.abs(seg - med) <= 6.0 * mad]          # torque spikes out
+        dt = float(np.median(np.diff(t[a:b])))
+        nb = max(1, int(round(0.1 / dt)))
+        k = seg.size // nb
+        if k >= 2:
+            blocks.append(seg[: k * nb].reshape(k, nb).mean(axis=1))
+            used += k * nb * dt
+    if not blocks:
+        return None
+    m = np.concatenate(blocks)
+    return float(m.mean()), float(m.std(ddof=1) / math.sqrt(m.size)), used
+
+
+def _fit_gate(fit: FrictionFit, p: FrictionPlateaus, linear: bool) -> tuple[str, list[str]]:
+    """Quality of a friction fit: plateau count and speed coverage; for the hydraulic eq. (10)
+    also the relative standard errors of alpha and beta (module notes)."""
+    level, reasons = 0, []
+    aw = np.abs(p.omega)
+    coverage = float((aw.max() - aw.min()) / aw.max()) if aw.size and aw.max() > 0 else 0.0
+    if len(p) < MIN_GOOD_PLATEAUS:
+        level = 1
+        reasons.append(f"only {len(p)} plateaus (fewer than {MIN_GOOD_PLATEAUS})")
+    if coverage < MIN_COVERAGE:
+        level = 1
+        reasons.append(f"the plateaus cover {aw.min():.4g}..{aw.max():.4g} rad/s only "
+                       f"({100 * coverage:.0f} % of the top speed, less than "
+                       f"{100 * MIN_COVERAGE:.0f} %)")
+    if linear:
+        for name, v, u in (("alpha", fit.alpha, fit.alpha_std), ("beta", fit.beta, fit.beta_std)):
+            rel = abs(u / v) if v != 0 else float("inf")
+            if not rel <= REL_STD_LIMITS[0]:
+                k = 2 if not rel <= REL_STD_LIMITS[1] else 1
+                level = max(level, k)
+                reasons.append(f"{name} = {v:.4g} ± {u:.2g} ({100 * rel:.1f} % standard error, "
+                               f"limit {100 * REL_STD_LIMITS[k - 1]:g} %)")
+    return ("good", "marginal", "bad")[level], reasons
+
+
 def _machine_inertia(parts: list, friction):
     """The inertia of an emulator machine from the speed steps of its staircase logs
     (:func:`rptcal.friction.step_inertia`), pooled over the logs by inverse variance; None if no
@@ -237,7 +354,8 @@ def fit_friction(logs: Sequence[str | os.PathLike], *, setup: str, output: str |
                  plot: str | os.PathLike | None = None, channels: str | os.PathLike | None = None,
                  robust: str | None = None, f_scale: float | None = None, settle: float = 0.5,
                  min_duration: float = 1.0, omega_min: float = 1.0, merge_tol: float = 0.5,
-                 force: bool = False, rate: float | None = None) -> dict[str, Any]:
+                 force: bool = False, rate: float | None = None, offset="auto",
+                 accept_poor_fit: bool = False) -> dict[str, Any]:
     """Identify friction from friction-step logs and write a ``friction`` fragment.
 
     Parameters
@@ -273,6 +391,12 @@ def fit_friction(logs: Sequence[str | os.PathLike], *, setup: str, output: str |
     rate : float or None
         MDF logs: resample the channels onto a uniform raster of this rate [Hz] instead of the
         fastest channel's time stamps (:func:`rptcal.io.logs.read_log`).
+    offset : {"auto", "none"} or float
+        Zero offset of the torque sensor (module notes): ``auto`` estimates it from plateaus in
+        both directions or, failing those, standstill stretches; ``none`` assumes none; a value
+        is the offset in the logs' torque [N·m] (hydraulic setup). Hydraulic: kept out of beta.
+    accept_poor_fit : bool
+        Keep a fit that fails the quality gate (a warning instead of an error).
 
     Returns
     -------
@@ -302,6 +426,11 @@ def fit_friction(logs: Sequence[str | os.PathLike], *, setup: str, output: str |
                         ("omega-min", omega_min), ("merge-tol", merge_tol)):
         if not (math.isfinite(value) and value >= 0.0):
             raise InputError(f"--{name} {value}: expected a number >= 0")
+    offset_mode = parse_offset(offset)
+    if isinstance(offset_mode, float) and setup != "hydraulic":
+        raise InputError("--offset VALUE applies to --setup hydraulic only (in the emulator "
+                         "setup the sensor's offset cancels in the drivetrain sum; use auto or "
+                         "none)")
     paths = [Path(p) for p in logs]
     if not paths:
         raise InputError("no log given")
@@ -315,6 +444,7 @@ def fit_friction(logs: Sequence[str | os.PathLike], *, setup: str, output: str |
     sources: dict[tuple[int, str | None], list[str]] = {}
     steps: dict[tuple[int, str], list] = {}     # emulator machines: their steps give J (eq. 8)
     hashes: dict[str, Future[str]] = {}
+    stills: dict[tuple[int, str | None], list[tuple[float, float, float]]] = {}
     for path, comp in zip(paths, comps, strict=True):
         log = read_log(path, channels=cmap, keep_float32=True, rate=rate)
         # hash it for the provenance while its plateaus are found (its bytes are in the cache)
@@ -345,6 +475,10 @@ def fit_friction(logs: Sequence[str | os.PathLike], *, setup: str, output: str |
                  f"{plats.omega.min():.4g}..{plats.omega.max():.4g} rad/s"
                  + (f" ({'; '.join(dropped)})" if dropped else ""))
             pooled.setdefault((r, comp), []).append(plats)
+            if offset_mode == "auto" and comp != "pmsm":  # the AF-PMSM's cogging holds torque
+                zero = standstill_zero(log.t, log[f"omega{r}"], log[f"tau{r}"])
+                if zero is not None:
+                    stills.setdefault((r, comp), []).append(zero)
             sources.setdefault((r, comp), []).append(str(path))
             if comp is not None:
                 steps.setdefault((r, comp), []).append((log.t, log[f"omega{r}"], log[f"tau{r}"],
@@ -352,6 +486,8 @@ def fit_friction(logs: Sequence[str | os.PathLike], *, setup: str, output: str |
 
     # -- fits and tables ---------------------------------------------------------------------
     fits: dict[tuple[int, str | None], FrictionFit] = {}
+    offsets: dict[tuple[int, str | None], tuple[float, float, str]] = {}
+    gate_warnings: dict[int, list[str]] = {}
     tables: dict[tuple[int, str | None], tuple[np.ndarray, np.ndarray]] = {}
     allp: dict[tuple[int, str | None], FrictionPlateaus] = {}
     for key in sorted(pooled, key=lambda k: (k[0], k[1] or "")):
@@ -364,10 +500,42 @@ def fit_friction(logs: Sequence[str | os.PathLike], *, setup: str, output: str |
             raise ComputationError(f"{where}: {what}: only {len(p)} plateau"
                                    f"{'s' if len(p) != 1 else ''} found, at least 3 are needed")
         both = min(np.count_nonzero(p.omega > 0), np.count_nonzero(p.omega < 0)) >= 2
+        fit_c = both and offset_mode == "auto"
+        zero, zero_u, zero_src = 0.0, float("nan"), "none"
+        if isinstance(offset_mode, float):
+            zero, zero_u, zero_src = offset_mode, 0.0, "given (--offset)"
+        elif offset_mode == "auto" and not fit_c and stills.get(key):
+            got = stills[key]
+            wts = np.array([1.0 / max(u, 1e-6) ** 2 for _, u, _ in got])
+            zero = float(np.sum(wts * np.array([v for v, _, _ in got])) / wts.sum())
+            zero_u = float(1.0 / math.sqrt(wts.sum()))
+            zero_src = f"standstill ({sum(d for _, _, d in got):.3g} s)"
+        # the emulator tables keep the measured torques: the sensor's offset enters the IM and
+        # the AF-PMSM tables with opposite signs and cancels in the drivetrain sum
+        shift = zero if setup == "hydraulic" else 0.0
         try:
-            fit = fit_linear_friction(p.omega, p.tau, loss=loss, f_scale=f_scale, offset=both)
+            fit = fit_linear_friction(p.omega, p.tau - shift, loss=loss, f_scale=f_scale,
+                                      offset=fit_c)
         except ComputationError as exc:
             raise ComputationError(f"{where}: {what}: {exc}") from None
+        if fit_c:
+            zero, zero_u, zero_src = fit.offset, fit.offset_std, "plateaus in both directions"
+        offsets[key] = (zero, zero_u, zero_src)
+        if zero_src == "none" and offset_mode == "auto" and setup == "hydraulic":
+            text = (f"{where}: {what}: no zero reference of the torque sensor (plateaus in one "
+                    f"direction, no standstill of {STANDSTILL_MIN:g} s): beta includes its "
+                    "offset; give --offset VALUE (e.g. the sensor at standstill with the drive "
+                    "off, which identify-inertia reports)")
+            warn(text)
+            gate_warnings.setdefault(r, []).append(text)
+        level, reasons = _fit_gate(fit, p, linear=setup == "hydraulic")
+        if level == "bad" and not accept_poor_fit:
+            raise ComputationError(f"{where}: {what}: poor friction fit: {'; '.join(reasons)} "
+                                   "(--accept-poor-fit keeps it)")
+        if level != "good":
+            text = f"{where}: {what}: {level} friction fit: {'; '.join(reasons)}"
+            warn(text)
+            gate_warnings.setdefault(r, []).append(text)
         fits[key], allp[key] = fit, p
         tables[key] = table_from_plateaus(p.omega, p.tau, p.n, merge_tol=merge_tol)
         if tables[key][0].size < 2:
@@ -376,7 +544,10 @@ def fit_friction(logs: Sequence[str | os.PathLike], *, setup: str, output: str |
         info(f"{what}: alpha = {fit.alpha:.5g} ± {fit.alpha_std:.2g} N·m·s, "
              f"beta = {fit.beta:.5g} ± {fit.beta_std:.2g} N·m, rmse {fit.rmse:.3g} N·m "
              f"({fit.n} plateaus{', loss ' + loss if loss != 'linear' else ''}"
-             + (f", both directions, offset {fit.offset:+.3g} N·m" if both else "") + ")")
+             + (", both directions" if both else "") + ")"
+             + (f"; sensor offset {zero:+.4g} ± {zero_u:.2g} N·m from the {zero_src}"
+                + (" (kept out of beta)" if setup == "hydraulic" else "")
+                if zero_src != "none" else ""))
         if fit.alpha < 0.0 or fit.beta < 0.0:
             warn(f"{what}: negative friction coefficient (alpha {fit.alpha:.4g}, "
                  f"beta {fit.beta:.4g}); check the torque sign of the logs (SPEC §3.3)")
@@ -393,10 +564,18 @@ def fit_friction(logs: Sequence[str | os.PathLike], *, setup: str, output: str |
         name = f"runner{r}"
         if setup == "hydraulic":
             fit, p = fits[(r, None)], allp[(r, None)]
+            zero, zero_u, zero_src = offsets[(r, None)]
+            attrs = {**_fit_entry(fit, ""), "loss": loss, "offset": zero,
+                     "offset_source": zero_src}
+            if math.isfinite(zero_u):   # none assumed: no uncertainty to store
+                attrs["offset_std"] = zero_u
+            if gate_warnings.get(r):
+                attrs["warnings"] = list(gate_warnings[r])
             groups[f"/friction/hydraulic/{name}"] = Node(
-                attrs={**_fit_entry(fit, ""), "loss": loss},
-                datasets=_plateau_datasets(p, ""))
-            summary[name] = _summary(fit, tables[(r, None)])
+                attrs=attrs, datasets=_plateau_datasets(p, ""))
+            summary[name] = {**_summary(fit, tables[(r, None)]), "offset": zero,
+                             "offset_std": zero_u, "offset_source": zero_src,
+                             "warnings": list(gate_warnings.get(r, []))}
             if plot_path is not None:
                 series.append(FrictionSeries("hydraulic", p.omega, p.tau, p.std, fit.model,
                                              "hydraulic", panel=name))
@@ -407,6 +586,13 @@ def fit_friction(logs: Sequence[str | os.PathLike], *, setup: str, output: str |
             fit, p, lut = fits[(r, c)], allp[(r, c)], tables[(r, c)]
             node.attrs.update(_fit_entry(fit, f"_{c}"))
             node.attrs[f"loss_{c}"] = loss  # per machine: fragments of im and pmsm may differ
+            zero, zero_u, zero_src = offsets[(r, c)]
+            node.attrs[f"offset_{c}"] = zero
+            if math.isfinite(zero_u):
+                node.attrs[f"offset_{c}_std"] = zero_u
+            node.attrs[f"offset_{c}_source"] = zero_src
+            # standard uncertainty of a table torque: the median plateau standard error
+            node.attrs[f"tau_u_{c}"] = float(np.median(p.std / np.sqrt(np.maximum(p.n, 1))))
             node.datasets[f"omega_{c}"] = lut[0]
             node.datasets[f"tau_{c}"] = lut[1]
             node.datasets.update(_plateau_datasets(p, f"_{c}"))
@@ -456,6 +642,10 @@ def fit_friction(logs: Sequence[str | os.PathLike], *, setup: str, output: str |
         else:
             c = present[0]
             summary[name] = {**_summary(fits[(r, c)], tables[(r, c)]), "component": c}
+        if gate_warnings.get(r):
+            node.attrs["warnings"] = list(gate_warnings[r])
+        if isinstance(summary.get(name), dict):
+            summary[name]["warnings"] = list(gate_warnings.get(r, []))
         groups[f"/friction/emulator/{name}"] = node
 
     # Everything is computed: render the figure, then write the fragment and the figure.
@@ -472,6 +662,7 @@ def fit_friction(logs: Sequence[str | os.PathLike], *, setup: str, output: str |
                "components": {str(p): c for p, c in zip(paths, comps, strict=True) if c},
                "loss": loss, "f_scale": f_scale, "settle": settle, "min_duration": min_duration,
                "omega_min": omega_min, "merge_tol": merge_tol,
+               "offset": offset_mode, "accept_poor_fit": bool(accept_poor_fit),
                "channels": str(channels) if channels is not None else None,
                **({"rate": rate} if rate is not None else {})}
     inputs: list[str | os.PathLike] = list(paths) + ([channels] if channels is not None else [])

@@ -13,13 +13,22 @@ Friction used (``--friction``, once or twice):
   tables ``omega_im``/``tau_im`` and ``omega_pmsm``/``tau_pmsm``, from one file or two (e.g. the
   ``--component im`` and ``--component pmsm`` fragments).
 
-One coast-down per log and drivetrain. The release is found on ``tau_setN`` if the log has it;
-else, in the hydraulic setup, on ``tauN`` (the sensor reads the drive torque, which falls to
-zero); else from the speed alone (the first fall below the top speed). In the emulator setup the
-sensor sits between the IM and the AF-PMSM and keeps reading the AF-PMSM's friction and inertia
-torque after the release, so there it is never used. ``--t0`` overrides the detection (once for
-all logs or once per log; it applies to every drivetrain of the log — eq. 11 holds on any part
-of the free deceleration, so a time after both releases is fine).
+Every coast-down of each log and drivetrain is found and analysed
+(:func:`rptcal.inertia.analyse_coastdowns`): a log may hold several, each a fall of the speed
+through the end speed. The release is found on ``tau_setN`` if the log has it; else, in the
+hydraulic setup, on ``tauN`` (the sensor reads the drive torque, which falls to zero): the end
+of the last stretch off the torque's zero level, with the threshold from the noise measured
+after the release (and at standstill); else from the speed alone, where the deceleration
+becomes the friction-only one. In the emulator setup the sensor sits between the IM and the
+AF-PMSM and keeps reading the AF-PMSM's friction and inertia torque after the release, so there
+it is never used. ``--t0`` overrides the detection (once for all logs or once per log; it
+applies to every drivetrain of the log and to the coast-down whose part of the log holds it —
+eq. 11 holds on any part of the free deceleration, so a time after both releases is fine).
+
+Each coast-down passes a fit-quality gate (:func:`rptcal.inertia.coastdown_quality`: the
+deceleration right after T0 against the friction-only one, the trajectory fit's RMS against the
+speed noise, eq. 11 J against J_fit): a bad one is an error (``accept_poor_fit`` keeps it with a
+warning), a marginal one a warning, listed under ``warnings`` in the summary and the fragment.
 """
 
 from __future__ import annotations
@@ -37,18 +46,16 @@ from rptcal.commands.outputs import write_fragment_and_figure
 from rptcal.console import info, warn
 from rptcal.errors import BundleError, ComputationError, InputError
 from rptcal.friction import FrictionTable, LinearFriction, drivetrain_table
-from rptcal.inertia import Coastdown, analyse_coastdown
+from rptcal.inertia import Coastdown, analyse_coastdowns, coastdown_quality
 from rptcal.io.channels import load_channel_map
 from rptcal.io.fragment import make_fragment, read_fragment
 from rptcal.io.hdf5tree import Node, read_tree
 from rptcal.io.logs import read_log
 
-__all__ = ["identify_inertia", "load_friction", "DEFAULT_OMEGA_END", "J_FIT_TOLERANCE"]
+__all__ = ["identify_inertia", "load_friction", "DEFAULT_OMEGA_END"]
 
 #: End speed of the coast-down per setup: standstill, or 35 rad/s above the AF-PMSM cogging [rad/s].
 DEFAULT_OMEGA_END = {"hydraulic": 0.0, "emulator": 35.0}
-#: Relative difference between J (eq. 11) and J_fit above which a warning is given [-].
-J_FIT_TOLERANCE = 0.05
 
 _BUNDLE_SCHEMA = "rptcal.bundle"
 _FRAGMENT_SCHEMA = "rptcal.fragment"
@@ -64,7 +71,8 @@ def _friction_groups(path: Path) -> dict[str, Node]:
     raise BundleError(f"{path}: not a friction fragment or a bundle (schema {schema!r})")
 
 
-def load_friction(paths: Sequence[str | os.PathLike], setup: str) -> dict[int, Any]:
+def load_friction(paths: Sequence[str | os.PathLike], setup: str,
+                  uncertainty: dict[int, Any] | None = None) -> dict[int, Any]:
     """The friction model per drivetrain of ``setup`` from friction fragments or bundles.
 
     Parameters
@@ -73,6 +81,11 @@ def load_friction(paths: Sequence[str | os.PathLike], setup: str) -> dict[int, A
         One or two files (see the module notes).
     setup : {"hydraulic", "emulator"}
         The setup whose friction is wanted.
+    uncertainty : dict or None
+        Filled, when given, with runner → ``u(omega)``, the standard uncertainty of the friction
+        torque [N·m]: hydraulic ``sqrt((ω·alpha_std)² + beta_std²)`` from the fragment's
+        standard errors (when stored); emulator tables the stored ``tau_u`` of each machine
+        (added for both machines when stored).
 
     Returns
     -------
@@ -88,6 +101,7 @@ def load_friction(paths: Sequence[str | os.PathLike], setup: str) -> dict[int, A
     """
     parts: dict[int, dict[str, tuple[Path, tuple[np.ndarray, np.ndarray]]]] = {}
     linear: dict[int, tuple[Path, LinearFriction]] = {}
+    u_parts: dict[int, dict[str, float]] = {}
     for raw in paths:
         path = Path(raw)
         groups = _friction_groups(path)
@@ -110,7 +124,16 @@ def load_friction(paths: Sequence[str | os.PathLike], setup: str) -> dict[int, A
                     raise BundleError(f"{path}: {key} is also in {linear[r][0]}; give it once")
                 linear[r] = (path, LinearFriction(float(node.attrs["alpha"]),
                                                   float(node.attrs["beta"])))
+                if uncertainty is not None and "alpha_std" in node.attrs \
+                        and "beta_std" in node.attrs:
+                    ua, ub = float(node.attrs["alpha_std"]), float(node.attrs["beta_std"])
+                    if math.isfinite(ua) and math.isfinite(ub):
+                        uncertainty[r] = (lambda w, ua=ua, ub=ub:
+                                          np.hypot(ua * np.asarray(w, dtype=float), ub))
                 continue
+            for k in ("tau_u_im", "tau_u_pmsm", "tau_u"):
+                if k in node.attrs and math.isfinite(float(node.attrs[k])):
+                    u_parts.setdefault(r, {})[k] = float(node.attrs[k])
             found = False
             for what, (wk, tk) in (("drivetrain", ("omega", "tau")),
                                    ("im", ("omega_im", "tau_im")),
@@ -128,6 +151,11 @@ def load_friction(paths: Sequence[str | os.PathLike], setup: str) -> dict[int, A
                                   "omega_im/tau_im or omega_pmsm/tau_pmsm)")
     if setup == "hydraulic":
         return {r: m for r, (_, m) in linear.items()}
+    if uncertainty is not None:
+        for r, got in u_parts.items():
+            u = got["tau_u"] if "tau_u" in got else float(np.hypot(got.get("tau_u_im", 0.0),
+                                                                   got.get("tau_u_pmsm", 0.0)))
+            uncertainty[r] = lambda w, u=u: np.full(np.shape(w), u)
     models: dict[int, Any] = {}
     for r, have in parts.items():
         try:
@@ -203,7 +231,8 @@ def identify_inertia(logs: Sequence[str | os.PathLike], *,
                      t0: float | Sequence[float] | None = None,
                      plot: str | os.PathLike | None = None,
                      channels: str | os.PathLike | None = None, force: bool = False,
-                     rate: float | None = None) -> dict[str, Any]:
+                     rate: float | None = None, accept_poor_fit: bool = False
+                     ) -> dict[str, Any]:
     """Identify the inertia of each drivetrain from coast-down logs and write an ``inertia`` fragment.
 
     Parameters
@@ -230,12 +259,17 @@ def identify_inertia(logs: Sequence[str | os.PathLike], *,
     rate : float or None
         MDF logs: resample the channels onto a uniform raster of this rate [Hz] instead of the
         fastest channel's time stamps (:func:`rptcal.io.logs.read_log`).
+    accept_poor_fit : bool
+        Keep a coast-down whose fit is bad (:func:`rptcal.inertia.coastdown_quality`) with a
+        warning instead of failing.
 
     Returns
     -------
     dict
-        ``{runnerN: {J, J_std, n_tests, T0, T, J_fit, J_tests, J_fit_tests}}`` (SPEC §4; ``T0``,
-        ``T`` and the ``*_tests`` are lists, one entry per log).
+        ``{runnerN: {J, J_std, J_u, n_tests, T0, T, J_fit, J_tests, J_fit_tests, release_by,
+        release, warnings}}`` (SPEC §4; ``T0``, ``T``, ``release*`` and the ``*_tests`` are
+        lists, one entry per coast-down: a log may hold several). ``J_u`` is the standard
+        uncertainty of ``J`` [kg·m²]; ``warnings`` the marginal fits.
 
     Raises
     ------
@@ -244,7 +278,8 @@ def identify_inertia(logs: Sequence[str | os.PathLike], *,
     BundleError
         Friction missing, of the wrong setup, or incomplete.
     ComputationError
-        A coast-down without a release, or that never reaches the end speed.
+        A coast-down without a release, that never reaches the end speed, or whose fit is bad
+        (without ``accept_poor_fit``).
     OutputExistsError
         An output exists and ``force`` is false.
     """
@@ -263,11 +298,13 @@ def identify_inertia(logs: Sequence[str | os.PathLike], *,
     t0s = _t0_per_log(t0, len(paths))
     out_path, plot_path, plot_fmt = check_outputs(
         output, plot, force, [*paths, *fpaths, *([channels] if channels is not None else [])])
-    models = load_friction(fpaths, setup)
+    f_unc: dict[int, Any] = {}
+    models = load_friction(fpaths, setup, uncertainty=f_unc)
     cmap = load_channel_map(channels) if channels is not None else None
     fsrc = ", ".join(str(f) for f in fpaths)
 
     results: dict[int, list[tuple[Path, Coastdown]]] = {}
+    warnings: dict[int, list[str]] = {}
     for path, t0_log in zip(paths, t0s, strict=True):
         log = read_log(path, channels=cmap, rate=rate)
         for note in log.notes:
@@ -281,22 +318,29 @@ def identify_inertia(logs: Sequence[str | os.PathLike], *,
                                   f"(needed by {path})")
             channel = next((c for c in _release_channels(setup, r) if c in log), None)
             try:
-                cd = analyse_coastdown(log.t, log[f"omega{r}"], models[r],
-                                       torque=log[channel] if channel else None,
-                                       omega_end=w_end, t0=t0_log)
+                found = analyse_coastdowns(log.t, log[f"omega{r}"], models[r],
+                                           torque=log[channel] if channel else None,
+                                           omega_end=w_end, t0=t0_log,
+                                           friction_u=f_unc.get(r),
+                                           channel=channel or "the torque")
             except (ComputationError, InputError) as exc:
                 raise type(exc)(f"{path}: runner{r}: {exc}") from None
-            by = {"torque": f"{channel} falls to about zero", "speed": "speed starts to fall",
-                  "given": "--t0"}[cd.release_by]
-            info(f"{path}: runner{r}: T0 = {cd.T0:.4f} s ({by}), T = {cd.T:.4f} s, "
-                 f"ω {cd.omega_T0:.4g} → {cd.omega_T:.4g} rad/s; J = {cd.J:.5g} kg·m² (eq. 11), "
-                 f"J_fit = {cd.J_fit:.5g} kg·m² (rms {cd.fit_rmse:.3g} rad/s)")
-            rel = abs(cd.J_fit - cd.J) / cd.J
-            if rel > J_FIT_TOLERANCE:
-                warn(f"{path}: runner{r}: J_fit {cd.J_fit:.4g} and eq. (11) J {cd.J:.4g} kg·m² "
-                     f"differ by {100 * rel:.1f} % (> {100 * J_FIT_TOLERANCE:g} %): check the "
-                     "friction model and the release")
-            results.setdefault(r, []).append((path, cd))
+            for k, cd in enumerate(found, start=1):
+                where = f"{path}: runner{r}" + (f" coast-down {k}" if len(found) > 1 else "")
+                info(f"{where}: T0 = {cd.T0:.4f} s ({cd.release_how}), T = {cd.T:.4f} s, "
+                     f"ω {cd.omega_T0:.4g} → {cd.omega_T:.4g} rad/s; J = {cd.J:.5g} ± "
+                     f"{cd.J_u:.2g} kg·m² (eq. 11), J_fit = {cd.J_fit:.5g} kg·m² (rms "
+                     f"{cd.fit_rmse:.3g} rad/s, {cd.rmse_ratio:.2f} × the speed noise)")
+                level, reasons = coastdown_quality(cd)
+                if level == "bad" and not accept_poor_fit:
+                    raise ComputationError(f"{where}: poor coast-down fit: {'; '.join(reasons)}"
+                                           " (check the release and the friction model; "
+                                           "--accept-poor-fit keeps it)")
+                if level != "good":
+                    text = f"{where}: {level} coast-down fit: {'; '.join(reasons)}"
+                    warn(text)
+                    warnings.setdefault(r, []).append(text)
+                results.setdefault(r, []).append((path, cd))
 
     groups: dict[str, Node] = {}
     summary: dict[str, Any] = {}
@@ -311,19 +355,34 @@ def identify_inertia(logs: Sequence[str | os.PathLike], *,
         J_mean = float(J.mean())
         J_std = float(J.std(ddof=1)) if n > 1 else float("nan")
         J_fit = float(Jf.mean())
+        Ju = np.array([cd.J_u for _, cd in tests])
+        # standard uncertainty of the mean: the test-to-test spread (standard error) and the
+        # per-test uncertainty, whose friction part is common to all tests (does not average)
+        J_u = float(np.hypot(J_std / math.sqrt(n) if n > 1 else 0.0, float(np.mean(Ju))))
+        attrs = {"J": J_mean, "J_std": J_std, "J_u": J_u, "n_tests": n, "J_fit": J_fit,
+                 "J_fit_u": float(np.hypot(Jf.std(ddof=1) / math.sqrt(n) if n > 1 else 0.0,
+                                           np.mean([cd.J_fit_std for _, cd in tests]))),
+                 "omega_end": w_end}
+        if warnings.get(r):
+            attrs["warnings"] = list(warnings[r])
         groups[f"/inertia/{setup}/runner{r}"] = Node(
-            attrs={"J": J_mean, "J_std": J_std, "n_tests": n, "J_fit": J_fit,
-                   "omega_end": w_end},
-            datasets={"J_tests": J, "J_fit_tests": Jf, "T0": T0, "T": T,
+            attrs=attrs,
+            datasets={"J_tests": J, "J_fit_tests": Jf, "J_u_tests": Ju, "T0": T0, "T": T,
                       "omega_T0": np.array([cd.omega_T0 for _, cd in tests]),
                       "omega_T": np.array([cd.omega_T for _, cd in tests]),
+                      "release_by": np.array([cd.release_by for _, cd in tests], dtype=object),
+                      "release": np.array([cd.release_how for _, cd in tests], dtype=object),
+                      "fit_rmse_ratio": np.array([cd.rmse_ratio for _, cd in tests]),
                       **_trace_datasets([cd for _, cd in tests])})
-        summary[f"runner{r}"] = {"J": J_mean, "J_std": J_std, "n_tests": n, "T0": T0.tolist(),
-                                 "T": T.tolist(), "J_fit": J_fit, "J_tests": J.tolist(),
-                                 "J_fit_tests": Jf.tolist()}
-        spread = f" ± {J_std:.2g} (sample std)" if n > 1 else " (one test: no spread)"
-        info(f"runner{r}: J = {J_mean:.5g}{spread} kg·m² over {n} test(s); J_fit = {J_fit:.5g} "
-             f"kg·m²")
+        summary[f"runner{r}"] = {"J": J_mean, "J_std": J_std, "J_u": J_u, "n_tests": n,
+                                 "T0": T0.tolist(), "T": T.tolist(), "J_fit": J_fit,
+                                 "J_tests": J.tolist(), "J_fit_tests": Jf.tolist(),
+                                 "release_by": [cd.release_by for _, cd in tests],
+                                 "release": [cd.release_how for _, cd in tests],
+                                 "warnings": list(warnings.get(r, []))}
+        spread = f" (sample std {J_std:.2g})" if n > 1 else " (one test: no spread)"
+        info(f"runner{r}: J = {J_mean:.5g} ± {J_u:.2g} kg·m²{spread} over {n} test(s); "
+             f"J_fit = {J_fit:.5g} kg·m²")
         if plot_path is not None:
             from rptcal.report.friction_plot import CoastdownSeries
 
@@ -343,6 +402,7 @@ def identify_inertia(logs: Sequence[str | os.PathLike], *,
                "t0": [v for v in t0s] if t0 is not None else None,
                "friction": [str(f) for f in fpaths],
                "channels": str(channels) if channels is not None else None,
+               "accept_poor_fit": bool(accept_poor_fit),
                **({"rate": rate} if rate is not None else {})}
     inputs: list[str | os.PathLike] = [*paths, *fpaths] + ([channels] if channels else [])
     fragment = make_fragment("inertia", groups, inputs, options=options,
