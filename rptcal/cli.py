@@ -13,6 +13,7 @@ import contextlib
 import functools
 import json
 import math
+import re
 import signal
 import sys
 import traceback
@@ -24,7 +25,7 @@ import typer
 from typer.core import TyperGroup
 
 from rptcal import __version__
-from rptcal.console import set_quiet
+from rptcal.console import clear_warnings, recorded_warnings, set_quiet
 from rptcal.errors import RptcalError
 
 # commands in the order of the workflow in `rptcal --help`
@@ -32,11 +33,70 @@ _WORKFLOW = ("synth", "build-tables", "fit-friction", "identify-inertia", "calib
              "emulate", "report", "pipeline")
 
 
+#: Options of the root command that may also be given after the subcommand (``rptcal report … -q``).
+_ROOT_FLAGS = ("-q", "--quiet", "--debug")
+
+
 class _WorkflowGroup(TyperGroup):
     def list_commands(self, ctx) -> list[str]:
         names = super().list_commands(ctx)
         rank = {n: i for i, n in enumerate(_WORKFLOW)}
         return sorted(names, key=lambda n: (rank.get(n, len(rank)), n))
+
+    def parse_args(self, ctx, args: list[str]) -> list[str]:
+        """Accept ``-q``/``--quiet`` and ``--debug`` anywhere before ``--``, not only first."""
+        stop = args.index("--") if "--" in args else len(args)
+        moved = [a for a in args[:stop] if a in _ROOT_FLAGS]
+        if moved:
+            rest = [a for a in args[:stop] if a not in _ROOT_FLAGS] + args[stop:]
+            args = moved + rest
+        return super().parse_args(ctx, args)
+
+
+def _uniform_help() -> None:
+    """One format for arguments and types in every help text.
+
+    Arguments are shown by their upper-case metavar, ``LOG...`` when they take several values,
+    in the usage line and in the list alike; types as ``<path>``, ``<float>``…, never as Python
+    types (``<list[Path]>``).
+    """
+    import typer.core as tc
+
+    def display_type(self, ctx) -> str:
+        text = _orig_display_type(self, ctx)
+        m = re.fullmatch(r"<list\[(.*)\]>", text)
+        if m:
+            inner = m.group(1)
+            text = f"<{'path' if inner == 'Path' else inner.lower()}>"
+        return text
+
+    def rich_name(self) -> str:
+        name = self.display_name_raw.upper()
+        return f"{name}..." if self.nargs != 1 else name
+
+    def usage_name(self) -> str:
+        name = self.display_name_raw.upper()
+        name = name if self.required else f"[{name}]"
+        return f"{name}..." if self.nargs != 1 else name
+
+    _orig_display_type = tc.TyperArgument.display_type
+    tc.TyperArgument.display_type = display_type
+    tc.TyperArgument._rich_display_name = rich_name
+    tc.TyperArgument._usage_display_name = usage_name
+    _orig_opt = tc.TyperOption.display_type
+
+    def display_type_opt(self, ctx) -> str:
+        text = _orig_opt(self, ctx)
+        m = re.fullmatch(r"<list\[(.*)\]>", text)
+        if m:
+            inner = m.group(1)
+            text = f"<{'path' if inner == 'Path' else inner.lower()}>"
+        return text
+
+    tc.TyperOption.display_type = display_type_opt
+
+
+_uniform_help()
 
 
 app = typer.Typer(
@@ -90,14 +150,33 @@ def _jsonable(obj: Any) -> Any:
     return obj
 
 
-def emit_json(obj: Any) -> None:
+def _paths(*paths: Any) -> str | list[str] | None:
+    """The ``output`` of a summary: one path, a list of them, or None (nothing written)."""
+    out = [str(p) for p in paths if p is not None]
+    return None if not out else out[0] if len(out) == 1 else out
+
+
+def emit_json(obj: Any, *, output: Any = None) -> None:
     """Print ``obj`` as one JSON object on stdout (NaN/inf become null).
+
+    Every summary gets ``output`` (the path or paths written, null when nothing is), ``warnings``
+    (the ``warning:`` lines the command printed, without the prefix) and ``units`` (the unit of
+    every numeric key, :func:`rptcal.units.summary_units`), unless it has them already.
 
     Called once the command's work is done: inside a command, SIGINT is ignored from here on
     (see :func:`guarded`).
     """
+    from rptcal.units import summary_units
+
     if _state["in_command"]:
         _ignore_sigint()
+    if isinstance(obj, dict):
+        obj = dict(obj)
+        if "output" not in obj:
+            obj["output"] = output
+        seen = list(obj.get("warnings") or [])
+        obj["warnings"] = seen + [w for w in recorded_warnings() if w not in seen]
+        obj["units"] = summary_units(obj)
     sys.stdout.write(json.dumps(_jsonable(obj), sort_keys=False) + "\n")
     sys.stdout.flush()
 
@@ -127,6 +206,7 @@ def guarded(fn):
     def wrapper(*args, **kwargs):
         original = signal.getsignal(signal.SIGINT)
         _state["in_command"] = True
+        clear_warnings()
         try:
             fn(*args, **kwargs)
             _ignore_sigint()
@@ -172,7 +252,8 @@ RateOpt = Annotated[float | None, typer.Option(
 # (insert new commands below this line, one block each)
 
 @app.command("emulate", help=(
-    "Run a closed-loop test case offline (SPEC 6; paper Fig. 9, 10): the emulator runtime of the "
+    "Run a closed-loop test case offline (docs/formats.md, docs/inertia-emulation.md; paper "
+    "Fig. 9, 10): the emulator runtime of the "
     "bundle (QSS RPT model and conduit, eq. 1-6; eq. 9 with J_a, tau_fa and J_b, tau_fb; the DTC "
     "calibration; the drive limits and the safety layer) drives a model of the emulator rig "
     "(with --plant an independent one: a plant file or the truth.json of rptcal synth, with the "
@@ -192,9 +273,9 @@ RateOpt = Annotated[float | None, typer.Option(
     "--plot runs/pump.png"))
 @guarded
 def _emulate(
-    bundle: Annotated[Path, typer.Argument(help="Parameter bundle (.h5, SPEC 5).",
+    bundle: Annotated[Path, typer.Argument(help="Parameter bundle (.h5, docs/bundle-schema.md).",
                                            metavar="BUNDLE", show_default=False)],
-    scenario: Annotated[Path, typer.Option("--scenario", help="Scenario file (TOML, SPEC 6).",
+    scenario: Annotated[Path, typer.Option("--scenario", help="Scenario file (TOML, docs/formats.md).",
                                            show_default=False)],
     output: Annotated[Path, typer.Option("-o", "--output", help="Run to write (.csv, .parquet "
                                          "or .h5).", show_default=False)],
@@ -214,6 +295,54 @@ def _emulate(
     summary = emulate(bundle, scenario=scenario, output=output, plot=plot, plant=plant,
                       force=force)
     if json_out:
+        summary = dict(summary)
+        if plot is not None:        # "output" stays the run (as before); the figure beside it
+            summary["plot"] = str(plot)
+        emit_json(summary)
+
+
+@app.command("sweep", help=(
+    "Run a grid or a Monte-Carlo set of closed-loop emulations (docs/formats.md) and write one row "
+    "per "
+    "run. The sweep file (TOML, docs/formats.md) names the bundle, the scenario (or a list) and "
+    "optionally the plant (as emulate --plant), paths relative to the sweep file; [grid] maps "
+    "scenario keys, dotted for tables (\"pmsm1.kp\", fallhead, \"plant.derivative_filter\", "
+    "\"emulator.observer_bandwidth\", \"profile[2].omega1\"), to lists of values (the cartesian "
+    "product); [monte_carlo] n, seed draws the emulator's J_a, J_b, alpha, beta from the "
+    "bundle's uncertainties ([monte_carlo.std] overrides them; dtc_residual adds a DTC bias "
+    "scaled by calibrated_rmse) while the plant stays the truth. Each row: the run's inputs, "
+    "status (ok/failed), error and every numeric measure of emulate --json, flattened "
+    "(tracking.omega1.rms, inertia.runner1.J_seen, fidelity.worst_overshoot_gap, "
+    "timing.us_per_step ...). A failed run is a failed row and the sweep completes. Runs go to "
+    "a local process pool (--jobs) or to a Dask distributed cluster (--scheduler), with the "
+    "same rows. --plot: the overshoot gap over the grid plane, or the distribution of the "
+    "inertia seen. Example: rptcal sweep sweeps/gains.toml -o runs/gains.parquet --jobs 2 "
+    "--plot runs/gains.png"))
+@guarded
+def _sweep(
+    sweep_file: Annotated[Path, typer.Argument(help="Sweep file (TOML).", metavar="SWEEP",
+                                               show_default=False)],
+    output: Annotated[Path, typer.Option("-o", "--output", help="Table to write (.parquet or "
+                                         ".csv), one row per run.", show_default=False)],
+    jobs: Annotated[int | None, typer.Option("--jobs", "-j", min=1, help="Worker processes of "
+                                             "the local pool [default: the usable cores].",
+                                             show_default=False)] = None,
+    scheduler: Annotated[str | None, typer.Option("--scheduler", metavar="ADDRESS", help="Run "
+                                                  "on a Dask distributed cluster, "
+                                                  "tcp://HOST:PORT (pip install "
+                                                  "'rptcal[sweep]'); the files must be "
+                                                  "readable at the same paths on its workers.",
+                                                  show_default=False)] = None,
+    plot: Annotated[Path | None, typer.Option("--plot", help="Also write the summary figure "
+                                              "(.png, .pdf or .svg).", show_default=False)] = None,
+    json_out: JsonOpt = False,
+    force: ForceOpt = False,
+) -> None:
+    from rptcal.commands.sweep import sweep  # lazy import keeps --help fast
+
+    summary = sweep(sweep_file, output=output, jobs=jobs, scheduler=scheduler, plot=plot,
+                    force=force)
+    if json_out:
         emit_json(summary)
 
 
@@ -230,6 +359,22 @@ def _friction_components(value: list[str] | None) -> list[str] | None:
     return value
 
 
+def _friction_keys(summary: dict) -> dict:
+    """Add the bundle's names ``omega``, ``tau`` beside ``lut_omega``, ``lut_tau`` per runner.
+
+    The old keys stay for one release (deprecated; the bundle has always called them
+    ``omega`` and ``tau``).
+    """
+    out = {}
+    for k, v in summary.items():
+        if isinstance(v, dict) and "lut_omega" in v:
+            v = dict(v)
+            v.setdefault("omega", v["lut_omega"])
+            v.setdefault("tau", v.get("lut_tau"))
+        out[k] = v
+    return out
+
+
 def _robust_loss(value: str | None) -> str | None:
     if value is not None and value not in ("soft_l1", "huber", "cauchy", "linear"):
         raise typer.BadParameter(f"{value!r} is not one of 'soft_l1', 'huber', 'cauchy'")
@@ -237,7 +382,7 @@ def _robust_loss(value: str | None) -> str | None:
 
 
 @app.command("fit-friction", help=(
-    "Identify drivetrain friction from friction-step logs (SPEC 3.3, 4.2; paper eq. 10, Table 2, "
+    "Identify drivetrain friction from friction-step logs (logs: docs/formats.md; paper eq. 10, Table 2, "
     "Fig. 6). Each log holds, per drivetrain N, omegaN and tauN: a staircase of held speeds "
     "(either or both directions) with the friction torque on each plateau. The command keeps the "
     "steady part of every plateau (against encoder quantisation, torque outliers, gaps and the "
@@ -281,6 +426,13 @@ def _fit_friction(
                                                   show_default=False)] = None,
     plot: Annotated[Path | None, typer.Option("--plot", help="Also write the Fig. 6 analogue "
                                               "(.png, .pdf or .svg).", show_default=False)] = None,
+    offset: Annotated[str, typer.Option(
+        "--offset", metavar="auto|none|VALUE",
+        help="Zero offset of the torque sensor: auto (from plateaus in both directions, else "
+        "standstill), none, or a value [N·m] (hydraulic); kept out of beta.")] = "auto",
+    accept_poor_fit: Annotated[bool, typer.Option(
+        "--accept-poor-fit", help="Keep a fit that fails the quality gate (a warning instead "
+        "of an error).")] = False,
     rate: RateOpt = None,
     json_out: JsonOpt = False,
     force: ForceOpt = False,
@@ -290,20 +442,23 @@ def _fit_friction(
     summary = fit_friction(logs, setup=setup, output=output, component=component, plot=plot,
                            channels=channels, robust=robust, f_scale=f_scale, settle=settle,
                            min_duration=min_duration, omega_min=omega_min, force=force,
-                           rate=rate)
+                           rate=rate, offset=offset, accept_poor_fit=accept_poor_fit)
     if json_out:
-        emit_json(summary)
+        emit_json(_friction_keys(summary), output=_paths(output, plot))
 
 
 @app.command("identify-inertia", help=(
-    "Identify the rotational inertia of each drivetrain from coast-down logs by eq. 11 (SPEC 3.3, "
-    "4.2; paper 4.1, Table 2). Each log holds one coast-down per drivetrain N (omegaN; tau_setN "
+    "Identify the rotational inertia of each drivetrain from coast-down logs by eq. 11 (logs: "
+    "docs/formats.md; paper 4.1, Table 2). Each log holds one coast-down per drivetrain N (omegaN; tau_setN "
     "or tauN to find the release): held at speed, the drive released at T0, free deceleration "
     "to standstill (hydraulic) or past --omega-end (emulator, default 35 rad/s). J = integral "
     "of the friction torque from T0 to T / (omega(T0) - omega(T)), with the friction of the same "
     "setup from --friction (fit-friction fragments or a bundle; for the emulator the drivetrain "
     "table, or the im and pmsm fragments, whose tables are summed). A least-squares fit of the "
-    "simulated deceleration gives J_fit as a cross-check (warning above 5 % difference). Writes "
+    "simulated deceleration gives J_fit as a cross-check. Every coast-down of a log is found "
+    "(the release on the torque's zero level, or where the deceleration becomes the "
+    "friction-only one) and passes a fit-quality gate: a bad fit is an error (--accept-poor-fit "
+    "keeps it), a marginal one a warning. Writes "
     "an HDF5 fragment of kind 'inertia'. "
     "Example: rptcal identify-inertia datasets/coastdown_hydraulic_1.parquet "
     "datasets/coastdown_hydraulic_2.parquet --friction build/friction_hydraulic.h5 "
@@ -332,6 +487,9 @@ def _identify_inertia(
                                                   show_default=False)] = None,
     plot: Annotated[Path | None, typer.Option("--plot", help="Also write the coast-down figure "
                                               "(.png, .pdf or .svg).", show_default=False)] = None,
+    accept_poor_fit: Annotated[bool, typer.Option(
+        "--accept-poor-fit", help="Keep a coast-down whose fit fails the quality gate (a warning "
+        "instead of an error).")] = False,
     rate: RateOpt = None,
     json_out: JsonOpt = False,
     force: ForceOpt = False,
@@ -340,9 +498,9 @@ def _identify_inertia(
 
     summary = identify_inertia(logs, friction=friction, setup=setup, output=output,
                                omega_end=omega_end, t0=t0 or None, plot=plot, channels=channels,
-                               force=force, rate=rate)
+                               force=force, rate=rate, accept_poor_fit=accept_poor_fit)
     if json_out:
-        emit_json(summary)
+        emit_json(summary, output=_paths(output, plot))
 
 
 @app.command("synth", help=(
@@ -363,12 +521,13 @@ def _synth(
 
     result = synth(outdir, seed=seed, force=force)
     if json_out:
-        emit_json({"files": result["files"], "truth": result["truth"]})
+        emit_json({"files": result["files"], "truth": result["truth"]}, output=outdir)
 
 
 bundle_app = typer.Typer(
     name="bundle",
-    help=("Parameter bundles (SPEC 5): build one immutable, content-hashed HDF5 file per version "
+    help=("Parameter bundles (docs/bundle-schema.md): build one immutable, content-hashed HDF5 "
+          "file per version "
           "from the stage fragments and the rig, and inspect, validate, compare and export them. "
           "Example: rptcal bundle build build/*.h5 --rig datasets/rig.toml --name calib "
           "-o build/bundles"),
@@ -395,7 +554,7 @@ app.add_typer(bundle_app, name="bundle")
 def _bundle_build(
     fragments: Annotated[list[Path], typer.Argument(help="Stage fragments (.h5).",
                                                     metavar="FRAGMENT", show_default=False)],
-    rig: Annotated[Path, typer.Option("--rig", help="Rig file (TOML, SPEC 2).",
+    rig: Annotated[Path, typer.Option("--rig", help="Rig file (TOML; keys and units: docs/variables.md).",
                                       show_default=False)],
     name: Annotated[str, typer.Option("--name", help="Bundle name (letters, digits, '._-').",
                                       show_default=False)],
@@ -414,7 +573,7 @@ def _bundle_build(
     summary = bundle_build(fragments, rig=rig, name=name, out_dir=output, prefer=prefer or (),
                            require_complete=require_complete)
     if json_out:
-        emit_json(summary)
+        emit_json(summary, output=summary.get("path"))
 
 
 @bundle_app.command("inspect", help=(
@@ -436,7 +595,7 @@ def _bundle_inspect(
 
 @bundle_app.command("validate", help=(
     "Check a bundle: the content hash, the schema name and version, the layout and the physics "
-    "of SPEC 5 (strictly increasing breakpoints, 0 < eta <= 1 where finite, J > 0, alpha, "
+    "of docs/bundle-schema.md (strictly increasing breakpoints, 0 < eta <= 1 where finite, J > 0, alpha, "
     "beta >= 0, a finite DTC map, consistent shapes, the eq. (9) friction term). Exits 1 with "
     "the reason on any failure. --chain also checks the parent chain: each version's "
     "parent_sha256 must be the content_sha256 of the previous version lying beside it. "
@@ -510,8 +669,39 @@ def _bundle_export(
 
     summary = bundle_export(bundle, output, fmt, force=force)
     if json_out:
-        emit_json(summary)
+        emit_json(summary, output=summary.get("path", output))
 
+
+
+def _im_friction_file(files: list[Path], reference: str) -> Path | None:
+    """The one ``--friction`` file of calibrate-dtc that holds the IM friction tables.
+
+    One file is passed on as it is. Of several (the emulator's im and pmsm fragments, as
+    identify-inertia takes them), the file holding ``omega_im``/``tau_im`` tables is chosen;
+    none or more than one is an error naming them. (``calibrate_dtc`` itself reads one file.)
+    """
+    from rptcal.errors import InputError
+
+    if len(files) <= 1 or reference != "airgap":
+        return files[0] if files else None
+    from rptcal.commands.calibrate_dtc import read_im_friction
+
+    holders = []
+    for f in files:
+        try:
+            read_im_friction(f)
+        except InputError as exc:
+            if "no IM friction table" not in str(exc):
+                raise
+            continue
+        holders.append(f)
+    if len(holders) == 1:
+        return holders[0]
+    if not holders:
+        raise InputError(f"--friction: none of {', '.join(map(str, files))} holds an IM "
+                         "friction table (/friction/emulator/runnerN: omega_im, tau_im)")
+    raise InputError(f"--friction: {', '.join(map(str, holders))} all hold IM friction tables; "
+                     "give the one to use")
 
 
 def _dtc_reference(value: str) -> str:
@@ -521,7 +711,7 @@ def _dtc_reference(value: str) -> str:
 
 
 @app.command("calibrate-dtc", help=(
-    "Calibrate the drives' direct torque control from DTC-map logs (SPEC 3.3, 4.3; paper 4.2, "
+    "Calibrate the drives' direct torque control from DTC-map logs (logs: docs/formats.md; paper 4.2, "
     "Fig. 8, 10). Each log holds, per drivetrain N, omegaN, tauN and tau_setN: held speeds with a "
     "staircase of setpoints at each. The command finds the steady segments (dropping --settle s "
     "after each step, speed changes, missing values and outliers, and says what it dropped), "
@@ -530,7 +720,7 @@ def _dtc_reference(value: str) -> str:
     "and validates it by leaving one setpoint out. --reference shaft: the desired torque is the "
     "sensor torque; airgap: sensor torque + IM friction (needs --friction, a friction fragment "
     "of the emulator IM or a bundle). Writes an HDF5 fragment of kind 'dtc'. "
-    "Example: rptcal calibrate-dtc datasets/dtc_map.parquet -o build/dtc.h5 --plot build/dtc.png"))
+    "\n\nExample: rptcal calibrate-dtc datasets/dtc_map.parquet -o build/dtc.h5 --plot build/dtc.png"))
 @guarded
 def _calibrate_dtc(
     logs: Annotated[list[Path], typer.Argument(help="DTC-map logs (CSV, Parquet, HDF5, .mat, "
@@ -541,9 +731,10 @@ def _calibrate_dtc(
         "--reference", callback=_dtc_reference, metavar="shaft|airgap",
         help="Desired torque: the sensor (shaft) torque, or the air-gap torque (sensor torque + "
         "IM friction).")] = "shaft",
-    friction: Annotated[Path | None, typer.Option(
-        "--friction", help="IM friction of the emulator setup (friction fragment or bundle); "
-        "needed for --reference airgap.", show_default=False)] = None,
+    friction: Annotated[list[Path] | None, typer.Option(
+        "--friction", help="IM friction of the emulator setup: a friction fragment or a bundle; "
+        "needed for --reference airgap. Repeatable as in identify-inertia (e.g. the im and pmsm "
+        "fragments): the one file that holds IM tables is used.", show_default=False)] = None,
     settle: Annotated[float, typer.Option("--settle", help="Transient dropped after each "
                                           "setpoint step and each speed change [s].")] = 0.5,
     channels: Annotated[Path | None, typer.Option("--channels", help="Channel map (TOML) from "
@@ -558,15 +749,17 @@ def _calibrate_dtc(
 ) -> None:
     from rptcal.commands.calibrate_dtc import calibrate_dtc  # lazy import keeps --help fast
 
-    summary = calibrate_dtc(logs, output=output, reference=reference, friction=friction,
+    summary = calibrate_dtc(logs, output=output, reference=reference,
+                            friction=_im_friction_file(friction or [], reference),
                             channels=channels, settle=settle, plot=plot, force=force, rate=rate)
     if json_out:
-        emit_json(summary)
+        emit_json(summary, output=_paths(output, plot))
 
 
 @app.command("build-tables", help=(
     "Build the C_h and eta lookup tables and the stability limits, per mode and runner, from "
-    "steady CFD runs (SPEC 3.2, 4.1; paper eq. 1-3, Fig. 4). Each file has a 'mode' column and "
+    "steady CFD runs (docs/formats.md; paper eq. 1-3, Fig. 4). Each file has a 'mode' column "
+    "and "
     "either omega1, omega2, Q, h1, h2, tau1, tau2 (derived with the rig's R, A, rho, g) or "
     "lambda1, lambda2, zeta, Ch1, Ch2, eta1, eta2; runs with converged = false are excluded. Runs "
     "are grouped into zeta lines within --zeta-tol; a scattered set is resampled onto zeta lines "
@@ -577,7 +770,7 @@ def _calibrate_dtc(
 def _build_tables(
     cfd: Annotated[list[Path], typer.Argument(help="CFD result files (CSV, Parquet, HDF5, .mat).",
                                               metavar="CFD", show_default=False)],
-    rig: Annotated[Path, typer.Option("--rig", help="Rig file (TOML, SPEC 2).",
+    rig: Annotated[Path, typer.Option("--rig", help="Rig file (TOML; keys and units: docs/variables.md).",
                                       show_default=False)],
     output: Annotated[Path, typer.Option("-o", "--output", help="Fragment to write (.h5).",
                                          show_default=False)],
@@ -602,22 +795,28 @@ def _build_tables(
     summary = build_tables(cfd, rig=rig, output=output, zeta_tol=zeta_tol, zeta_step=zeta_step,
                            channels=channels, strict=strict, plot=plot, force=force)
     if json_out:
-        emit_json(summary)
+        emit_json(summary, output=_paths(output, plot))
 
 
 @app.command("report", help=(
     "Write a self-contained HTML report of a bundle and its emulation runs: the identified "
     "parameters with uncertainties (against the ground truth with --truth), the analogues of the "
     "paper's Fig. 4, 6, 8, 9 and 10, the coast-down fits, the DTC calibration quality, tracking "
-    "and inertia of each run, and the provenance. Figures are PNG files beside index.html.\n\n"
+    "and inertia of each run, and the provenance (paths relative to the current folder, with "
+    "SHA-256). The report is one HTML file, OUTPUT/index.html, with every figure embedded; it "
+    "opens offline in any browser and can be mailed alone.\n\n"
     "Example: rptcal report bundles/rig-v0001.h5 build/runs/pump.parquet -o reports/rig"))
 @guarded
 def _report(
-    bundle: Annotated[Path, typer.Argument(help="The bundle (NAME-vNNNN.h5).")],
-    runs: Annotated[list[Path] | None, typer.Argument(help="Run files of rptcal emulate.")] = None,
-    output: Annotated[Path, typer.Option("-o", "--output", help="Report folder.")] = ...,
+    bundle: Annotated[Path, typer.Argument(help="The bundle (NAME-vNNNN.h5).", metavar="BUNDLE",
+                                           show_default=False)],
+    runs: Annotated[list[Path] | None, typer.Argument(help="Run files of rptcal emulate.",
+                                                      metavar="RUN", show_default=False)] = None,
+    output: Annotated[Path, typer.Option("-o", "--output", help="Report folder (receives "
+                                         "index.html).", show_default=False)] = ...,
     truth: Annotated[Path | None, typer.Option("--truth", help="truth.json of synthetic data: "
-                                                "compare the identified values with it.")] = None,
+                                                "compare the identified values with it.",
+                                               show_default=False)] = None,
     json_out: JsonOpt = False,
     force: ForceOpt = False,
 ) -> None:
@@ -631,19 +830,29 @@ def _report(
 @app.command("pipeline", help=(
     "Run the main job of a project file: build-tables, fit-friction, identify-inertia and "
     "calibrate-dtc on the named data, the next bundle version, the scenarios and the report. "
-    "A stage whose inputs (by SHA-256) and options are unchanged since its last run is skipped.\n\n"
+    "A stage whose inputs (by SHA-256) and options are unchanged since its last run is skipped, "
+    "the report included; --rerun runs every stage again.\n\n"
     "Example: rptcal pipeline datasets/project.toml"))
 @guarded
 def _pipeline(
-    project: Annotated[Path, typer.Argument(help="The project TOML file.")],
+    project: Annotated[Path, typer.Argument(help="The project TOML file.", metavar="PROJECT",
+                                            show_default=False)],
     json_out: JsonOpt = False,
-    force: Annotated[bool, typer.Option("--force", help="Rerun every stage.")] = False,
+    rerun: Annotated[bool, typer.Option("--rerun", help="Rerun every stage, even those whose "
+                                        "inputs are unchanged.")] = False,
+    force: Annotated[bool, typer.Option("--force", hidden=True,
+                                        help="Deprecated name of --rerun.")] = False,
 ) -> None:
+    from rptcal.console import warn
     from rptcal.pipeline.run import run_pipeline
 
-    summary = run_pipeline(project, force=force)
+    if force:
+        warn("pipeline --force is deprecated: it means --rerun (rerun every stage); use --rerun")
+    summary = run_pipeline(project, rerun=rerun or force)
     if json_out:
-        emit_json(summary)
+        outs = [summary["bundle"]["path"], *(r["path"] for r in summary["runs"].values()),
+                summary["report"]]
+        emit_json(summary, output=_paths(*outs))
     else:
         from rptcal.console import info
 

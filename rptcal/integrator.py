@@ -170,6 +170,31 @@ def kernel(fn):
         config.CACHE_DIR = saved
 
 
+def kernel_cache_cold(name: str) -> bool:
+    """Whether the kernel ``name`` will be compiled on its first call (no cached machine code).
+
+    Cheap: looks for numba's index file of a function of that name in the kernel cache folder
+    (:func:`_kernel_cache_dir`). False when kernels run interpreted.
+
+    Parameters
+    ----------
+    name : str
+        The kernel's function name, e.g. ``"closed_loop"``.
+
+    Returns
+    -------
+    bool
+    """
+    if _numba_njit() is None:
+        return False
+    from pathlib import Path
+
+    folder = _kernel_cache_dir()
+    if folder is None:
+        return True      # compiled in memory on every run
+    return not any(Path(folder).rglob(f"*.{name}-*.nbi"))
+
+
 def kernel_backend() -> str:
     """``"numba"`` if kernels are compiled, ``"python"`` if they run interpreted."""
     return "numba" if _numba_njit() is not None else "python"

@@ -111,7 +111,8 @@ def test_cli_fragment_json_and_plot(tmp_path):
     res = invoke(cfd, "--rig", rig_file(tmp_path), "-o", out, "--plot", fig, "--json")
     assert res.exit_code == 0, res.stderr
     summary = json.loads(res.stdout)
-    assert list(summary) == ["pump", "turbine"]
+    assert list(summary) == ["pump", "turbine", "output", "warnings", "units"]
+    assert summary["output"] == [str(out), str(fig)] and summary["units"]["n_runs"] == "1"
     for mode, zetas in (("pump", [0.7, 0.8, 0.9, 1.0, 1.1]), ("turbine", [0.7, 0.8, 0.9, 1.0])):
         assert list(summary[mode]) == ["runner1", "runner2"]
         for r in ("runner1", "runner2"):

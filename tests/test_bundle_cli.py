@@ -31,7 +31,8 @@ def test_build_json_and_versions(files):
     res = _build(tmp, frags, rig, "o1", "--json")
     assert res.exit_code == 0, res.stderr
     summary = json.loads(res.stdout)
-    assert set(summary) == {"path", "version", "content_sha256"}
+    assert set(summary) == {"path", "version", "content_sha256", "output", "warnings", "units"}
+    assert summary["output"] == summary["path"] and summary["units"]["version"] == "1"
     assert summary["version"] == 1 and summary["path"].endswith("calib-v0001.h5")
     assert "wrote" in res.stderr
     res2 = _build(tmp, frags, rig, "o1", "--json")

@@ -76,7 +76,8 @@ def test_json_fragment_and_plot(log, tmp_path):
     res = invoke("calibrate-dtc", log, "-o", out, "--json", "--plot", fig)
     assert res.exit_code == 0, res.stderr
     summary = json.loads(res.stdout)
-    assert list(summary) == ["runner1"]
+    assert list(summary) == ["runner1", "output", "warnings", "units"]
+    assert summary["output"] == [str(out), str(fig)]
     r1 = summary["runner1"]
     # SPEC §4 keys, plus the drive lag identified from the setpoint steps where there are steps
     assert {"omega_range", "tau_range", "raw_rmse", "calibrated_rmse"} <= set(r1)

@@ -36,7 +36,8 @@ def test_emulate_writes_the_run_and_prints_the_summary(bundle, scenario, tmp_pat
     res = invoke("emulate", bundle, "--scenario", scenario, "-o", out, "--plot", plot, "--json")
     assert res.exit_code == 0, res.stderr
     summary = json.loads(res.stdout)              # stdout holds the JSON object only
-    assert list(summary) == ["steady", "tracking", "inertia", "fidelity", "timing", "output"]
+    assert list(summary) == ["steady", "tracking", "inertia", "fidelity", "timing", "output",
+                             "plot", "warnings", "units"]
     assert summary["output"] == str(out)
     assert summary["fidelity"]["plant"] == "bundle"
     assert "plant: built from the bundle itself" in res.stderr
@@ -170,7 +171,7 @@ def test_delivered_torque_of_a_saved_run_matches_the_sensor(bundle, tmp_path):
             assert np.mean(live[r][sel]) == pytest.approx(
                 seg["tau_r" + r[-1]], abs=0.1)
     fig = plot_emulation(saved, delivered=from_file, title="x")
-    assert len(fig.get_axes()) == 7
+    assert len(fig.get_axes()) == 8     # Fig. 9: 4 panels (with τ̂_r − τ_h), Fig. 10: 4
 
 
 def test_emulate_with_an_independent_plant(bundle, scenario, tmp_path, datasets_dir):

@@ -147,4 +147,6 @@ def test_json_emitter_handles_numpy_and_nan(capsys):
     from rptcal.cli import emit_json
 
     emit_json({"a": np.float64(1.5), "b": np.array([1, 2]), "c": float("nan"), "d": np.bool_(True)})
-    assert json.loads(capsys.readouterr().out) == {"a": 1.5, "b": [1, 2], "c": None, "d": True}
+    # every summary also says what it wrote, what it warned about and its units
+    assert json.loads(capsys.readouterr().out) == {"a": 1.5, "b": [1, 2], "c": None, "d": True,
+                                                   "output": None, "warnings": [], "units": {}}

@@ -80,9 +80,11 @@ def test_fit_friction_hydraulic(hydraulic_run, truth):
     assert res.exit_code == 0, res.stderr
     summary = json.loads(res.stdout)
     keys = {"alpha", "beta", "alpha_std", "beta_std", "n_plateaus", "rmse", "lut_omega",
-            "lut_tau"}
-    assert set(summary) == {"runner1", "runner2"}
-    for r, entry in summary.items():
+            "lut_tau", "omega", "tau"}     # lut_*: the old names, kept for one release
+    assert set(summary) == {"runner1", "runner2", "output", "warnings", "units"}
+    assert summary["units"]["alpha"] == "N·m·s" and summary["units"]["omega"] == "rad/s"
+    for r in ("runner1", "runner2"):
+        entry = summary[r]
         assert keys <= set(entry)
         assert entry["beta"] == pytest.approx(truth["friction"]["hydraulic"][r]["beta"], rel=0.02)
         assert len(entry["lut_omega"]) == len(entry["lut_tau"]) >= 3
@@ -161,7 +163,9 @@ def test_identify_inertia_hydraulic(hydraulic_run, datasets_dir, tmp_path, truth
     for r in ("runner1", "runner2"):
         assert s[r]["n_tests"] == 2 and len(s[r]["T0"]) == 2
         assert s[r]["J"] == pytest.approx(truth["inertia"]["hydraulic"][r], rel=0.02)
-    assert "tau_set1 falls to about zero" in res.stderr
+    assert "tau_set1 falls to its zero level" in res.stderr
+    assert s["runner1"]["release_by"] == ["torque", "torque"]
+    assert s["runner1"]["J_u"] > 0.0
 
 
 # --- bad input: exit 1, one error line, no output ------------------------------------------------

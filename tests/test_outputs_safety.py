@@ -164,13 +164,13 @@ def test_report_force_replaces_only_its_own_earlier_report(built, tmp_path):
     assert json.loads((out / MARKER).read_text())["command"] == "report"
     res = invoke("report", bundle, "-o", out, "--force")          # its own: replaced
     assert res.exit_code == 0, res.stderr
-    (out / "figures" / "mine.txt").write_text("keep")
+    (out / "mine.txt").write_text("keep")
     res = invoke("report", bundle, "-o", out, "--force")          # now holds a foreign file
-    refused(res, f"{out}: holds figures/mine.txt, not written by rptcal report")
-    assert (out / "figures" / "mine.txt").read_text() == "keep"
+    refused(res, f"{out}: holds mine.txt, not written by rptcal report")
+    assert (out / "mine.txt").read_text() == "keep"
     marker = json.loads((out / MARKER).read_text())
     marker["command"] = "synth"
-    (out / "figures" / "mine.txt").unlink()
+    (out / "mine.txt").unlink()
     (out / MARKER).write_text(json.dumps(marker))
     res = invoke("report", bundle, "-o", out, "--force")          # another command's folder
     refused(res, "not an earlier output of rptcal report (an output of rptcal synth)")
@@ -330,7 +330,7 @@ def test_sigint_after_the_output_is_complete_exits_0(bundle, tmp_path):
     out = tmp_path / "x.json"
     # SIGINT once the summary is printed, i.e. after the output is complete
     res = _run_interrupted("orig = cli.emit_json\n"
-                           "cli.emit_json = lambda obj: (orig(obj), kill())",
+                           "cli.emit_json = lambda obj, **kw: (orig(obj, **kw), kill())",
                            "bundle", "export", bundle, "-o", out, "--json")
     assert res.returncode == 0, (res.returncode, res.stderr)
     assert json.loads(res.stdout)["path"] == str(out) and json.loads(out.read_text())

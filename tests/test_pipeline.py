@@ -77,9 +77,21 @@ def test_pipeline_builds_bundle_runs_and_report(first_run):
     page = index.read_text()
     for section in ("Identified parameters", "Fig. 4", "Fig. 6", "Fig. 8", "Fig. 9", "Provenance"):
         assert section in page
-    figs = sorted(p.name for p in (index.parent / "figures").iterdir())
-    assert {"fig4_tables.png", "fig6_friction.png", "fig8_dtc_error.png", "run1_fig9.png",
-            "run1_fig10.png", "coastdown_hydraulic.png"} <= set(figs)
+    # one self-contained file: every figure embedded, named by scenario, no folder of PNGs
+    assert sorted(p.name for p in index.parent.iterdir()) == [".rptcal-output.json", "index.html"]
+    for name in ("fig4_tables", "fig6_friction", "fig8_dtc_error", "short_fig9", "short_fig10",
+                 "coastdown_hydraulic"):
+        assert f'<figure id="{name}"><img src="data:image/png;base64,' in page, name
+    assert "figures/" not in page and "run1_" not in page
+    # no absolute local paths (the project folder, the datasets), one version string
+    assert str(tmp) not in page and str(Path(__file__).resolve().parents[1]) not in page
+    from rptcal.provenance import creator_version
+
+    assert page.count(f"report by rptcal {creator_version()}") == 1
+    assert oct(index.parent.stat().st_mode & 0o777) != oct(0o700)
+    # tables: no grid reading of the union of λ, no always-zero RMSE column, error bars said
+    assert "λ breakpoints (union of the lines)" in page and "RMSE C_h" not in page
+    assert "not the standard error" in page
     # the identified values are compared with the truth and pass their targets
     assert "FAIL" not in page.split('id="tables"')[0]
     run = summary["runs"]["short"]
@@ -92,6 +104,7 @@ def test_pipeline_skips_unchanged_and_reruns_changed(first_run, datasets_dir):
     assert res.exit_code == 0, res.output
     again = json.loads(res.stdout)
     assert all(s["skipped"] for s in again["stages"])
+    assert "report" in {s["name"] for s in again["stages"]}     # the report is cached too
     assert again["bundle"]["version"] == 1
     assert "skipped" in res.stderr
     # change one option: that stage, the bundle and the runs downstream rerun, nothing else
@@ -101,7 +114,7 @@ def test_pipeline_skips_unchanged_and_reruns_changed(first_run, datasets_dir):
     assert res.exit_code == 0, res.output
     third = json.loads(res.stdout)
     ran = {s["name"] for s in third["stages"] if not s["skipped"]}
-    assert ran == {"build-tables", "bundle build", "emulate short"}
+    assert ran == {"build-tables", "bundle build", "emulate short", "report"}
     assert third["bundle"]["version"] == 2
     from rptcal.bundle import load
 
@@ -156,3 +169,47 @@ def test_fig6_draws_the_drivetrain_table_where_both_machines_were_measured(first
         assert len(lines) == 1
         x = lines[0].get_xdata()
         assert x.min() > 0.0 and x.max() == pytest.approx(157.2, abs=0.1)
+
+
+def _chromium() -> str | None:
+    import shutil
+
+    for name in ("chromium", "chromium-browser", "google-chrome", "chrome"):
+        if (path := shutil.which(name)) is not None:
+            return path
+    return None
+
+
+def _broken_images(browser: str, page: Path, tmp: Path) -> tuple[int, int]:
+    """(images, broken images) of ``page`` as headless Chromium renders it."""
+    import re
+    import subprocess
+
+    probe = ("<script>window.addEventListener('load',()=>{const im=[...document.images];"
+             "document.body.setAttribute('data-images',im.length);document.body.setAttribute("
+             "'data-broken',im.filter(i=>!(i.complete&&i.naturalWidth>0)).length)})</script>")
+    copy = tmp / "probe.html"
+    copy.write_text(page.read_text(encoding="utf-8").replace("</body>", probe + "</body>"),
+                    encoding="utf-8")
+    res = subprocess.run([browser, "--headless", "--no-sandbox", "--disable-gpu",
+                          "--virtual-time-budget=20000", "--dump-dom", copy.as_uri()],
+                         capture_output=True, text=True, timeout=180)
+    m = re.search(r'data-images="(\d+)" data-broken="(\d+)"', res.stdout)
+    assert m, f"no result from {browser}: {res.stderr[-500:]}"
+    return int(m.group(1)), int(m.group(2))
+
+
+def test_report_opens_in_chromium_with_every_figure(first_run, tmp_path):
+    browser = _chromium()
+    if browser is None:
+        pytest.skip("Chromium is not installed (apt-get install chromium): the headless "
+                    "rendering check of the report needs it")
+    _, _, summary = first_run
+    index = Path(summary["report"])
+    n_fig = index.read_text(encoding="utf-8").count("<figure ")
+    images, broken = _broken_images(browser, index, tmp_path)
+    assert images == n_fig >= 6 and broken == 0
+    # the probe itself sees a broken image
+    bad = tmp_path / "bad.html"
+    bad.write_text('<html><body><img src="data:image/png;base64,AAAA"></body></html>')
+    assert _broken_images(browser, bad, tmp_path) == (1, 1)

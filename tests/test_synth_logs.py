@@ -386,7 +386,7 @@ def test_cli_json_and_summary(tmp_path, monkeypatch):
     res = CliRunner().invoke(app, ["synth", str(tmp_path / "out"), "--seed", "2", "--json"])
     assert res.exit_code == 0, res.stderr
     summary = json.loads(res.stdout)
-    assert set(summary) == {"files", "truth"}
+    assert set(summary) == {"files", "truth", "output", "warnings", "units"}
     assert [Path(p).name for p in summary["files"]] == list(OUTPUT_FILES)
     assert summary["truth"] == json.loads((tmp_path / "out" / "truth.json").read_text())
     assert summary["truth"]["seed"] == 2

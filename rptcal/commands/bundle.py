@@ -14,6 +14,7 @@ from typing import Any
 from rptcal import bundle as _bundle
 from rptcal.commands.outputs import check_output
 from rptcal.console import info, warn
+from rptcal.units import unit_of
 
 __all__ = ["bundle_build", "bundle_inspect", "bundle_validate", "bundle_diff", "bundle_export"]
 
@@ -64,6 +65,19 @@ def bundle_build(fragments: Sequence[str | Path], *, rig: str | Path, name: str,
     return result.summary()
 
 
+def _v(x: Any, digits: int = 4) -> str:
+    """A value of ``bundle diff``: ``absent`` for a missing (None or NaN) value."""
+    if x is None or (isinstance(x, float) and math.isnan(x)):
+        return "absent"
+    return _g(x, digits)
+
+
+def _unit(name: str) -> str:
+    """`` [unit]`` of a bundle item for human output ('' when dimensionless or unknown)."""
+    u = unit_of(name)
+    return f" [{u}]" if u not in (None, "1") else ""
+
+
 def _format_param(value: Any) -> str:
     if isinstance(value, dict) and "value" in value:
         return f"{_g(value['value'])} ± {_g(value['std'], 2)}"
@@ -110,13 +124,14 @@ def bundle_inspect(path: str | Path) -> dict[str, Any]:
                         ", ".join(f"{a} {_g(b)}" for a, b in seg.items()) if isinstance(seg, dict)
                         else _g(seg) for seg in v))
                 else:
-                    parts.append(f"{k} {_g(v)}")
+                    parts.append(f"{k} {_g(v)}{_unit(k)}")
             info(f"  rig.{section}: " + ", ".join(parts))
     for gp, g in s["groups"].items():
-        params = ", ".join(f"{k} = {_format_param(v)}" for k, v in g["parameters"].items())
+        params = ", ".join(f"{k} = {_format_param(v)}{_unit(k)}"
+                           for k, v in g["parameters"].items())
         info(f"  {gp}: {params}" if params else f"  {gp}:")
         for name, d in g["datasets"].items():
-            info(f"      {_format_dataset(name, d)}")
+            info(f"      {_format_dataset(name, d)}{_unit(name)}")
     if s["groups_missing"]:
         info(f"  absent: {', '.join(s['groups_missing'])}")
     for u in s["unresolved"]:
@@ -193,10 +208,11 @@ def bundle_diff(a: str | Path, b: str | Path) -> dict[str, Any]:
     info(f"{a} → {b}" + (" (same content apart from created, version, parent)"
                           if d["same_content"] else ""))
     for k, v in d["bundle"].items():
-        info(f"  {k}: {_g(v['old'])} → {_g(v['new'])}")
+        info(f"  {k}: {_v(v['old'])} → {_v(v['new'])}")
     for p in d["parameters"]:
         rel = f" ({p['rel_change'] * 100:+.3g} %)" if p.get("rel_change") is not None else ""
-        info(f"  {p['group']} {p['name']}: {_g(p['old'], 6)} → {_g(p['new'], 6)}{rel}")
+        info(f"  {p['group']} {p['name']}: {_v(p['old'], 6)} → {_v(p['new'], 6)}"
+             f"{_unit(p['name'])}{rel}")
     for t in d["tables"]:
         where = f"  {t['group']} {t['name']}"
         if t["shape_changed"]:
@@ -206,7 +222,7 @@ def bundle_diff(a: str | Path, b: str | Path) -> dict[str, Any]:
             if t["n_became_nan"] or t["n_became_finite"]:
                 nan = f"; {t['n_became_nan']} became NaN, {t['n_became_finite']} became finite"
             info(f"{where}: max |Δ| {_g(t['max_abs_change'])} at {t['at']} "
-                 f"({_g(t['old'], 6)} → {_g(t['new'], 6)}), {t['n_changed']} element(s) "
+                 f"({_v(t['old'], 6)} → {_v(t['new'], 6)}), {t['n_changed']} element(s) "
                  f"changed{nan}")
         else:
             info(f"{where}: {t['n_changed']} element(s) changed")

@@ -241,7 +241,8 @@ def calibrate_dtc(logs: list[str | os.PathLike], *, output: str | os.PathLike,
         n = sum(g.n_steps for g in found)
         lag = sum(g.lag * g.n_steps for g in found) / n
         std = math.sqrt(sum((g.lag_std * g.n_steps) ** 2 for g in found)) / n
-        j_im = float(np.nanmedian([g.J_im for g in found]))
+        j_ims = [g.J_im for g in found if math.isfinite(g.J_im)]
+        j_im = float(np.median(j_ims)) if j_ims else math.nan
         lag_found[r] = (lag, std, j_im, n)
         node = groups[f"/dtc/runner{r}"]
         node.attrs["drive_lag"] = lag

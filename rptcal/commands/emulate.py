@@ -163,6 +163,11 @@ def emulate(bundle: str | os.PathLike, *, scenario: str | os.PathLike,
     info(f"{sc.source}: {sc.mode} mode, fallhead {sc.fallhead:g} m, {sc.duration:g} s at "
          f"dt = {sc.dt * 1e3:g} ms ({sc.n_steps} steps)"
          + (f", release at {sc.release_at:g} s" if sc.release_at is not None else ""))
+    from rptcal.integrator import kernel_cache_cold
+
+    if kernel_cache_cold("closed_loop"):
+        info("emulate: compiling the emulator kernels (first run after install or update, "
+             "about 20 s; later runs load them from the cache) …")
     run = simulate(sc, params, rig_plant, progress=progress)
     run.meta["bundle"] = str(bundle)
 

@@ -1,4 +1,4 @@
-"""``rptcal report``: a self-contained HTML report of a bundle and its emulation runs."""
+"""``rptcal report``: one self-contained HTML file reporting a bundle and its emulation runs."""
 
 from __future__ import annotations
 
@@ -8,10 +8,11 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from rptcal.commands.outputs import MARKER, check_output_folder, write_marker
-from rptcal.console import info
+from rptcal.commands.outputs import check_output_folder, write_marker
+from rptcal.console import Progress, info
 from rptcal.errors import InputError, OutputExistsError
 from rptcal.io.atomic import atomic_dir
+from rptcal.provenance import file_sha256
 from rptcal.report import html as H
 
 
@@ -33,9 +34,61 @@ def _legacy_report(folder: Path) -> set[str] | None:
     return files if "<title>rptcal report" in head else None
 
 
-def _save(fig, folder: Path, name: str) -> str:
-    fig.savefig(folder / f"{name}.png", dpi=110)
-    return f"figures/{name}.png"
+class _Figures:
+    """The report's figures: rendered to PNG in memory, embedded in the page, named uniquely."""
+
+    def __init__(self) -> None:
+        self.names: list[str] = []
+
+    def add(self, fig, name: str, caption: str, note: str = "") -> str:
+        base, k = name, 2
+        while name in self.names:
+            name, k = f"{base}_{k}", k + 1
+        self.names.append(name)
+        png = H.png_bytes(fig)
+        fig.clear()
+        return H.embedded_figure(png, caption, name, note)
+
+
+def display_path(path: str | os.PathLike, bases: Sequence[str | os.PathLike] = ()) -> str:
+    """A path as the report shows it: relative to a base folder, never an absolute local path.
+
+    Parameters
+    ----------
+    path : path
+        The path (as recorded, e.g. in the provenance).
+    bases : sequence of path
+        Folders to show it relative to, first match wins (the project folder, the current
+        folder).
+
+    Returns
+    -------
+    str
+        The relative path (POSIX separators) when ``path`` lies under a base (or is relative
+        already), else ``…/`` and its last two parts.
+    """
+    p = Path(str(path))
+    if not p.is_absolute():
+        return p.as_posix()
+    real = Path(os.path.realpath(p))
+    for b in bases:
+        root = Path(os.path.realpath(b))
+        if real == root or root in real.parents:
+            return real.relative_to(root).as_posix() or "."
+    return "…/" + "/".join(p.parts[-2:])
+
+
+def display_command(command: str, bases: Sequence[str | os.PathLike] = ()) -> str:
+    """A recorded command line with its absolute paths shown as :func:`display_path` does."""
+    out = []
+    for tok in str(command).split(" "):
+        key, sep, val = tok.partition("=")
+        if tok.startswith("/"):
+            tok = display_path(tok, bases)
+        elif sep and val.startswith("/"):
+            tok = f"{key}={display_path(val, bases)}"
+        out.append(tok)
+    return " ".join(out)
 
 
 def _truth_value(truth: dict | None, *keys: str) -> float | None:
@@ -92,7 +145,10 @@ def _param_rows(bundle, truth: dict | None) -> tuple[list[list[Any]], list[str]]
 
 
 def _tables_rows(bundle) -> list[list[Any]]:
+    """Per mode and runner: the sizes, ranges and stability range of the C_h, η tables."""
     import numpy as np
+
+    from rptcal.report.tables_plot import line_points
 
     rows = []
     for mode in ("pump", "turbine"):
@@ -102,11 +158,30 @@ def _tables_rows(bundle) -> list[list[Any]]:
                 continue
             d = g.datasets
             lam, z = np.asarray(d["lambda"]), np.asarray(d["zeta"])
-            rows.append([f"{mode} runner{r}", f"{len(z)} × {len(lam)}",
+            ch = np.asarray(d["Ch"], dtype=float)
+            per_line = []
+            for j in range(z.size):
+                ok = np.isfinite(ch[j])
+                per_line.append(len(line_points(lam[ok], ch[j][ok])) if ok.any() else 0)
+            lmin = np.asarray(d.get("lambda_min", [np.nan]), dtype=float)
+            lmax = np.asarray(d.get("lambda_max", [np.nan]), dtype=float)
+            width = lmax - lmin
+            rows.append([f"{mode} runner{r}",
+                         H.Raw(f"{z.size} ζ lines, {lam.size} λ breakpoints (union of the lines)"),
                          H.Raw(f"{lam.min():.3g} – {lam.max():.3g}"),
-                         H.Raw(", ".join(f"{v:.3g}" for v in z)), g.attrs.get("n_runs"),
-                         g.attrs.get("fit_rmse_Ch"), g.attrs.get("fit_rmse_eta")])
+                         H.Raw(", ".join(f"{v:.3g}" for v in z)),
+                         H.Raw(f"{min(per_line)} – {max(per_line)}" if per_line else "–"),
+                         H.Raw(f"{np.nanmin(width):.3g} – {np.nanmax(width):.3g}"),
+                         g.attrs.get("n_runs"),
+                         H.Raw(f"{int(g.attrs.get('n_excluded', 0))} / "
+                               f"{int(g.attrs.get('n_duplicates', 0))}"),
+                         H.Raw("yes (scattered set)" if g.attrs.get("resampled") else "no")])
     return rows
+
+
+_TABLES_HEADER = ["table", "size", "λ range", "ζ lines", "points per ζ line",
+                  "stable λ span per line (λ_max − λ_min)", "CFD runs",
+                  "excluded / duplicates", "resampled"]
 
 
 def _dtc_rows(bundle) -> list[list[Any]]:
@@ -126,7 +201,7 @@ def _dtc_rows(bundle) -> list[list[Any]]:
     return rows
 
 
-def _run_section(bundle, path: Path, figdir: Path, idx: int) -> str:
+def _run_section(bundle, path: Path, figs_out: _Figures, bases: Sequence[Path]) -> str:
     from rptcal.friction import LinearFriction
     from rptcal.report.figures import run_figures
     from rptcal.runtime.run import Run
@@ -140,7 +215,8 @@ def _run_section(bundle, path: Path, figdir: Path, idx: int) -> str:
                            for g in fa)
     run = Run.read(path, J_a=J_a, friction_a=friction_a)
     name = path.stem
-    parts = [f"<h3>{H.esc(name)}</h3><p class=\"meta\">{H.esc(path)} — {len(run)} steps</p>"]
+    parts = [f"<h3>{H.esc(name)}</h3><p class=\"meta\">{H.esc(display_path(path, bases))} — "
+             f"{len(run)} steps, SHA-256 <code>{file_sha256(path)[:16]}…</code></p>"]
     tr = run.tracking()
     sel = tr.get("before_release", tr)
     parts.append(H.table(
@@ -169,7 +245,8 @@ def _run_section(bundle, path: Path, figdir: Path, idx: int) -> str:
             [[f"{s['t_start']:.2f}–{s['t_end']:.2f}", s["omega1"], s["omega2"], s["Q"],
               s["Q_ref_model"], s["tau_h1"], s["tau_h2"], s["tau_r1"], s["tau_r2"]] for s in steady]))
     fid = run.fidelity()
-    parts.append(f"<p>Plant: <code>{H.esc(fid['plant'])}</code>"
+    plant = fid["plant"] if fid["plant"] == "bundle" else display_path(fid["plant"], bases)
+    parts.append(f"<p>Plant: <code>{H.esc(plant)}</code>"
                  + (" — built from the bundle itself, so calibration errors cancel and are "
                     "invisible here" if fid["plant"] == "bundle" else " (independent of the bundle)")
                  + f"; estimator: {H.esc(fid['estimator'] or '?')}"
@@ -194,22 +271,38 @@ def _run_section(bundle, path: Path, figdir: Path, idx: int) -> str:
               H.verdict(max(n["omega1_std"] - n["omega1_std_ref_model"],
                             n["omega2_std"] - n["omega2_std_ref_model"]) <= 0.02,
                         "(+0.02 rad/s)")] for n in fid["noise"]]))
+    from rptcal.report.emulate_plot import FILTER_WINDOW, flow_floor_note
+
     figs = run_figures(bundle, run, name)
-    for key, caption in (("fig9", "Speeds, hydraulic torques τ_h and runner torque setpoints τ_r, "
-                                  "emulated (solid) against the hydraulic-setup reference model"),
-                         ("fig10", "DTC calibration over the constant-speed segments: setpoint τ_r, "
-                                   "calibrated setpoint τ̂*, measured torque"),
+    floor = flow_floor_note(run)
+    notes = {"fig9": floor["text"] if floor is not None else ""}
+    for key, caption in (("fig9", "Speeds; the hydraulic torques τ_h (dashed, on top) over the "
+                                  "runner torque setpoints τ̂_r of eq. (9) (raw 1 kHz band, and "
+                                  f"a {FILTER_WINDOW * 1e3:g} ms moving mean); their difference "
+                                  "τ̂_r − τ_h, which is the inertia torque (J_b − J_a)·dω/dt in "
+                                  "the transients and the friction term τ_fb − τ_fa (dotted) in "
+                                  "steady state; the flow rate. Emulated (solid) against the "
+                                  "hydraulic-setup reference model (dotted)."),
+                         ("fig10", "DTC calibration per speed setpoint (the constant-speed "
+                                   "segments, means over each settled window): setpoint τ̂_r, "
+                                   "calibrated setpoint τ̂*_r and delivered torque τ side by side, "
+                                   "and their deviations from τ̂_r. "
+                                   + ("The delivered torque comes from an independent plant."
+                                      if run.meta.get("plant", "bundle") != "bundle" else
+                                      "The delivered torque comes from the bundle's own DTC error "
+                                      "map, so this check is circular: it cannot show a "
+                                      "calibration error.")),
                          ("frequency", "Apparent inertia Im Z/ω and damping Re Z of the drivetrain "
                                        "under the multisine, Z = (τ_h − τ_m)/ω: emulated against "
                                        "the hydraulic setup, with J_a ± 5 %")):
         if figs.get(key) is not None:
-            parts.append(H.figure(_save(figs[key], figdir, f"run{idx}_{key}"), f"{name}: {caption}"))
+            parts.append(figs_out.add(figs[key], f"{name}_{key}", caption, notes.get(key, "")))
     return "".join(parts)
 
 
 def report(bundle: str | os.PathLike, runs: Sequence[str | os.PathLike] = (), *,
            output: str | os.PathLike, truth: str | os.PathLike | None = None,
-           force: bool = False) -> dict[str, Any]:
+           force: bool = False, base: str | os.PathLike | None = None) -> dict[str, Any]:
     """Write the HTML report of a bundle and its runs (``rptcal report``).
 
     Parameters
@@ -219,23 +312,28 @@ def report(bundle: str | os.PathLike, runs: Sequence[str | os.PathLike] = (), *,
     runs : sequence of path
         Run files written by ``rptcal emulate`` (CSV, Parquet or HDF5).
     output : path
-        The report folder; ``index.html`` and ``figures/*.png`` are written there. The folder is
-        assembled beside it and renamed into place, so a failed run leaves nothing behind.
+        The report folder; it receives one self-contained ``index.html`` (every figure embedded
+        as a PNG) and the output marker. The folder is assembled beside it and renamed into
+        place, so a failed run leaves nothing behind.
     truth : path, optional
         ``truth.json`` of synthetic data: the identified parameters are compared with it.
     force : bool
-        Replace an existing report folder.
+        Replace an existing report folder (an earlier report only).
+    base : path, optional
+        Folder the report shows paths relative to (the project folder); default the current
+        folder. Paths outside it are shown by their last two parts, with their SHA-256.
 
     Returns
     -------
     dict
-        ``index`` (path of index.html) and ``figures`` (their paths).
+        ``index`` and ``output`` (path of index.html), ``figures`` (the names of the embedded
+        figures, e.g. ``pump_fig9``) and ``bytes`` (size of index.html).
     """
     import matplotlib
 
     matplotlib.use("Agg")
-    from rptcal import __version__
     from rptcal.bundle import load
+    from rptcal.provenance import creator_version
     from rptcal.report import figures as F
 
     out = Path(output)
@@ -256,10 +354,13 @@ def report(bundle: str | os.PathLike, runs: Sequence[str | os.PathLike] = (), *,
             raise InputError(f"{truth}: file not found") from None
         except json.JSONDecodeError as exc:
             raise InputError(f"{truth}: not valid JSON (line {exc.lineno}: {exc.msg})") from None
+    bases = [Path(base)] if base is not None else []
+    bases.append(Path.cwd())
+    version = creator_version()
 
-    with atomic_dir(out, force=force) as tmp:
-        figdir = tmp / "figures"
-        figdir.mkdir()
+    figs = _Figures()
+    progress = Progress("report", 5 + len(run_paths))
+    with progress, atomic_dir(out, force=force) as tmp:
         a = b.attrs
         sections: list[tuple[str, str, str]] = []
         intro = ""
@@ -271,27 +372,38 @@ def report(bundle: str | os.PathLike, runs: Sequence[str | os.PathLike] = (), *,
         sections.append(("parameters", "Identified parameters",
                          intro + (H.table(header, rows) if rows else "<p>No friction or inertia "
                                   "groups in this bundle.</p>")))
+        progress.advance()
 
         body = ""
         if (fig := F.tables_figure(b)) is not None:
-            body += H.table(["table", "ζ × λ", "λ range", "ζ lines", "runs", "RMSE C_h", "RMSE η"],
-                            _tables_rows(b))
-            body += H.figure(_save(fig, figdir, "fig4_tables"),
+            body += H.table(_TABLES_HEADER, _tables_rows(b), left=2)
+            body += ("<p>Size: the λ breakpoints are the union of every ζ line's own points (a "
+                     "line is NaN outside its stability limits), not a measured grid. Points per "
+                     "line: the ends and bends of each line, i.e. the CFD runs it was built from. "
+                     "The bundle holds the tables only, so their agreement with the CFD runs "
+                     "(exact at the runs by construction) is not re-checked here.</p>")
+            body += figs.add(fig, "fig4_tables",
                              "Head coefficient C_h and efficiency η against λ (each runner on its "
-                             "own λ), one line per ζ; each line ends at its stability limits.")
+                             "own λ), one line per ζ; markers: each line's own points (its ends "
+                             "and bends, the CFD runs it was built from); black triangles joined "
+                             "by a dashed line: the stability limits λ_min, λ_max per ζ.")
         sections.append(("tables", "C_h / η tables (Fig. 4)", body or "<p>No tables.</p>"))
+        progress.advance()
 
         body = ""
         if (fig := F.friction_figure(b)) is not None:
-            body += H.figure(_save(fig, figdir, "fig6_friction"),
-                             "Friction torque against speed: plateau means with ±1 std error bars, "
-                             "eq. (10) fits (hydraulic) and 1D tables (emulator).")
+            body += figs.add(fig, "fig6_friction",
+                             "Friction torque against speed: plateau means, with error bars of "
+                             "±1 standard deviation of the torque samples on each plateau (the "
+                             "plateau's scatter, not the standard error of its mean, which is "
+                             "smaller by √n); eq. (10) fits (hydraulic) and 1D tables (emulator).")
         for setup, fig in F.coastdown_figures(b).items():
-            body += H.figure(_save(fig, figdir, f"coastdown_{setup}"),
+            body += figs.add(fig, f"coastdown_{setup}",
                              f"Coast-downs of the {setup} setup: measured speed and the model "
                              "trajectories with J of eq. (11) and J_fit.")
         sections.append(("friction", "Friction and inertia (Fig. 6, eq. 11)",
                          body or "<p>No friction or inertia groups.</p>"))
+        progress.advance()
 
         body = ""
         dtc_rows = _dtc_rows(b)
@@ -300,28 +412,41 @@ def report(bundle: str | os.PathLike, runs: Sequence[str | os.PathLike] = (), *,
                              "raw RMS error [N·m]", "calibrated RMS error (CV) [N·m]", "target"],
                             dtc_rows)
         if (fig := F.dtc_figure(b)) is not None:
-            body += H.figure(_save(fig, figdir, "fig8_dtc_error"),
+            body += figs.add(fig, "fig8_dtc_error",
                              "Measured DTC torque error ε = τ − τ̂ against speed, one line per "
-                             "setpoint; motoring and generating panels.")
+                             "setpoint, per runner; turbine mode (IM motoring, τ̂·ω ≥ 0) and pump "
+                             "mode (IM generating, τ̂·ω < 0) as in the paper; the orange line is "
+                             "−τ_f,IM(ω), the error of an ideal drive (the sensor reads the "
+                             "air-gap torque minus the IM friction of Fig. 6).")
         sections.append(("dtc", "DTC calibration (Fig. 8)", body or "<p>No DTC group.</p>"))
+        progress.advance()
 
         if run_paths:
-            body = "".join(_run_section(b, p, figdir, i) for i, p in enumerate(run_paths, 1))
-            sections.append(("emulation", "Emulation runs (Fig. 9, 10)", body))
+            parts = []
+            for p in run_paths:
+                parts.append(_run_section(b, p, figs, bases))
+                progress.advance()
+            sections.append(("emulation", "Emulation runs (Fig. 9, 10)", "".join(parts)))
 
         prov = b.provenance
         sections.append(("provenance", "Provenance", H.table(
             ["input", "SHA-256", "fragment", "command", "rptcal"],
-            [[r.path, r.sha256[:16] + "…", r.fragment, r.command, r.creator_version] for r in prov],
-            left=5)))
+            [[display_path(r.path, bases), r.sha256[:16] + "…", display_path(r.fragment, bases),
+              display_command(r.command, bases), r.creator_version] for r in prov],
+            left=5) + "<p class=\"meta\">Paths relative to the project folder (or the folder "
+            "the report was made in); the SHA-256 identifies each input.</p>"))
         meta = (f"bundle <code>{H.esc(b.path.name)}</code> · version {H.esc(a.get('version'))} · "
                 f"content SHA-256 <code>{H.esc(str(a.get('content_sha256', ''))[:16])}…</code> · "
                 f"created {H.esc(a.get('created', ''))} · by rptcal {H.esc(a.get('creator_version', ''))}"
-                f" · report by rptcal {H.esc(__version__)}")
+                f" · report by rptcal {H.esc(version)}")
         title = f"rptcal report — {a.get('name', b.path.stem)} v{a.get('version', '?')}"
-        (tmp / "index.html").write_text(H.page(title, meta, sections), encoding="utf-8")
-        figs = sorted(p.name for p in figdir.iterdir())
-        write_marker(tmp, "report", [p.relative_to(tmp).as_posix() for p in tmp.rglob("*")
-                                     if p.is_file() and p.name != MARKER], merge=False)
-    info(f"report: {out / 'index.html'} ({len(figs)} figures)")
-    return {"index": str(out / "index.html"), "figures": [str(out / "figures" / f) for f in figs]}
+        page = H.page(title, meta, sections)
+        (tmp / "index.html").write_text(page, encoding="utf-8")
+        write_marker(tmp, "report", ["index.html"], merge=False)
+        progress.advance()
+    index = out / "index.html"
+    info(f"report: {index} (one self-contained HTML file, {len(figs.names)} figures embedded, "
+         f"{len(page.encode()) / 1e6:.1f} MB)")
+    return {"index": str(index), "output": str(index), "figures": list(figs.names),
+            "bytes": len(page.encode())}
+

@@ -43,12 +43,23 @@ def key_path(output: Path) -> Path:
     return output.with_name(output.name + ".key")
 
 
-def is_fresh(output: Path, key: str) -> bool:
-    """True when ``output`` exists and was made with the same key."""
-    kp = key_path(output)
+def is_fresh(output: Path, key: str, *, key_file: Path | None = None) -> bool:
+    """True when ``output`` exists and was made with the same key.
+
+    Parameters
+    ----------
+    output : Path
+        The stage's output.
+    key : str
+        The key of this run (:func:`stage_key`).
+    key_file : Path, optional
+        Where the key is kept, when not beside the output (:func:`key_path`).
+    """
+    kp = key_file if key_file is not None else key_path(output)
     return output.exists() and kp.exists() and kp.read_text().strip() == key
 
 
-def remember(output: Path, key: str) -> None:
-    """Record the key of a finished stage beside its output."""
-    atomic_write_text(key_path(output), key + "\n", force=True)
+def remember(output: Path, key: str, *, key_file: Path | None = None) -> None:
+    """Record the key of a finished stage beside its output (or in ``key_file``)."""
+    kp = key_file if key_file is not None else key_path(output)
+    atomic_write_text(kp, key + "\n", force=True)

@@ -41,9 +41,9 @@ class _Runner:
         self.work = project.work
 
     def stage(self, name: str, output: Path, inputs: list[Path], options: dict[str, Any],
-              run: Callable[[], Any]) -> Path:
+              run: Callable[[], Any], *, key_file: Path | None = None) -> Path:
         key = stage_key(name, inputs, options)
-        if not self.force and is_fresh(output, key):
+        if not self.force and is_fresh(output, key, key_file=key_file):
             info(f"pipeline: {name}: inputs and options unchanged, skipped ({output.name})")
             self.results.append(StageResult(name, output, True, 0.0))
             return output
@@ -51,7 +51,7 @@ class _Runner:
         t0 = time.perf_counter()
         run()
         dt = time.perf_counter() - t0
-        remember(output, key)
+        remember(output, key, key_file=key_file)
         info(f"pipeline: {name}: done in {dt:.1f} s → {output}")
         self.results.append(StageResult(name, output, False, dt))
         return output
@@ -78,7 +78,11 @@ def _work_files(project: Project) -> list[str]:
         names += [f"runs/{scen.stem}.parquet" for scen in opt["scenarios"]]
     keys = [key_path(Path(n)).as_posix() for n in names]
     runs = [n[: -len(".parquet")] + ".json" for n in names if n.startswith("runs/")]
-    return [*names, *keys, *runs]
+    return [*names, *keys, *runs, REPORT_KEY]
+
+
+#: The report's cache key, in the work folder (the report folder holds only the report).
+REPORT_KEY = "report.key"
 
 
 def _legacy_work(folder: Path) -> set[str] | None:
@@ -115,15 +119,18 @@ def _check_folders(project: Project) -> None:
     write_marker(project.work, "pipeline", files)
 
 
-def run_pipeline(project_file: str | Path, *, force: bool = False) -> dict[str, Any]:
+def run_pipeline(project_file: str | Path, *, rerun: bool = False,
+                 force: bool | None = None) -> dict[str, Any]:
     """Run the main job of a project file (``rptcal pipeline``).
 
     Parameters
     ----------
     project_file : str or Path
         The project TOML (see :mod:`rptcal.pipeline.project`).
-    force : bool
-        Rerun every stage even when its inputs are unchanged.
+    rerun : bool
+        Rerun every stage (the report included) even when its inputs are unchanged.
+    force : bool, optional
+        Deprecated name of ``rerun`` (kept for one release).
 
     Returns
     -------
@@ -140,13 +147,15 @@ def run_pipeline(project_file: str | Path, *, force: bool = False) -> dict[str, 
     from rptcal.commands.identify_inertia import identify_inertia
     from rptcal.commands.report import report
 
+    if force is not None:
+        rerun = rerun or bool(force)
     project = load_project(project_file)
     if project.rig is None:
         raise ConfigError(f"{project.path}: 'project.rig' is required to build a bundle")
     for reason in project.skipped.values():
         info(f"pipeline: {reason}")
     _check_folders(project)
-    r = _Runner(project, force=force)
+    r = _Runner(project, force=rerun)
     work = project.work
     rig = project.rig
     fragments: list[Path] = []
@@ -251,10 +260,15 @@ def run_pipeline(project_file: str | Path, *, force: bool = False) -> dict[str, 
             runs[scen.stem] = {"path": str(out), **json.loads(summary_path.read_text())}
             run_paths.append(out)
 
+    # the report: skipped when the bundle, the runs and the truth are unchanged (by SHA-256)
     report_dir = project.reports / project.name
-    t0 = time.perf_counter()
-    rep = report(bundle_path, run_paths, output=report_dir, truth=project.truth, force=True)
-    info(f"pipeline: report: done in {time.perf_counter() - t0:.1f} s → {rep['index']}")
+    index = report_dir / "index.html"
+    rep_inputs = [bundle_path, *run_paths, *([project.truth] if project.truth else [])]
+    r.stage("report", index, rep_inputs, {"base": str(project.path.parent)},
+            lambda: report(bundle_path, run_paths, output=report_dir, truth=project.truth,
+                           force=True, base=project.path.parent),
+            key_file=work / REPORT_KEY)
+    rep = {"index": str(index)}
     return {
         "bundle": {"path": str(bundle_path), "version": int(meta["version"]),
                    "content_sha256": meta["content_sha256"]},

@@ -15,6 +15,7 @@ from matplotlib.axes import Axes
 from matplotlib.cm import ScalarMappable
 from matplotlib.colors import Normalize
 from matplotlib.figure import Figure
+from matplotlib.ticker import MaxNLocator
 
 __all__ = ["plot_torque_error", "plot_calibration_check", "plot_dtc_summary"]
 
@@ -22,10 +23,14 @@ _CMAP = "viridis"
 
 
 def plot_torque_error(omega, tau_set, error, *, filled=None, points=None,
+                      im_friction=None, runner: str | None = None,
                       axes: Sequence[Axes] | None = None, title: str | None = None) -> Figure:
     """The torque error ε = τ − τ̂ against ω, one line per setpoint (paper Fig. 8).
 
-    Two panels: motoring (τ̂·ω ≥ 0) and generating (τ̂·ω < 0).
+    Two panels, named as in the paper: turbine mode (the IM motoring, τ̂·ω ≥ 0) and pump mode
+    (the IM generating, τ̂·ω < 0). With ``im_friction`` each panel also shows the error an ideal
+    drive would have, −τ_f,IM(ω): the sensor between the IM and the AF-PMSM reads the air-gap
+    torque minus the IM friction (the paper's comparison with the IM friction of Fig. 6).
 
     Parameters
     ----------
@@ -39,10 +44,15 @@ def plot_torque_error(omega, tau_set, error, *, filled=None, points=None,
         Cells without a measurement (drawn with open markers).
     points : tuple of array_like, optional
         ``(omega, tau_set, error)`` of the individual segments, drawn as small dots [SI].
+    im_friction : tuple of array_like, optional
+        ``(omega, tau_f)``, the IM friction table of the emulator setup [rad/s], [N·m]; drawn
+        as −τ_f,IM(ω) (linear interpolation, constant beyond the table ends).
+    runner : str, optional
+        Drivetrain name (``"runner1"``), put in front of each panel title.
     axes : pair of Axes, optional
-        Draw into these (motoring, generating) instead of a new figure.
+        Draw into these (turbine mode, pump mode) instead of a new figure.
     title : str, optional
-        Figure (or first panel) title.
+        Figure title.
 
     Returns
     -------
@@ -56,18 +66,19 @@ def plot_torque_error(omega, tau_set, error, *, filled=None, points=None,
     if axes is None:
         fig = Figure(figsize=(11, 4.2), layout="constrained")
         axes = fig.subplots(1, 2, sharey=True)
-        if title:
-            fig.suptitle(title)
     else:
         fig = axes[0].figure
-        if title:
-            fig.suptitle(title)
     norm = Normalize(vmin=float(s.min()), vmax=float(s.max()) if s.max() > s.min() else
                      float(s.min()) + 1.0)
     cmap = colormaps[_CMAP]
     # Motoring where τ̂·ω ≥ 0; a setpoint within round-off of zero counts as zero (motoring).
     s_zero = np.abs(s) <= 1e-9 * max(1.0, float(np.abs(s).max()))
     motoring = (s[:, None] * w[None, :] >= 0.0) | s_zero[:, None]
+    if im_friction is not None:
+        fw = np.asarray(im_friction[0], dtype=float)
+        ft = np.asarray(im_friction[1], dtype=float)
+        order = np.argsort(fw)
+        fw, ft = fw[order], ft[order]
     for ax, sel, name in ((axes[0], motoring, "motoring"), (axes[1], ~motoring, "generating")):
         for i in range(s.size):
             cols = np.flatnonzero(sel[i])
@@ -87,13 +98,23 @@ def plot_torque_error(omega, tau_set, error, *, filled=None, points=None,
             pm = (ps * pw >= 0.0) | zero
             pk = pm if name == "motoring" else ~pm
             ax.plot(pw[pk], pe[pk], ".", color="0.55", ms=2.0, zorder=0)
+        if im_friction is not None and w.size:
+            grid = np.linspace(float(w.min()), float(w.max()), 200)
+            ax.plot(grid, -np.interp(grid, fw, ft), color="C1", lw=2.0, ls="-", zorder=4,
+                    label="−τ_f,IM(ω): IM friction (ideal drive)")
+            ax.legend(fontsize="x-small", loc="best")
         ax.axhline(0.0, color="0.7", lw=0.8, zorder=0)
         ax.set_xlabel("ω [rad/s]")
-        ax.set_title(f"{name} (τ̂·ω {'≥' if name == 'motoring' else '<'} 0)", fontsize="medium")
+        mode = "turbine mode (IM motoring" if name == "motoring" else "pump mode (IM generating"
+        head = f"{runner}: " if runner else ""
+        ax.set_title(f"{head}{mode}, τ̂·ω {'≥' if name == 'motoring' else '<'} 0)",
+                     fontsize="medium")
         ax.grid(True, alpha=0.3)
     axes[0].set_ylabel("ε = τ − τ̂ [N·m]")
     fig.colorbar(ScalarMappable(norm=norm, cmap=cmap), ax=list(axes), label="setpoint τ̂ [N·m]",
                  shrink=0.9)
+    if title:
+        fig.suptitle(title)
     return fig
 
 
@@ -151,15 +172,19 @@ def plot_calibration_check(desired, calibrated, measured, *, omega=None,
     top.plot(x, c, "x", ms=4, label="calibrated setpoint τ̂*_r")
     top.plot(x, m, ".", ms=4, label=measured_label)
     top.set_ylabel("torque [N·m]")
-    top.legend(fontsize="small")
+    top.legend(fontsize="small", loc="upper left", bbox_to_anchor=(1.005, 1.0), borderaxespad=0.0)
     top.grid(True, alpha=0.3)
     bottom.axhline(0.0, color="0.6", lw=0.8)
     bottom.plot(x, c - d, "x", ms=4, color="C1", label="τ̂*_r − τ̂_r")
     bottom.plot(x, m - d, ".", ms=4, color="C2", label=f"{measured_label} − τ̂_r")
     bottom.set_ylabel("deviation [N·m]")
     bottom.set_xlabel("case (ordered by ω, then τ̂_r)" if omega is not None else "case")
-    bottom.legend(fontsize="small")
+    bottom.legend(fontsize="small", loc="upper left", bbox_to_anchor=(1.005, 1.0),
+                  borderaxespad=0.0)
     bottom.grid(True, alpha=0.3)
+    for ax in axes:    # cases are categories: whole-number ticks, room for the end markers
+        ax.xaxis.set_major_locator(MaxNLocator(integer=True))
+        ax.margins(x=0.06, y=0.12)
     if omega is not None and w.size:
         # Mark where the speed changes.
         for k in np.flatnonzero(np.abs(np.diff(w)) > 1e-9 * max(1.0, float(np.abs(w).max()))):
@@ -196,7 +221,7 @@ def plot_dtc_summary(fits: Mapping[str, object]) -> Figure:
         ax_g = sub.add_subplot(grid[:, 1], sharey=ax_m)
         ax_v = sub.add_subplot(grid[0, 2])
         ax_d = sub.add_subplot(grid[1, 2], sharex=ax_v)
-        plot_torque_error(em.omega, em.tau_set, em.error, filled=em.filled,
+        plot_torque_error(em.omega, em.tau_set, em.error, filled=em.filled, runner=name,
                           points=(seg.omega, seg.tau_set, seg.error), axes=(ax_m, ax_g))
         ok = np.isfinite(fit.cv_setpoint)
         cal_txt = (f"{fit.calibrated_rmse:.3g}" if np.isfinite(fit.calibrated_rmse) else "n/a")

@@ -23,7 +23,8 @@ def tables_figure(bundle) -> Figure | None:
         return None
     tables = TableSet.from_fragment_tree(
         {k: v for k, v in bundle.tree.items() if k.startswith("/tables/")}, source=str(bundle.path))
-    return plot_tables(tables, title="C_h and η tables (Fig. 4 analogue)")
+    return plot_tables(tables, title="C_h and η tables (Fig. 4 analogue)", points=True,
+                       limits=True)
 
 
 def friction_figure(bundle) -> Figure | None:
@@ -102,10 +103,43 @@ def dtc_figure(bundle) -> Figure | None:
     axes = fig.subplots(len(groups), 2, sharey="row", squeeze=False)
     for (r, g), ax in zip(groups, axes, strict=True):
         d = g.datasets
+        fe = bundle.tree.get(f"/friction/emulator/runner{r}")
+        im = None
+        if fe is not None and "omega_im" in fe.datasets and "tau_im" in fe.datasets:
+            im = (fe.datasets["omega_im"], fe.datasets["tau_im"])
         plot_torque_error(d["omega_meas"], d["tau_set_meas"], d["error"], axes=list(ax),
-                          title=f"runner{r}")
-    fig.suptitle("DTC torque error ε = τ − τ̂ (Fig. 8 analogue)")
+                          im_friction=im, runner=f"runner{r}")
+    fig.suptitle("DTC torque error ε = τ − τ̂ (Fig. 8 analogue): turbine mode (IM motoring) and "
+                 "pump mode (IM generating)")
     return fig
+
+
+def eq9_friction_offset(bundle, run) -> dict[str, np.ndarray] | None:
+    """The friction term τ_fb − τ_fa of eq. (9) per sample of a run, from the bundle.
+
+    τ_fb is the bundle's resolved eq. (9) friction table (``omega_fb``, ``tau_fb``; else the
+    drivetrain table), τ_fa the hydraulic setup's eq. (10).
+
+    Returns
+    -------
+    dict or None
+        ``{"runner1": array, "runner2": array}`` [N·m], or None when a group is missing.
+    """
+    out = {}
+    for r in (1, 2):
+        ga = bundle.tree.get(f"/friction/hydraulic/runner{r}")
+        gb = bundle.tree.get(f"/friction/emulator/runner{r}")
+        if ga is None or gb is None or "alpha" not in ga.attrs:
+            return None
+        d = gb.datasets
+        key = ("omega_fb", "tau_fb") if "omega_fb" in d else ("omega", "tau")
+        if key[0] not in d:
+            return None
+        w = np.asarray(run[f"omega{r}"], dtype=float)
+        fb = FrictionTable(d[key[0]], d[key[1]])(w)
+        fa = LinearFriction(float(ga.attrs["alpha"]), float(ga.attrs["beta"]))(w)
+        out[f"runner{r}"] = np.asarray(fb, dtype=float) - np.asarray(fa, dtype=float)
+    return out
 
 
 def run_figures(bundle, run, name: str) -> dict[str, Figure]:
@@ -119,7 +153,8 @@ def run_figures(bundle, run, name: str) -> dict[str, Figure]:
     from rptcal.report.emulate_plot import plot_dtc_check, plot_emulation_run
 
     figs = {"fig9": plot_emulation_run(run, title=f"{name}: emulated vs hydraulic setup "
-                                                  "(Fig. 9 analogue)")}
+                                                  "(Fig. 9 analogue)",
+                                       friction_offset=eq9_friction_offset(bundle, run))}
     delivered = delivered_torque(bundle, run) if bundle.has("/dtc/runner1") else None
     plant = run.meta.get("plant", "bundle")
     check = ("the drive's true response (independent plant)" if plant != "bundle" else

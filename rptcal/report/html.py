@@ -1,12 +1,14 @@
 """The self-contained HTML report: parameter tables and figures of a bundle and its runs.
 
-The page is plain HTML with inline CSS; figures are PNG files in ``figures/`` beside ``index.html``
-(so the folder can be zipped or served as is, and opens offline in any browser).
+The page is one self-contained HTML file: inline CSS, and every figure embedded as a base64 PNG
+(``data:`` URI), so the file can be mailed or archived alone and opens offline in any browser.
 """
 
 from __future__ import annotations
 
+import base64
 import html
+import io
 import math
 from collections.abc import Mapping, Sequence
 from typing import Any
@@ -66,8 +68,37 @@ class Raw(str):
 
 
 def figure(src: str, caption: str) -> str:
+    """A figure whose image is at ``src`` (a URL or path)."""
     return (f'<figure><img src="{esc(src)}" alt="{esc(caption)}">'
             f"<figcaption>{esc(caption)}</figcaption></figure>")
+
+
+def png_bytes(fig, dpi: int = 110) -> bytes:
+    """Render a matplotlib figure to PNG bytes (no file)."""
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=dpi)
+    return buf.getvalue()
+
+
+def embedded_figure(png: bytes, caption: str, name: str, note: str = "") -> str:
+    """A figure with its PNG embedded as a ``data:`` URI.
+
+    Parameters
+    ----------
+    png : bytes
+        The PNG file.
+    caption : str
+        Caption (plain text).
+    name : str
+        Figure name, used as the element id (``pump_fig9``).
+    note : str
+        Extra caption text (plain text), e.g. an explanation of a feature of the figure.
+    """
+    data = base64.b64encode(png).decode("ascii")
+    extra = f"<br>{esc(note)}" if note else ""
+    return (f'<figure id="{esc(name)}"><img src="data:image/png;base64,{data}" '
+            f'alt="{esc(caption)}" data-name="{esc(name)}">'
+            f"<figcaption><b>{esc(name)}</b>: {esc(caption)}{extra}</figcaption></figure>")
 
 
 def verdict(ok: bool | None, text: str = "") -> Raw:

@@ -58,6 +58,7 @@ The derivation, its assumptions and the stability margin are in ``docs/inertia-e
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -146,6 +147,15 @@ def _kalman_gain(A: np.ndarray, C: np.ndarray, Q: np.ndarray, R: np.ndarray) -> 
 
 def design_observer(J_b: float, dt: float, *, bandwidth: float, angle_quantum: float,
                     shaft_noise: float, J_im: float | None) -> ObserverDesign:
+    """Discretise the load-observer model and compute its steady-state Kalman gains (cached:
+    sweeps build many emulators with the same design; see :func:`_design`)."""
+    return _design(float(J_b), float(dt), float(bandwidth), float(angle_quantum),
+                   float(shaft_noise), None if J_im is None else float(J_im))
+
+
+@functools.lru_cache(maxsize=256)
+def _design(J_b: float, dt: float, bandwidth: float, angle_quantum: float,
+            shaft_noise: float, J_im: float | None) -> ObserverDesign:
     """Discretise the load-observer model and compute its steady-state Kalman gains.
 
     Parameters
@@ -199,6 +209,8 @@ def design_observer(J_b: float, dt: float, *, bandwidth: float, angle_quantum: f
     else:
         K2 = np.zeros((n, 2))
     poles = np.linalg.eigvals((np.eye(4) - K1[:4] @ C1) @ A[:4, :4])
+    for arr in (A, B, K1, K2, poles):
+        arr.setflags(write=False)      # the design is cached and shared
     return ObserverDesign(A=A, B=B, K_angle=K1, K_shaft=K2, poles_angle=poles)
 
 
