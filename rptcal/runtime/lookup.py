@@ -63,7 +63,7 @@ class Pack:
     def append(self, values) -> int:
         """Append values; returns the offset of the first one."""
         off = len(self.data)
-        self.data.extend(float(v) for v in np.asarray(values, dtype=float).ravel())
+        self.data.extend(np.asarray(values, dtype=float).ravel().tolist())
         return off
 
     def buffer(self):
