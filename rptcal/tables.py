@@ -311,6 +311,21 @@ class Table2D:
         t = e / self._dz[j]
         return lo + t * (self._lo[j + 1] - lo), hi + t * (self._hi[j + 1] - hi)
 
+    def disjoint_lines(self) -> list[tuple[int, int]]:
+        """Neighbouring ζ lines whose measured λ ranges do not overlap.
+
+        Between two such lines no λ lies inside both stability ranges, so every lookup there is
+        NaN (see :meth:`inside`).
+
+        Returns
+        -------
+        list of (int, int)
+            Index pairs ``(j, j + 1)`` into :attr:`zeta`, in order.
+        """
+        lo, hi = self.lambda_min, self.lambda_max
+        return [(j, j + 1) for j in range(len(self.zeta) - 1)
+                if hi[j] < lo[j + 1] or hi[j + 1] < lo[j]]
+
     # -- vectorised ------------------------------------------------------------------------------
 
     def _locate(self, lam, zeta):

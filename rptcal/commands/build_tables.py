@@ -342,6 +342,26 @@ def _summary(builds: Sequence[ModeBuild]) -> dict[str, Any]:
     return out
 
 
+def _warn_disjoint_lines(b: ModeBuild) -> None:
+    """One warning per mode naming the neighbouring ζ lines whose λ ranges do not overlap."""
+    pairs: dict[tuple[int, int], list[str]] = {}
+    for r in RUNNERS:
+        t = b.tables.runner(r).Ch
+        i = r[-1]
+        for j, k in t.disjoint_lines():
+            pairs.setdefault((j, k), []).append(
+                f"λ{i} {t.lambda_min[j]:.4g}…{t.lambda_max[j]:.4g} vs "
+                f"{t.lambda_min[k]:.4g}…{t.lambda_max[k]:.4g}")
+    if not pairs:
+        return
+    z = b.tables.runner1.Ch.zeta
+    shown = [f"ζ = {z[j]:.6g} and {z[k]:.6g} ({', '.join(ranges)})"
+             for (j, k), ranges in list(pairs.items())[:3]]
+    more = f"; … {len(pairs) - 3} more" if len(pairs) > 3 else ""
+    warn(f"{b.mode}: the λ ranges of neighbouring ζ lines do not overlap: {'; '.join(shown)}"
+         f"{more}; every lookup between them is NaN (measure λ values the lines share)")
+
+
 def _report(b: ModeBuild, n_excluded: int) -> None:
     z = b.tables.runner1.Ch.zeta
     how = (f"resampled from a scattered set onto ζ lines at step {b.zeta_step:g} "
@@ -467,6 +487,7 @@ def build_tables(cfd: Sequence[str | os.PathLike], *, rig: str | os.PathLike | R
                  f"{float(zeta_tol):g}); resampled by linear Delaunay interpolation in (λ1, ζ) "
                  f"onto {z.size} lines ζ = {z[0]:.6g}…{z[-1]:.6g} at step {build.zeta_step:g}; "
                  "stability limits = the hull's λ range per line")
+        _warn_disjoint_lines(build)
         builds.append(build)
     if not builds:
         raise InputError(f"{', '.join(map(str, files))}: no converged run to build tables from")

@@ -11,6 +11,7 @@ from __future__ import annotations
 import io
 import math
 import os
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
@@ -36,7 +37,7 @@ from rptcal.io.fragment import make_fragment, read_fragment, write_fragment
 from rptcal.io.hdf5tree import read_tree
 from rptcal.io.logs import RigLog, read_log
 
-__all__ = ["calibrate_dtc", "read_im_friction"]
+__all__ = ["calibrate_dtc", "read_im_friction", "read_im_frictions"]
 
 _BUNDLE_SCHEMA = "rptcal.bundle"
 _FRAGMENT_SCHEMA = "rptcal.fragment"
@@ -89,6 +90,67 @@ def read_im_friction(path: str | os.PathLike) -> dict[int, FrictionTable]:
     return tables
 
 
+def read_im_frictions(paths: Sequence[str | os.PathLike]
+                      ) -> tuple[dict[int, FrictionTable], dict[int, Path]]:
+    """The IM friction tables of several files, merged by drivetrain.
+
+    Files without IM tables (e.g. the PMSM fragment of the emulator setup, given beside the IM
+    one as ``identify-inertia`` takes them) are passed over; each drivetrain must come from one
+    file.
+
+    Parameters
+    ----------
+    paths : sequence of path
+        Friction fragments or bundles (see :func:`read_im_friction`); a file named twice counts
+        once.
+
+    Returns
+    -------
+    tables : dict of int to FrictionTable
+        Runner index → IM friction table.
+    sources : dict of int to Path
+        Runner index → the file its table came from.
+
+    Raises
+    ------
+    InputError, BundleError
+        A file that is unreadable or no friction fragment or bundle; no file with an IM table
+        (naming them); a drivetrain whose IM table is in two files (naming both).
+    """
+    files: list[Path] = []
+    for p in map(Path, paths):
+        if not any(_same_path(p, q) for q in files):
+            files.append(p)
+    if len(files) == 1:
+        tables = read_im_friction(files[0])
+        return tables, dict.fromkeys(tables, files[0])
+    tables: dict[int, FrictionTable] = {}
+    sources: dict[int, Path] = {}
+    for f in files:
+        try:
+            found = read_im_friction(f)
+        except InputError as exc:
+            if "no IM friction table" not in str(exc):
+                raise
+            continue
+        for r, table in found.items():
+            if r in sources:
+                raise InputError(f"--friction: runner{r} has an IM friction table in both "
+                                 f"{sources[r]} and {f}; give one file per drivetrain")
+            tables[r], sources[r] = table, f
+    if not tables:
+        raise InputError(f"--friction: none of {', '.join(map(str, files))} holds an IM "
+                         "friction table (/friction/emulator/runnerN: omega_im, tau_im)")
+    return tables, sources
+
+
+def _same_path(a: Path, b: Path) -> bool:
+    try:
+        return a.resolve() == b.resolve()
+    except OSError:
+        return str(a) == str(b)
+
+
 def _dtc_runners(log: RigLog) -> list[int]:
     """Drivetrains of a log that carry DTC channels; each must have all three."""
     found = set()
@@ -113,7 +175,8 @@ def _dtc_runners(log: RigLog) -> list[int]:
 
 
 def calibrate_dtc(logs: list[str | os.PathLike], *, output: str | os.PathLike,
-                  reference: str = "shaft", friction: str | os.PathLike | None = None,
+                  reference: str = "shaft",
+                  friction: str | os.PathLike | Sequence[str | os.PathLike] | None = None,
                   channels: str | os.PathLike | None = None, settle: float = DEFAULT_SETTLE,
                   plot: str | os.PathLike | None = None, force: bool = False,
                   omega_tol: float = DEFAULT_OMEGA_TOL, tau_tol: float = DEFAULT_TAU_TOL,
@@ -128,8 +191,9 @@ def calibrate_dtc(logs: list[str | os.PathLike], *, output: str | os.PathLike,
         The fragment to write (HDF5).
     reference : {"shaft", "airgap"}
         Desired torque of the calibration: the sensor torque, or the air-gap torque τ + τ_f,IM.
-    friction : path, optional
-        IM friction (friction fragment or bundle); required for ``airgap``.
+    friction : path or sequence of path, optional
+        IM friction (friction fragments or bundles); required for ``airgap``. With several files
+        the IM tables of the drivetrains they hold are merged (:func:`read_im_frictions`).
     channels : path, optional
         Channel map (TOML) for the logs.
     settle : float
@@ -161,8 +225,13 @@ def calibrate_dtc(logs: list[str | os.PathLike], *, output: str | os.PathLike,
     if not (math.isfinite(settle) and settle >= 0.0):
         raise InputError(f"--settle {settle!r}: must be a finite time >= 0 s")
     output = Path(output)
-    inputs = [*logs, *([friction] if friction is not None else []),
-              *([channels] if channels is not None else [])]
+    if friction is None:
+        fric_files: list[Path] = []
+    elif isinstance(friction, (str, os.PathLike)):
+        fric_files = [Path(friction)]
+    else:
+        fric_files = [Path(f) for f in friction]
+    inputs = [*logs, *fric_files, *([channels] if channels is not None else [])]
     check_fragment_output(output, force, inputs)
     plot_path = Path(plot) if plot is not None else None
     plot_fmt = None
@@ -173,13 +242,15 @@ def calibrate_dtc(logs: list[str | os.PathLike], *, output: str | os.PathLike,
         plot_fmt = plot_format(plot_path)
 
     fric_tables: dict[int, FrictionTable] = {}
+    fric_sources: dict[int, Path] = {}
     if reference == "airgap":
-        if friction is None:
+        if not fric_files:
             raise InputError("--reference airgap needs --friction F (the emulator friction of "
                              "the induction machine: a friction fragment or a bundle)")
-        fric_tables = read_im_friction(friction)
-    elif friction is not None:
-        warn(f"{friction}: --friction is only used with --reference airgap; ignored")
+        fric_tables, fric_sources = read_im_frictions(fric_files)
+    elif fric_files:
+        warn(f"{', '.join(map(str, fric_files))}: --friction is only used with --reference "
+             "airgap; ignored")
 
     per_runner: dict[int, list[SteadySegments]] = {}
     lags: dict[int, list] = {}
@@ -204,8 +275,8 @@ def calibrate_dtc(logs: list[str | os.PathLike], *, output: str | os.PathLike,
         fric = None
         if reference == "airgap":
             if r not in fric_tables:
-                raise InputError(f"{friction}: no IM friction table for runner{r} "
-                                 f"(/friction/emulator/runner{r}: omega_im, tau_im)")
+                raise InputError(f"{', '.join(map(str, fric_files))}: no IM friction table for "
+                                 f"runner{r} (/friction/emulator/runner{r}: omega_im, tau_im)")
             fric = fric_tables[r]
         fits[r] = fit_dtc(segs, reference=reference, friction_im=fric, omega_tol=omega_tol,
                           tau_tol=tau_tol, label=where)
@@ -221,13 +292,15 @@ def calibrate_dtc(logs: list[str | os.PathLike], *, output: str | os.PathLike,
         figure_bytes = buf.getvalue()
 
     inputs: list[str | os.PathLike] = list(logs)
-    if reference == "airgap" and friction is not None:
-        inputs.append(friction)
+    used = list(dict.fromkeys(fric_sources.values()))   # the files whose IM tables were used
+    if reference == "airgap":
+        inputs.extend(used)
     if channels is not None:
         inputs.append(channels)
     options = {"reference": reference, "settle": float(settle), "omega_tol": float(omega_tol),
                "tau_tol": float(tau_tol),
-               "friction": str(friction) if reference == "airgap" else None,
+               "friction": (None if reference != "airgap" else str(used[0]) if len(used) == 1
+                            else [str(f) for f in used]),
                "channels": str(channels) if channels is not None else None,
                **({"rate": rate} if rate is not None else {})}
     groups = {f"/dtc/runner{r}": f.to_node() for r, f in fits.items()}

@@ -100,6 +100,54 @@ def _truth_value(truth: dict | None, *keys: str) -> float | None:
     return float(node) if isinstance(node, (int, float)) else None
 
 
+def _truth_keys(bundle) -> list[tuple[str, ...]]:
+    """The keys of ``truth.json`` the parameter table compares the bundle's groups with."""
+    keys: list[tuple[str, ...]] = []
+    for setup in ("hydraulic", "emulator"):
+        for r in (1, 2):
+            g = bundle.tree.get(f"/friction/{setup}/runner{r}")
+            if g is not None and "alpha" in g.attrs:
+                keys += [("friction", setup, f"runner{r}", q) for q in ("alpha", "beta")]
+    for setup in ("hydraulic", "emulator"):
+        for r in (1, 2):
+            g = bundle.tree.get(f"/inertia/{setup}/runner{r}")
+            if g is not None and "J" in g.attrs:
+                keys.append(("inertia", setup, f"runner{r}"))
+    return keys
+
+
+def check_truth(truth: Any, bundle, source: str | os.PathLike) -> None:
+    """Check that a ``--truth`` document holds every value the report compares (issue #14).
+
+    Parameters
+    ----------
+    truth : object
+        The parsed JSON.
+    bundle : rptcal.bundle.Bundle
+        The bundle whose friction and inertia groups are compared.
+    source : path
+        The file, for the message.
+
+    Raises
+    ------
+    InputError
+        Not a JSON object, or a key missing or not a number, naming the key.
+    """
+    if not isinstance(truth, dict):
+        raise InputError(f"{source}: not a truth.json of rptcal synth (a JSON object with "
+                         f"'friction' and 'inertia'), got a {type(truth).__name__}")
+    for keys in _truth_keys(bundle):
+        node: Any = truth
+        for depth, k in enumerate(keys):
+            if not isinstance(node, dict) or k not in node:
+                missing = ".".join(keys[: depth + 1])
+                raise InputError(f"{source}: missing key '{missing}' (the report compares the "
+                                 f"bundle's {'/'.join(keys[:3])} with it)")
+            node = node[k]
+        if isinstance(node, bool) or not isinstance(node, (int, float)):
+            raise InputError(f"{source}: '{'.'.join(keys)}' must be a number, got {node!r}")
+
+
 def _param_rows(bundle, truth: dict | None) -> tuple[list[list[Any]], list[str]]:
     rows: list[list[Any]] = []
     header = ["quantity", "runner", "identified", "std. error / spread"]
@@ -354,6 +402,9 @@ def report(bundle: str | os.PathLike, runs: Sequence[str | os.PathLike] = (), *,
             raise InputError(f"{truth}: file not found") from None
         except json.JSONDecodeError as exc:
             raise InputError(f"{truth}: not valid JSON (line {exc.lineno}: {exc.msg})") from None
+        except (OSError, UnicodeDecodeError) as exc:
+            raise InputError(f"{truth}: cannot read ({exc})") from None
+        check_truth(truth_doc, b, truth)
     bases = [Path(base)] if base is not None else []
     bases.append(Path.cwd())
     version = creator_version()

@@ -41,6 +41,27 @@ GAP_FACTOR = 5.0
 _MAX_GAP_NOTES = 10
 _MAX_SKIPPED_NOTED = 10
 _RUNNER_CHANNEL = re.compile(r"^(?:omega|tau)(\d+)$")
+#: Speed and torque channels: ``omegaN``, ``tauN``, ``tau_setN`` and the like.
+_PHYSICAL_CHANNEL = re.compile(r"^(?:omega|tau)")
+#: Stored types that cannot hold a speed or a torque: a flag, or 3 significant digits.
+_UNFIT_DTYPES = {"bool": "boolean (true/false)", "boolean": "boolean (true/false)",
+                 "float16": "float16 (3 significant digits)"}
+
+
+def _check_stored_types(source: str, stored: Mapping[str, str]) -> None:
+    """Refuse a speed or torque channel stored as boolean or float16 (issue #14).
+
+    Raises
+    ------
+    InputError
+        Naming the file, the channel and its stored type.
+    """
+    for name, dtype in stored.items():
+        what = _UNFIT_DTYPES.get(str(dtype))
+        if what is not None and _PHYSICAL_CHANNEL.match(name):
+            kind = "speed" if name.startswith("omega") else "torque"
+            raise InputError(f"{source}: channel '{name}' is stored as {what}; a {kind} "
+                             "channel needs float32, float64 or integer values")
 
 
 @dataclass
@@ -265,7 +286,8 @@ def log_from_frame(frame: pd.DataFrame, path: str | None = None) -> RigLog:
     ------
     InputError
         ``t`` is missing, has a missing or non-numeric value, or is not strictly increasing; a
-        known channel (SPEC §3.3) holds text.
+        known channel (SPEC §3.3) holds text; a speed or torque channel (``omega…``, ``tau…``)
+        is stored as boolean or float16.
     """
     source = path if path is not None else str(frame.attrs.get("path", "<log>"))
     if frame.attrs.get("path") is None:
@@ -274,6 +296,8 @@ def log_from_frame(frame: pd.DataFrame, path: str | None = None) -> RigLog:
     if "t" not in frame.columns:
         found = ", ".join(str(c) for c in frame.columns)
         raise InputError(f"{source}: missing column 't' (columns: {found})")
+    _check_stored_types(source, frame.attrs.get("stored")
+                        or {str(c): str(frame[c].dtype) for c in frame.columns})
     t = numeric_column(frame, "t", allow_nan=True)
     gap_notes = _check_time(source, t)
 
@@ -334,6 +358,7 @@ def read_log(path: str | os.PathLike, *, channels: Mapping[str, str] | str | os.
                            rate=rate)
         return log_from_frame(frame, str(path))
     source = str(path)
+    _check_stored_types(source, lean.stored)
     channels_ = dict(lean.columns)
     t = channels_.pop("t")
     if t.dtype != np.float64:  # a float32 time column: float64 always (steps, gaps)

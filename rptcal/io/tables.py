@@ -180,12 +180,14 @@ def read_table(path: str | os.PathLike, *, channels: Mapping[str, str] | str | o
 
     data: dict[str, object] = {}
     units: dict[str, str | None] = {}
+    stored: dict[str, str] = {}
     origin: dict[str, str] = {}
     time_origin: str | None = None
     for position, column in enumerate(raw.columns):
         raw_name = str(column)
         name, unit = _canonical_name(source, position, raw_name, renames, origin, what)
         series = raw.iloc[:, position]
+        stored[name] = str(series.dtype)
         where = f"{source}: {what} '{raw_name}'"
         if name in bool_names:
             data[name] = _parse_bool(series, where)
@@ -207,6 +209,7 @@ def read_table(path: str | os.PathLike, *, channels: Mapping[str, str] | str | o
     _check_required(source, required, list(frame.columns))
     frame.attrs["path"] = str(source)
     frame.attrs["units"] = units
+    frame.attrs["stored"] = stored
     frame.attrs["skipped"] = skipped
     frame.attrs["time_origin"] = time_origin
     return frame
@@ -251,6 +254,9 @@ class NumericColumns:
     finite : dict of str to bool
         Whether every value of a column is finite, for the columns where the reader found out
         while it read them (then no one need look again).
+    stored : dict of str to str
+        Canonical name → the dtype the file stores the column in (``"bool"``, ``"float16"``,
+        ``"float32"``, ``"int64"`` …), for the checks of :func:`rptcal.io.logs.read_log`.
     """
 
     path: str
@@ -258,6 +264,7 @@ class NumericColumns:
     units: dict[str, str | None]
     skipped: list[str] = field(default_factory=list)
     finite: dict[str, bool] = field(default_factory=dict)
+    stored: dict[str, str] = field(default_factory=dict)
 
     def __len__(self) -> int:
         return int(next(iter(self.columns.values())).size)
@@ -347,6 +354,7 @@ def read_numeric_columns(path: str | os.PathLike, *,
             plan.append((raw_name, name, lookup_unit(unit, where=where) if unit else None))
             units[name] = unit
         _check_required(source, required, list(units))
+        stored = {name: reader.stored_dtype(raw_name) for raw_name, name, _ in plan}
         columns, finite = reader.read(plan, keep_float32=keep_float32)
     except Exception:  # whatever it is, read_table handles it or reports it
         return None
@@ -356,7 +364,7 @@ def read_numeric_columns(path: str | os.PathLike, *,
     for values in columns.values():
         values.flags.writeable = False
     return NumericColumns(path=str(source), columns=columns, units=units, skipped=skipped,
-                          finite=finite)
+                          finite=finite, stored=stored)
 
 
 def _is_si(unit: Unit | None) -> bool:
@@ -422,6 +430,10 @@ class _ParquetNumeric:
             if not simple or (wanted and wanted not in _PLAIN_NUMPY_TYPES):
                 raise _NotLean
         self.names = names
+
+    def stored_dtype(self, raw_name: str) -> str:
+        """The numpy name of the type column ``raw_name`` is stored in (``bool``, ``int64`` …)."""
+        return np.dtype(self.file.schema_arrow.field(raw_name).type.to_pandas_dtype()).name
 
     def read(self, plan: list[tuple[str, str, Unit | None]], keep_float32: bool = False
              ) -> tuple[dict[str, np.ndarray], dict[str, bool]]:
@@ -528,6 +540,10 @@ class _ArrayNumeric:
             raise _NotLean
         self.columns = columns
         self.names = [str(c) for c in columns]
+
+    def stored_dtype(self, raw_name: str) -> str:
+        """The numpy dtype name of column ``raw_name`` as the file stores it."""
+        return str(self.columns[raw_name].dtype)
 
     def read(self, plan: list[tuple[str, str, Unit | None]], keep_float32: bool = False
              ) -> tuple[dict[str, np.ndarray], dict[str, bool]]:

@@ -1,16 +1,23 @@
 """Run every stage of a project: tables, friction, inertia, DTC, bundle, scenarios, report.
 
-Each stage writes its output into the project's work folder and records a cache key beside it
-(:mod:`rptcal.pipeline.cache`); a stage whose input files (by SHA-256) and options are unchanged is
-skipped, and the pipeline says so. Stages run in dependency order, and a stage that consumes
-another's fragment lists that fragment among its inputs, so a change propagates downstream.
+Before any stage runs, every input is checked (:func:`check_inputs`): each named file exists
+and is readable, the rig file, the channel maps, every scenario (and its speeds against the
+rig's ``omega_max``), the plant file and the truth file parse, so a typo costs no stage and no
+bundle version.
+
+Each stage writes its output into the project's work folder and records a cache key and the
+SHA-256 of its outputs beside it (:mod:`rptcal.pipeline.cache`); a stage whose input files (by
+SHA-256) and options are unchanged and whose outputs are still the files it wrote is skipped,
+and the pipeline says so. An output changed since (an edited fragment) reruns its stage, with an
+info line saying why. Stages run in dependency order, and a stage that consumes another's
+fragment lists that fragment among its inputs, so a change propagates downstream.
 """
 
 from __future__ import annotations
 
 import json
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -19,7 +26,7 @@ from rptcal.commands.outputs import check_output_folder, write_marker
 from rptcal.console import info
 from rptcal.errors import ConfigError
 from rptcal.io.atomic import atomic_write_text
-from rptcal.pipeline.cache import is_fresh, key_path, remember, stage_key
+from rptcal.pipeline.cache import key_path, remember, stage_key, stage_state
 from rptcal.pipeline.project import Project, load_project
 
 
@@ -39,19 +46,29 @@ class _Runner:
         self.force = force
         self.results: list[StageResult] = []
         self.work = project.work
+        #: output → key of the stage that wrote (or verified) it in this run
+        self.keys: dict[Path, str] = {}
 
     def stage(self, name: str, output: Path, inputs: list[Path], options: dict[str, Any],
-              run: Callable[[], Any], *, key_file: Path | None = None) -> Path:
-        key = stage_key(name, inputs, options)
-        if not self.force and is_fresh(output, key, key_file=key_file):
-            info(f"pipeline: {name}: inputs and options unchanged, skipped ({output.name})")
+              run: Callable[[], Any], *, key_file: Path | None = None,
+              extra_outputs: Sequence[Path] = ()) -> Path:
+        key = stage_key(name, inputs, options, produced=self.keys)
+        outputs = [output, *extra_outputs]
+        state, reason = stage_state(outputs, key, key_file=key_file)
+        if not self.force and state == "fresh":
+            info(f"pipeline: {name}: inputs, options and output unchanged, skipped "
+                 f"({output.name})")
             self.results.append(StageResult(name, output, True, 0.0))
+            self.keys.update(dict.fromkeys(outputs, key))
             return output
+        if state == "edited" and not self.force:
+            info(f"pipeline: {name}: {reason}; not trusted, the stage runs again")
         info(f"pipeline: {name} …")
         t0 = time.perf_counter()
         run()
         dt = time.perf_counter() - t0
-        remember(output, key, key_file=key_file)
+        remember(outputs, key, key_file=key_file)
+        self.keys.update(dict.fromkeys(outputs, key))
         info(f"pipeline: {name}: done in {dt:.1f} s → {output}")
         self.results.append(StageResult(name, output, False, dt))
         return output
@@ -99,6 +116,99 @@ def _legacy_work(folder: Path) -> set[str] | None:
         if out.startswith("runs/") and out.endswith(".parquet"):
             known.add(out[: -len(".parquet")] + ".json")
     return known or None
+
+
+def _named_files(project: Project) -> Iterator[tuple[str, Path]]:
+    """Every input file of the project with the key that names it (``tables.cfd``…)."""
+    for key in ("rig", "truth"):
+        if (p := getattr(project, key)) is not None:
+            yield f"project.{key}", p
+    for sec, opts in project.stages.items():
+        for key, value in opts.items():
+            for p in value if isinstance(value, list) else [value]:
+                if isinstance(p, Path) and key in ("cfd", "logs", "im", "pmsm", "scenarios",
+                                                   "channels", "plant"):
+                    yield f"{sec}.{key}", p
+
+
+def check_inputs(project: Project) -> None:
+    """Check every input of a project before any stage runs (issue #14).
+
+    Every named file must exist, be a file and be readable; the rig file, the channel maps,
+    the scenarios (and their reference speeds against the rig's ``omega_max``), the plant file
+    and the truth file must parse. The logs and CFD sets are read by their stages.
+
+    Parameters
+    ----------
+    project : Project
+        The parsed project file.
+
+    Raises
+    ------
+    ConfigError
+        The first problem, naming the project key and the file.
+    """
+    from rptcal.errors import RptcalError
+    from rptcal.io.channels import load_channel_map
+    from rptcal.rig import load_rig
+    from rptcal.runtime.plant_file import load_plant
+    from rptcal.runtime.scenario import load_scenario
+
+    src = str(project.path)
+    for where, p in _named_files(project):
+        if not p.exists():
+            raise ConfigError(f"{src}: '{where}': {p}: file not found")
+        if not p.is_file():
+            raise ConfigError(f"{src}: '{where}': {p}: is a folder, not a file")
+        try:
+            with open(p, "rb") as fh:
+                fh.read(1)
+        except OSError as exc:
+            raise ConfigError(f"{src}: '{where}': {p}: cannot read "
+                              f"({exc.strerror or exc})") from None
+
+    def _parse(where: str, fn: Callable[[], Any]) -> Any:
+        try:
+            return fn()
+        except ConfigError:
+            raise
+        except RptcalError as exc:   # the loader's one line, as a project error
+            raise ConfigError(f"{src}: '{where}': {exc}") from None
+
+    rig = _parse("project.rig", lambda: load_rig(project.rig))
+    for sec, opts in project.stages.items():
+        if "channels" in opts:
+            _parse(f"{sec}.channels", lambda p=opts["channels"]: load_channel_map(p))
+    if (opt := project.stage("emulate")) is not None:
+        for scen in opt["scenarios"]:
+            sc = _parse("emulate.scenarios", lambda p=scen: load_scenario(p))
+            sc.check_rig(rig)
+        if "plant" in opt:
+            _parse("emulate.plant", lambda: load_plant(opt["plant"]))
+    if project.truth is not None:
+        _check_truth_file(project)
+
+
+def _check_truth_file(project: Project) -> None:
+    """The truth file parses as a JSON object with the groups of the project's stages."""
+    p = project.truth
+    try:
+        doc = json.loads(p.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ConfigError(f"{p}: cannot read ({exc})") from None
+    except json.JSONDecodeError as exc:
+        raise ConfigError(f"{p}: not valid JSON (line {exc.lineno}: {exc.msg})") from None
+    if not isinstance(doc, dict):
+        raise ConfigError(f"{p}: not a truth.json of rptcal synth (a JSON object with "
+                          f"'friction' and 'inertia'), got a {type(doc).__name__}")
+    for sec in project.stages:
+        group, _, setup = sec.partition(".")
+        if group in ("friction", "inertia") and setup:
+            node = doc.get(group)
+            if not isinstance(node, dict) or not isinstance(node.get(setup), dict):
+                missing = group if not isinstance(node, dict) else f"{group}.{setup}"
+                raise ConfigError(f"{p}: missing key '{missing}' (the report compares the "
+                                  f"[{sec}] results with it)")
 
 
 def _check_folders(project: Project) -> None:
@@ -154,6 +264,7 @@ def run_pipeline(project_file: str | Path, *, rerun: bool = False,
         raise ConfigError(f"{project.path}: 'project.rig' is required to build a bundle")
     for reason in project.skipped.values():
         info(f"pipeline: {reason}")
+    check_inputs(project)   # before anything is written or computed
     _check_folders(project)
     r = _Runner(project, force=rerun)
     work = project.work
@@ -227,13 +338,13 @@ def run_pipeline(project_file: str | Path, *, rerun: bool = False,
         atomic_write_text(pointer, json.dumps({k: str(v) for k, v in res.summary().items()}) + "\n",
                           force=True)
 
-    r.stage("bundle build", pointer, [*fragments, rig], {"name": project.name,
-                                                          "bundles": str(project.bundles)}, _build)
+    bundle_opts = {"name": project.name, "bundles": str(project.bundles)}
+    r.stage("bundle build", pointer, [*fragments, rig], bundle_opts, _build)
     meta = json.loads(pointer.read_text())
     bundle_path = Path(meta["path"])
     if not bundle_path.exists():  # the bundle was removed by hand: build again
         r.force, saved = True, r.force
-        r.stage("bundle build", pointer, [*fragments, rig], {"name": project.name}, _build)
+        r.stage("bundle build", pointer, [*fragments, rig], bundle_opts, _build)
         r.force = saved
         meta = json.loads(pointer.read_text())
         bundle_path = Path(meta["path"])
@@ -256,7 +367,8 @@ def run_pipeline(project_file: str | Path, *, rerun: bool = False,
                                   force=True)
 
             inputs = [bundle_path, scen] + ([plant] if plant is not None else [])
-            r.stage(f"emulate {scen.stem}", out, inputs, {}, _emulate)
+            r.stage(f"emulate {scen.stem}", out, inputs, {}, _emulate,
+                    extra_outputs=[summary_path])
             runs[scen.stem] = {"path": str(out), **json.loads(summary_path.read_text())}
             run_paths.append(out)
 
