@@ -458,24 +458,34 @@ def _fit_friction(
     "simulated deceleration gives J_fit as a cross-check. Every coast-down of a log is found "
     "(the release on the torque's zero level, or where the deceleration becomes the "
     "friction-only one) and passes a fit-quality gate: a bad fit is an error (--accept-poor-fit "
-    "keeps it), a marginal one a warning. Writes "
+    "keeps it), a marginal one a warning. Torque-step tests (--torque-steps, or a LOG recognised "
+    "by its torque steps) give a second J = dtau / d(domega/dt), independent of the friction "
+    "model; it is cross-checked with eq. 11 (a warning beyond 2 combined standard "
+    "uncertainties). In the emulator setup a drive merely commanded to 0 N·m during a "
+    "coast-down (tau_setN and tauN, with the im friction's J_im) is detected and reported. Writes "
     "an HDF5 fragment of kind 'inertia'. "
     "Example: rptcal identify-inertia datasets/coastdown_hydraulic_1.parquet "
     "datasets/coastdown_hydraulic_2.parquet --friction build/friction_hydraulic.h5 "
     "--setup hydraulic -o build/inertia_hydraulic.h5"))
 @guarded
 def _identify_inertia(
-    logs: Annotated[list[Path], typer.Argument(help="Coast-down logs (CSV, Parquet, HDF5, .mat, "
-                                               "MDF .mf4), one test each.", metavar="LOG",
-                                               show_default=False)],
-    friction: Annotated[list[Path], typer.Option(
-        "--friction", help="Friction of the same setup: a friction fragment or a bundle; give it "
-        "twice for the emulator im and pmsm fragments.", show_default=False)],
     setup: Annotated[str, typer.Option("--setup", callback=_friction_setup,
                                        metavar="hydraulic|emulator",
                                        help="Test setup of the logs.", show_default=False)],
     output: Annotated[Path, typer.Option("-o", "--output", help="Fragment to write (.h5).",
                                          show_default=False)],
+    logs: Annotated[list[Path] | None, typer.Argument(
+        help="Coast-down logs (CSV, Parquet, HDF5, .mat, MDF .mf4), one test each; a log with "
+        "torque steps (at least 3, more than its coast-downs) is taken as a torque-step test.",
+        metavar="LOG", show_default=False)] = None,
+    friction: Annotated[list[Path] | None, typer.Option(
+        "--friction", help="Friction of the same setup: a friction fragment or a bundle; give it "
+        "twice for the emulator im and pmsm fragments (needed with coast-down logs).",
+        show_default=False)] = None,
+    torque_steps: Annotated[list[Path] | None, typer.Option(
+        "--torque-steps", help="Torque-step acceleration test logs (tauN or tau_setN: hydraulic; "
+        "tau_setN, the stepping drive's command: emulator); repeatable.",
+        show_default=False)] = None,
     omega_end: Annotated[float | None, typer.Option(
         "--omega-end", help="End speed omega(T) [rad/s] [default: standstill for hydraulic, "
         "35 for emulator].", show_default=False)] = None,
@@ -496,9 +506,14 @@ def _identify_inertia(
 ) -> None:
     from rptcal.commands.identify_inertia import identify_inertia  # lazy import keeps --help fast
 
-    summary = identify_inertia(logs, friction=friction, setup=setup, output=output,
+    if not friction and not torque_steps:   # coast-downs need the friction: a usage error
+        typer.echo("error: missing option '--friction' (the friction of the setup, for the "
+                   "coast-downs; torque-step logs alone: --torque-steps)", err=True)
+        raise typer.Exit(2)
+    summary = identify_inertia(logs or [], friction=friction or [], setup=setup, output=output,
                                omega_end=omega_end, t0=t0 or None, plot=plot, channels=channels,
-                               force=force, rate=rate, accept_poor_fit=accept_poor_fit)
+                               force=force, rate=rate, accept_poor_fit=accept_poor_fit,
+                               torque_steps=torque_steps or [])
     if json_out:
         emit_json(summary, output=_paths(output, plot))
 
@@ -673,37 +688,6 @@ def _bundle_export(
 
 
 
-def _im_friction_file(files: list[Path], reference: str) -> Path | None:
-    """The one ``--friction`` file of calibrate-dtc that holds the IM friction tables.
-
-    One file is passed on as it is. Of several (the emulator's im and pmsm fragments, as
-    identify-inertia takes them), the file holding ``omega_im``/``tau_im`` tables is chosen;
-    none or more than one is an error naming them. (``calibrate_dtc`` itself reads one file.)
-    """
-    from rptcal.errors import InputError
-
-    if len(files) <= 1 or reference != "airgap":
-        return files[0] if files else None
-    from rptcal.commands.calibrate_dtc import read_im_friction
-
-    holders = []
-    for f in files:
-        try:
-            read_im_friction(f)
-        except InputError as exc:
-            if "no IM friction table" not in str(exc):
-                raise
-            continue
-        holders.append(f)
-    if len(holders) == 1:
-        return holders[0]
-    if not holders:
-        raise InputError(f"--friction: none of {', '.join(map(str, files))} holds an IM "
-                         "friction table (/friction/emulator/runnerN: omega_im, tau_im)")
-    raise InputError(f"--friction: {', '.join(map(str, holders))} all hold IM friction tables; "
-                     "give the one to use")
-
-
 def _dtc_reference(value: str) -> str:
     if value not in ("shaft", "airgap"):
         raise typer.BadParameter(f"{value!r} is not one of 'shaft', 'airgap'")
@@ -734,7 +718,8 @@ def _calibrate_dtc(
     friction: Annotated[list[Path] | None, typer.Option(
         "--friction", help="IM friction of the emulator setup: a friction fragment or a bundle; "
         "needed for --reference airgap. Repeatable as in identify-inertia (e.g. the im and pmsm "
-        "fragments): the one file that holds IM tables is used.", show_default=False)] = None,
+        "fragments, or one IM fragment per drivetrain): the IM tables of the files are merged; "
+        "a drivetrain in two files is an error.", show_default=False)] = None,
     settle: Annotated[float, typer.Option("--settle", help="Transient dropped after each "
                                           "setpoint step and each speed change [s].")] = 0.5,
     channels: Annotated[Path | None, typer.Option("--channels", help="Channel map (TOML) from "
@@ -750,7 +735,7 @@ def _calibrate_dtc(
     from rptcal.commands.calibrate_dtc import calibrate_dtc  # lazy import keeps --help fast
 
     summary = calibrate_dtc(logs, output=output, reference=reference,
-                            friction=_im_friction_file(friction or [], reference),
+                            friction=friction or None,
                             channels=channels, settle=settle, plot=plot, force=force, rate=rate)
     if json_out:
         emit_json(summary, output=_paths(output, plot))

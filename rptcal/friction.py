@@ -23,7 +23,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from rptcal.errors import ComputationError, InputError
-from rptcal.plateaus import Plateau, as_samples, find_plateaus_with_stats
+from rptcal.plateaus import Plateau, as_samples, despike, find_plateaus_with_stats, window_ok
 
 __all__ = [
     "ROBUST_LOSSES",
@@ -416,7 +416,8 @@ def fit_linear_friction(omega, tau, *, loss: str = "linear", f_scale: float | No
     ------
     ComputationError
         Fewer than 3 plateaus (4 with ``offset``), all at the same speed (α and β cannot be
-        separated), or ``offset`` with plateaus in one direction only.
+        separated), ``offset`` with plateaus in one direction only, or a fit whose coefficients,
+        standard errors or rmse are not finite (torques so large that the sums overflow).
     InputError
         Unknown loss, or non-finite values.
     """
@@ -459,13 +460,22 @@ def fit_linear_friction(omega, tau, *, loss: str = "linear", f_scale: float | No
         sol = least_squares(lambda q: X @ q - y, p, loss=loss, f_scale=scale, method="trf",
                             x_scale="jac")
         p = sol.x
-    r = y - X @ p
-    dof = n - npar
-    s2 = float(r @ r) / dof
-    cov = s2 * np.linalg.inv(xtx)
-    std = np.sqrt(np.maximum(np.diag(cov), 0.0))
+    with np.errstate(over="ignore", invalid="ignore"):  # an overflow is reported below
+        r = y - X @ p
+        dof = n - npar
+        s2 = float(r @ r) / dof
+        cov = s2 * np.linalg.inv(xtx)
+        std = np.sqrt(np.maximum(np.diag(cov), 0.0))
+        rmse = float(np.sqrt(np.mean(r * r)))
+    values = [*p, *std, rmse]
+    if not np.isfinite(values).all():
+        raise ComputationError(
+            f"the fit is not finite (alpha = {p[0]:.4g} ± {std[0]:.2g}, beta = {p[1]:.4g} ± "
+            f"{std[1]:.2g}, rmse {rmse:.3g}): plateau torques up to "
+            f"{float(np.abs(y).max()):.3g} N·m are implausible; check the torque channel and "
+            "its unit")
     return FrictionFit(alpha=float(p[0]), beta=float(p[1]), alpha_std=float(std[0]),
-                       beta_std=float(std[1]), rmse=float(np.sqrt(np.mean(r * r))), n=n,
+                       beta_std=float(std[1]), rmse=rmse, n=n,
                        loss=loss, f_scale=scale, residuals=r,
                        offset=float(p[2]) if offset else 0.0,
                        offset_std=float(std[2]) if offset else float("nan"))
@@ -542,7 +552,10 @@ def step_inertia(t, omega, tau, plateaus: FrictionPlateaus, friction) -> StepIne
     gives J without differentiating the speed; the friction integral is small next to the inertia
     impulse (a 5.24 rad/s step on 0.5 kg·m² is 2.6 N·m·s, the friction over its ≈ 0.3 s is 1 N·m·s
     and known to a few hundredths). Single-sample torque outliers are replaced by the median of
-    their neighbours first; a step with a gap or a missing value is left out.
+    their neighbours first (:func:`rptcal.plateaus.despike`, departures above 1 N·m and 8 robust
+    standard deviations); a step with a gap or a missing value is left out
+    (:func:`rptcal.plateaus.window_ok`) — the same cleaning as the torque-step method
+    :func:`rptcal.inertia.torque_step_inertia`, which differentiates where this integrates.
 
     Parameters
     ----------
@@ -561,8 +574,6 @@ def step_inertia(t, omega, tau, plateaus: FrictionPlateaus, friction) -> StepIne
     -------
     StepInertia
     """
-    from scipy.ndimage import median_filter
-
     t = np.asarray(t, dtype=float)
     w = np.asarray(omega, dtype=float)
     y = np.asarray(tau, dtype=float)
@@ -574,15 +585,10 @@ def step_inertia(t, omega, tau, plateaus: FrictionPlateaus, friction) -> StepIne
         if i1 - i0 < 20:
             continue
         ts, ws, ys = t[i0:i1 + 1], w[i0:i1 + 1], y[i0:i1 + 1]
-        if not (np.all(np.isfinite(ws)) and np.all(np.isfinite(ys))):
-            continue
+        if not window_ok(ts, ws, ys):
+            continue                                   # a gap or a missing value in the step
         dts = np.diff(ts)
-        if dts.size == 0 or dts.max() > 5.0 * np.median(dts):
-            continue                                   # a gap inside the step
-        med = median_filter(ys, size=5, mode="nearest")
-        dev = np.abs(ys - med)
-        scale = 1.4826 * np.median(dev) + 1e-9
-        ys = np.where(dev > 8.0 * scale + 1.0, med, ys)
+        ys = despike(ys, floor=1.0)
         dw = float(plateaus.omega[b] - plateaus.omega[a])
         if abs(dw) < 1.0:
             continue

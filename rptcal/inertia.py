@@ -29,7 +29,7 @@ from scipy.optimize import least_squares
 
 from rptcal.errors import ComputationError, InputError
 from rptcal.integrator import integrate
-from rptcal.plateaus import despike, resolution
+from rptcal.plateaus import despike, resolution, window_ok
 
 __all__ = [
     "Coastdown",
@@ -50,6 +50,8 @@ __all__ = [
     "START_DEV_LIMITS",
     "TorqueStepInertia",
     "torque_step_inertia",
+    "DriveResidual",
+    "drive_residual",
 ]
 
 FrictionModel = Callable[[object], object]
@@ -957,7 +959,8 @@ class TorqueStepInertia:
 
 
 def torque_step_inertia(t, omega, torque, *, guard: float = 0.05, span: float = 0.4,
-                        min_step: float | None = None) -> TorqueStepInertia:
+                        min_step: float | None = None, steady: float = 0.1
+                        ) -> TorqueStepInertia:
     """Inertia from steps of the drive torque while the drivetrain runs free of speed control.
 
     Just before and just after a step at ``ts`` the speed is the same, so is the friction —
@@ -966,7 +969,12 @@ def torque_step_inertia(t, omega, torque, *, guard: float = 0.05, span: float = 
     offset too. ``a(ts±)``: the second derivative at ``ts`` of a cubic fitted to the angle (the
     integrated encoder speed, whose quantisation does not accumulate) over ``span`` on each
     side, ``guard`` away from the step (the drive's torque lag); ``τ±``: the mean torque over the
-    same windows.
+    same windows. A step counts only where the torque is steady on both sides (its standard
+    deviation in each window at most ``steady`` × the step: a step is not a speed controller
+    starting a ramp) and both windows are complete (:func:`rptcal.plateaus.window_ok`); torque
+    outliers are replaced first (:func:`rptcal.plateaus.despike`), as in
+    :func:`rptcal.friction.step_inertia`. With 3 steps or more, a step whose J lies beyond 5
+    robust standard deviations (at least 2 %) of the steps' median is left out.
 
     Parameters
     ----------
@@ -985,6 +993,8 @@ def torque_step_inertia(t, omega, torque, *, guard: float = 0.05, span: float = 
     min_step : float or None
         Smallest torque step used; default 20 × the torque noise of the 20-ms mean, at least
         1 % of the largest step [N·m].
+    steady : float
+        Largest torque standard deviation in a window, relative to the step [-].
 
     Returns
     -------
@@ -1022,15 +1032,16 @@ def torque_step_inertia(t, omega, torque, *, guard: float = 0.05, span: float = 
         if (k > 0 and steps[k - 1] > lo - ng) or (k + 1 < len(steps) and steps[k + 1] < hi + ng):
             continue                                  # another step inside a window
         ts = t[i]
-        acc, tau = [], []
+        acc, tau, sd = [], [], []
         for a, b in ((lo, i - ng), (i + ng, hi)):
             tt = t[a:b] - ts
-            if not np.all(np.isfinite(w[a:b])) or np.max(np.diff(t[a:b])) > 5 * dt:
+            if not window_ok(t[a:b], w[a:b], dt=dt):
                 break
             c = np.polyfit(tt, theta[a:b], 3)
             acc.append(2.0 * c[1])
             tau.append(float(np.mean(x[a:b])))
-        if len(acc) != 2 or acc[1] == acc[0]:
+            sd.append(float(np.std(x[a:b])))
+        if len(acc) != 2 or acc[1] == acc[0] or max(sd) > steady * abs(tau[1] - tau[0]):
             continue
         J = (tau[1] - tau[0]) / (acc[1] - acc[0])
         if np.isfinite(J) and J > 0.0:
@@ -1038,6 +1049,96 @@ def torque_step_inertia(t, omega, torque, *, guard: float = 0.05, span: float = 
             t_k.append(float(ts))
     if not J_k:
         return empty
-    Js = np.asarray(J_k)
+    Js, ts_k = np.asarray(J_k), np.asarray(t_k)
+    if Js.size >= 3:
+        # a speed controller's smooth torque change can pass the step checks; its "J" is far
+        # off the others: out beyond 5 robust standard deviations (at least 2 % of the median)
+        med = float(np.median(Js))
+        spread = 1.4826 * float(np.median(np.abs(Js - med)))
+        keep = np.abs(Js - med) <= max(5.0 * spread, 0.02 * med)
+        Js, ts_k = Js[keep], ts_k[keep]
     u = float(Js.std(ddof=1) / np.sqrt(Js.size)) if Js.size > 1 else float("nan")
-    return TorqueStepInertia(float(Js.mean()), u, int(Js.size), Js, np.asarray(t_k))
+    return TorqueStepInertia(float(Js.mean()), u, int(Js.size), Js, ts_k)
+
+
+@dataclass(frozen=True)
+class DriveResidual:
+    """Torque left acting by an emulator drive during a coast-down (:func:`drive_residual`).
+
+    Attributes
+    ----------
+    torque : float
+        Median residual drive torque over the free deceleration, positive when it drives [N·m].
+    u : float
+        Its standard uncertainty (scatter over the deceleration, ``J_im`` and the IM friction)
+        [N·m].
+    J_effect : float
+        What it does to eq. (11): ``J_eq11 − J_true = torque·(T − T0)/(ω(T0) − ω(T))``
+        [kg·m²].
+    """
+
+    torque: float
+    u: float
+    J_effect: float
+
+
+def drive_residual(t, omega, tau, T0: float, T: float, friction_im: FrictionModel,
+                   J_im: float, *, u_J_im: float = 0.0, u_friction_im: float = 0.0,
+                   span: float = 0.5, window: float = 0.05) -> DriveResidual:
+    """The torque an emulator IM drive still applies during a coast-down, from its sensor.
+
+    The sensor sits between the IM and the AF-PMSM (SPEC §3.3) and transmits
+    ``τ_s = τ_IM − τ_f,IM(ω) − J_IM·dω/dt``, so the IM's own torque is
+    ``τ_IM = τ_s + τ_f,IM(ω) + J_IM·dω/dt`` — zero for a drive that is switched off, its torque
+    error ``e(0, ω)`` for one merely commanded to 0 N·m. The IM friction table of
+    ``fit-friction --component im`` holds the sensor's zero offset with the same sign as the
+    coast-down's sensor, so the offset cancels. ``dω/dt``: central differences of the smoothed
+    speed over ``span``; the median over ``T0 + span`` … ``T`` is the estimate.
+
+    Parameters
+    ----------
+    t : array_like
+        Time [s].
+    omega : array_like
+        Encoder speed [rad/s].
+    tau : array_like
+        Sensor torque ``tauN`` of the coast-down [N·m].
+    T0, T : float
+        Start and end of the free deceleration [s].
+    friction_im : callable
+        The IM friction ``τ_f,IM(ω)`` as measured by ``fit-friction --component im`` [N·m].
+    J_im : float
+        Inertia of the IM side of the sensor [kg·m²].
+    u_J_im : float
+        Standard uncertainty of ``J_im`` [kg·m²].
+    u_friction_im : float
+        Standard uncertainty of the IM friction table [N·m].
+    span : float
+        Differentiation span [s].
+    window : float
+        Smoothing length of the speed [s].
+
+    Returns
+    -------
+    DriveResidual
+    """
+    t = np.asarray(t, dtype=float)
+    ws = smooth_speed(t, omega, window)
+    x = despike(np.nan_to_num(np.asarray(tau, dtype=float)))
+    m = max(1, _window_samples(t, span) // 2)
+    i0, i1 = np.searchsorted(t, [T0 + span, T])
+    i0, i1 = max(int(i0), m), min(int(i1), t.size - m)
+    if i1 - i0 < 4 * m:
+        return DriveResidual(float("nan"), float("nan"), float("nan"))
+    idx = np.arange(i0, i1)
+    a = (ws[idx + m] - ws[idx - m]) / (t[idx + m] - t[idx - m])
+    r = x[idx] + np.asarray(friction_im(ws[idx]), dtype=float) + J_im * a
+    res = float(np.median(r))
+    n_eff = max(1.0, (t[i1 - 1] - t[i0]) / span)         # independent spans of the estimate
+    scatter = 1.4826 * float(np.median(np.abs(r - res)))
+    u = float(np.sqrt((scatter / np.sqrt(n_eff)) ** 2 + (u_J_im * float(np.median(a))) ** 2
+                      + u_friction_im ** 2))
+    w0 = float(np.interp(T0, t, ws))
+    wT = float(np.interp(T, t, ws))
+    effect = res * (T - T0) / (w0 - wT) if w0 > wT else float("nan")
+    return DriveResidual(res, u, float(effect))

@@ -54,7 +54,8 @@ from scipy import ndimage
 from rptcal.errors import InputError
 
 __all__ = ["Plateau", "PlateauStats", "find_plateaus", "find_plateaus_with_stats",
-           "plateau_stats", "robust_mean", "resolution", "despike", "as_samples", "GAP_DEFAULT"]
+           "plateau_stats", "robust_mean", "resolution", "despike", "as_samples", "GAP_DEFAULT",
+           "window_ok"]
 
 #: Running-median length in blocks (or samples) of the Hampel filter.
 _MEDIAN_BLOCKS = 5
@@ -271,6 +272,36 @@ def _spikes(x: np.ndarray, floor: float, factor: float, valid) -> tuple[np.ndarr
     return dev > max(factor * scale, floor), med
 
 
+def window_ok(t, *arrays, gap: float = GAP_DEFAULT, dt: float | None = None) -> bool:
+    """Whether a window of a log can be used by a step method: every value finite, no gap.
+
+    The one check of the inertia step methods (:func:`rptcal.friction.step_inertia`,
+    :func:`rptcal.inertia.torque_step_inertia`): a window with a missing value or a run of
+    missing rows (a time step above ``gap`` × the median one) is left out, not bridged.
+
+    Parameters
+    ----------
+    t : array_like
+        Times of the window [s].
+    *arrays : array_like
+        Its channels [unit].
+    gap : float
+        Largest time step, in median (or ``dt``) steps [-].
+    dt : float or None
+        Nominal time step (default: the window's median step) [s].
+
+    Returns
+    -------
+    bool
+    """
+    t = np.asarray(t, dtype=float)
+    if t.size < 2 or not all(np.all(np.isfinite(a)) for a in arrays):
+        return False
+    steps = np.diff(t)
+    ref = float(np.median(steps)) if dt is None else float(dt)
+    return bool(steps.max() <= gap * ref)
+
+
 def despike(x, *, floor: float = 0.0, factor: float = 8.0, valid=None) -> np.ndarray:
     """Replace isolated outliers by the running median of 5 samples (a Hampel filter).
 
@@ -468,9 +499,10 @@ def _detect(t, signal, *, tol, min_tol, tol_factor, window, block, min_duration,
 
     steady = np.ones(nb, dtype=bool)
     means, sums_sq = [], []
-    for x, tol_c, floor_c, sq in zip(chans, tols, floors, want_sq, strict=True):
+    smoothed = []
+    for x in chans:
         res = resolution(x)
-        xb, x2 = _block_sums(x, b, nb, bool(sq))
+        xb, x2 = _block_sums(x, b, nb, bool(want_sq[len(means)]))
         means.append(xb)
         sums_sq.append(x2)
         finite = np.isfinite(xb)
@@ -478,16 +510,24 @@ def _detect(t, signal, *, tol, min_tol, tol_factor, window, block, min_duration,
             valid &= finite
             xb = _fill_nearest(xb, finite)
         xb = despike(xb, floor=2.0 * res / b, valid=valid)
-        xs = ndimage.uniform_filter1d(xb, size=w, mode="nearest")
+        smoothed.append((res, ndimage.uniform_filter1d(xb, size=w, mode="nearest")))
+    # the windows on which the noise is estimated: second differences of non-overlapping
+    # windows, blind to a constant slope, so a ramp does not pass for noise (for noise their
+    # variance is 6·σ̄²), on at most 20 000 evenly strided valid ones. A window in which a
+    # channel is exactly constant (a standstill's zero counts, the drive off) is left out for
+    # every channel — its noise is not the plateaus' — unless that leaves fewer than half (a
+    # noise-free setpoint channel).
+    pos = np.flatnonzero(valid[2 * w:] & valid[w:-w] & valid[: -2 * w]) if nb > 2 * w else \
+        np.empty(0, dtype=np.int64)
+    pos = pos[:: max(1, pos.size // 20_000)]
+    diffs = [np.abs(xs[pos + 2 * w] - 2.0 * xs[pos + w] + xs[pos]) for _, xs in smoothed]
+    moving = np.logical_and.reduce([d > 0.0 for d in diffs]) if diffs else np.empty(0, bool)
+    use = moving if 2 * int(np.count_nonzero(moving)) > pos.size else slice(None)
+    for (res, xs), d, tol_c, floor_c in zip(smoothed, diffs, tols, floors, strict=True):
         rng = _running_range(xs, w)
         if tol_c is None and nb > 2 * w:
-            # second differences of non-overlapping windows: blind to a constant slope, so a
-            # ramp does not pass for noise; for noise their variance is 6·σ̄².
-            # (on at most 20 000 evenly strided valid ones, as _median would take)
-            pos = np.flatnonzero(valid[2 * w:] & valid[w:-w] & valid[: -2 * w])
-            pos = pos[:: max(1, pos.size // 20_000)]
-            d = np.abs(xs[pos + 2 * w] - 2.0 * xs[pos + w] + xs[pos])
-            sigma = 1.4826 * float(np.median(d)) / np.sqrt(6.0) if pos.size else 0.0
+            d = d[use]
+            sigma = 1.4826 * float(np.median(d)) / np.sqrt(6.0) if d.size else 0.0
             tol_c = max(float(floor_c or 0.0), tol_factor * sigma, 2.0 * res / (b * w))
         elif tol_c is None:
             tol_c = max(float(floor_c or 0.0), 2.0 * res / (b * w))
@@ -634,7 +674,7 @@ def find_plateaus_with_stats(t, signal, *, tol=None, min_tol=0.0, tol_factor: fl
         kept = np.add.reduceat(keep.astype(np.int64), offsets[:-1])
         s1 = np.add.reduceat(np.where(keep, dev, 0.0), offsets[:-1]) * b
         n = kept * b
-        with np.errstate(invalid="ignore", divide="ignore"):
+        with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
             mean_dev = s1 / n
             mean = np.where(n > 0, centre + mean_dev, np.nan)
             if x2 is None:

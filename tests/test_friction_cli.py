@@ -269,7 +269,8 @@ def test_time_not_increasing(tmp_path, small_friction):
 
 def test_component_errors(tmp_path):
     a = write(staircase_frame([10.48, 20.96, 31.44]), tmp_path / "run_a.parquet")
-    b = write(staircase_frame([10.48, 20.96, 31.44]), tmp_path / "run_b.parquet")
+    # another staircase (seed): one log given as both machines is refused (issue #14)
+    b = write(staircase_frame([10.48, 20.96, 31.44], seed=1), tmp_path / "run_b.parquet")
     out = tmp_path / "f.h5"
     line = one_error_line(run("fit-friction", a, "--setup", "emulator", "-o", out))
     assert line.startswith(f"error: {a}: cannot tell whether this log characterises the 'im'")

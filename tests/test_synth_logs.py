@@ -42,7 +42,8 @@ SPEED_QUANTUM = 1.5339807878856412
 TINY = ExperimentPlan(n_steps=1, plateau_hold=1.5, hydraulic_starts=((9.0, 8.0),) * 3,
                       emulator_starts=((45.0, 44.0),) * 3, emulator_end_speed=38.0,
                       coastdown_hold=1.5, hydraulic_rest=1.0, dtc_speeds=(30.0,),
-                      dtc_setpoints=(-50.0, 50.0), dtc_settle=0.5)
+                      dtc_setpoints=(-50.0, 50.0), dtc_settle=0.5,
+                      torquestep_speeds=(40.0,), torquestep_cycles=1, torquestep_hold=0.6)
 
 
 @pytest.fixture(scope="module")
@@ -111,7 +112,7 @@ def test_logs_have_spec_channels_and_dtypes(quick):
         df = _frame(quick, name)
         assert list(df.columns) == info["channels"] and len(df) == info["rows"]
         expected = ["t", "omega1", "omega2", "tau1", "tau2"]
-        if info["kind"] in ("coastdown", "dtc_map"):
+        if info["kind"] in ("coastdown", "dtc_map", "torque_steps"):
             expected += ["tau_set1", "tau_set2"]
         assert list(df.columns) == expected
         assert df["t"].dtype == np.float64 and df["tau1"].dtype == np.float32
@@ -399,10 +400,13 @@ def test_cli_json_and_summary(tmp_path, monkeypatch):
 # ------------------------------------------------------------------------------------------
 
 def test_committed_datasets_match_the_code(datasets_dir, truth):
-    sizes = {name: (datasets_dir / name).stat().st_size for name in OUTPUT_FILES}
+    # every output of the generator is shipped (seed 0; the files that predate the torque-step
+    # tests are byte-identical to the earlier generator's, checked when they were regenerated)
+    shipped = list(OUTPUT_FILES)
+    sizes = {name: (datasets_dir / name).stat().st_size for name in shipped}
     assert sum(sizes.values()) <= 15e6
     assert truth["seed"] == 0
     assert ReferenceRig.from_truth(truth) == RIG
-    assert set(truth["logs"]) == {n for n in OUTPUT_FILES if n.endswith(".parquet")}
+    assert set(truth["logs"]) == {n for n in shipped if n.endswith(".parquet")}
     assert truth["logs"]["friction_hydraulic.parquet"]["plateau_speeds"][29] == pytest.approx(
         157.2)

@@ -341,9 +341,13 @@ def _array_summary(a: Any) -> dict[str, Any]:
 def _group_summary(node: Node) -> dict[str, Any]:
     params: dict[str, Any] = {}
     for k, v in node.attrs.items():
-        if k.endswith("_std") and k[:-4] in node.attrs:
+        # the standard uncertainty ``<name>_u`` (else the standard error ``<name>_std``) goes
+        # with its value; a ``_std`` beside a ``_u`` (a sample spread) stays a parameter
+        if k.endswith("_u") and k[:-2] in node.attrs:
             continue
-        std = node.attrs.get(f"{k}_std")
+        if k.endswith("_std") and k[:-4] in node.attrs and f"{k[:-4]}_u" not in node.attrs:
+            continue
+        std = node.attrs.get(f"{k}_u", node.attrs.get(f"{k}_std"))
         if isinstance(v, numbers.Real) and not isinstance(v, bool) and std is not None:
             params[k] = {"value": float(v), "std": float(std)}
         else:
@@ -369,6 +373,8 @@ def inspect(path: str | Path) -> dict[str, Any]:
         ``creator_version``, ``git_revision``, ``content_sha256``, ``parent_sha256``),
         ``hash_ok``, ``valid``, ``rig`` (as the rig file's tables, or ``None`` if invalid),
         ``groups`` (``{group: {"parameters": {name: value or {"value", "std"}}, "datasets":
+        ...}}``; ``std`` is the standard uncertainty ``<name>_u`` where the group has one, else
+        the standard error ``<name>_std``; ``{"datasets":
         {name: {shape, dtype, n_finite, n_nan, min, max}}}}`` for every stage group),
         ``groups_missing`` and ``provenance`` (row dicts).
 

@@ -78,9 +78,22 @@ def _unit(name: str) -> str:
     return f" [{u}]" if u not in (None, "1") else ""
 
 
+def _pm(value: float, u: float) -> str:
+    """``value ± u`` with ``u`` to 2 significant digits (1 when the second is 0) and ``value`` to
+    the same decimal place (``0.5118 ± 0.0012``); 4 significant digits when ``u`` is not a
+    positive number."""
+    if not (isinstance(u, int | float) and math.isfinite(u) and u > 0.0
+            and isinstance(value, int | float) and math.isfinite(value)):
+        return f"{_g(value)} ± {_g(u, 2)}"
+    d = max(0, 1 - math.floor(math.log10(u)))
+    if d > 0 and f"{u:.{d}f}".endswith("0"):
+        d -= 1
+    return f"{value:.{d}f} ± {u:.{d}f}"
+
+
 def _format_param(value: Any) -> str:
     if isinstance(value, dict) and "value" in value:
-        return f"{_g(value['value'])} ± {_g(value['std'], 2)}"
+        return _pm(value["value"], value["std"])
     if isinstance(value, dict) and "shape" in value:
         return f"array {value['shape']}"
     if isinstance(value, list):

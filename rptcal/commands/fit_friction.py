@@ -143,6 +143,44 @@ def _components(logs: Sequence[Path], setup: str, component) -> list[str | None]
     return out
 
 
+def _check_distinct_machines(paths: Sequence[Path], comps: Sequence[str | None]) -> None:
+    """Refuse one log given for both machines of the emulator setup (issue #14).
+
+    Logs are compared by SHA-256 (a copy under another name counts), and only those of equal
+    size are hashed.
+
+    Raises
+    ------
+    InputError
+        Naming both files and the two components.
+    """
+    from rptcal.provenance import file_sha256
+
+    by_size: dict[int, list[tuple[Path, str]]] = {}
+    for path, comp in zip(paths, comps, strict=True):
+        if comp is None:
+            continue
+        try:
+            size = path.stat().st_size
+        except OSError:
+            continue  # read_log reports a missing or unreadable log
+        by_size.setdefault(size, []).append((path, comp))
+    for group in by_size.values():
+        if len({c for _, c in group}) < 2:
+            continue
+        seen: dict[str, tuple[Path, str]] = {}
+        for path, comp in group:
+            digest = file_sha256(path)
+            if digest in seen and seen[digest][1] != comp:
+                first, first_comp = seen[digest]
+                same = "the same file" if path.resolve() == first.resolve() else \
+                    "the same content (SHA-256)"
+                raise InputError(f"{path}: given as the {comp} log but {same} as the "
+                                 f"{first_comp} log {first}; each machine needs its own "
+                                 "staircase")
+            seen.setdefault(digest, (path, comp))
+
+
 def _each_in_threads(fn, items: list) -> list:
     """``[fn(x) for x in items]``: the first in this thread, the others in the worker pool
     (:func:`rptcal.cores.worker_pool`). The drivetrains of a log are independent, and numpy
@@ -282,17 +320,22 @@ def standstill_zero(t, omega, tau) -> tuple[float, float, float] | None:
     """
     t = np.asarray(t, dtype=float)
     w = np.asarray(omega)
-    y = np.asarray(tau, dtype=float)
-    z = np.concatenate(([0], (w == 0).astype(np.int8), [0]))
-    d = np.diff(z)
-    starts, stops = np.flatnonzero(d == 1), np.flatnonzero(d == -1)
+    y = np.asarray(tau)      # float32 logs stay float32: only the standstill is converted
+    # the standstill samples are few in a friction log: find their runs on their indices
+    # (one pass over the log instead of the four of a diff of the whole mask)
+    idx = np.flatnonzero(w == 0)
+    if idx.size == 0:
+        return None
+    breaks = np.flatnonzero(np.diff(idx) != 1)
+    starts = idx[np.concatenate(([0], breaks + 1))]
+    stops = idx[np.concatenate((breaks, [idx.size - 1]))] + 1
     blocks = []
     used = 0.0
     for a, b in zip(starts, stops, strict=True):
         if b - a < 2 or t[b - 1] - t[a] < STANDSTILL_MIN:
             continue
         sel = (t[a:b] >= t[a] + 0.25) & (t[a:b] <= t[b - 1] - 0.25)
-        seg = y[a:b][sel]
+        seg = np.asarray(y[a:b][sel], dtype=float)
         seg = seg[np.isfinite(seg)]
         med = np.median(seg)
         mad = 1.4826 * np.median(np.abs(seg - med)) + 1e-12
@@ -435,6 +478,7 @@ def fit_friction(logs: Sequence[str | os.PathLike], *, setup: str, output: str |
     if not paths:
         raise InputError("no log given")
     comps = _components(paths, setup, component)
+    _check_distinct_machines(paths, comps)
     out_path, plot_path, plot_fmt = check_outputs(
         output, plot, force, [*paths, *([channels] if channels is not None else [])])
     cmap = load_channel_map(channels) if channels is not None else None
@@ -516,8 +560,8 @@ def fit_friction(logs: Sequence[str | os.PathLike], *, setup: str, output: str |
         try:
             fit = fit_linear_friction(p.omega, p.tau - shift, loss=loss, f_scale=f_scale,
                                       offset=fit_c)
-        except ComputationError as exc:
-            raise ComputationError(f"{where}: {what}: {exc}") from None
+        except (ComputationError, InputError) as exc:   # name the logs (issue #14)
+            raise type(exc)(f"{where}: {what}: {exc}") from None
         if fit_c:
             zero, zero_u, zero_src = fit.offset, fit.offset_std, "plateaus in both directions"
         offsets[key] = (zero, zero_u, zero_src)

@@ -29,6 +29,24 @@ Each coast-down passes a fit-quality gate (:func:`rptcal.inertia.coastdown_quali
 deceleration right after T0 against the friction-only one, the trajectory fit's RMS against the
 speed noise, eq. 11 J against J_fit): a bad one is an error (``accept_poor_fit`` keeps it with a
 warning), a marginal one a warning, listed under ``warnings`` in the summary and the fragment.
+
+Second method, independent of the friction model: torque-step acceleration tests
+(:func:`rptcal.inertia.torque_step_inertia`, ``J = Δτ/Δ(dω/dt)`` per step). Their logs are given
+with ``torque_steps`` (``--torque-steps``), or recognised among the coast-down logs: a drivetrain
+whose torque shows at least 3 usable steps, more than the log has coast-downs (each release is
+one step), is a torque-step test. The torque is, hydraulic, the sensor ``tauN`` (the drive
+torque on the runner drivetrain; else ``tau_setN``), emulator, ``tau_setN``, the command of
+the stepping AF-PMSM drive (the sensor sits between the IM and the AF-PMSM and does not carry
+the whole drivetrain). With both methods, J stays eq. (11)'s, the steps' J is stored beside it
+(``J_steps``, ``J_steps_u``, ``n_steps``), and a difference beyond 2 combined standard
+uncertainties is a warning; with torque steps only, J is theirs (``method``).
+
+Emulator coast-downs with ``tau_setN`` and ``tauN``: the torque the IM drive still applies after
+the release is estimated from the sensor with the IM friction table and ``J_im`` of the
+``--component im`` fragment (:func:`rptcal.inertia.drive_residual`); a drive merely commanded
+to 0 N·m leaves its torque error acting, which biases eq. (11). Beyond 3 standard uncertainties
+and 0.1 % of J it is a warning giving the residual torque and its effect on J
+(``docs/inertia-emulation.md``).
 """
 
 from __future__ import annotations
@@ -46,7 +64,15 @@ from rptcal.commands.outputs import write_fragment_and_figure
 from rptcal.console import info, warn
 from rptcal.errors import BundleError, ComputationError, InputError
 from rptcal.friction import FrictionTable, LinearFriction, drivetrain_table
-from rptcal.inertia import Coastdown, analyse_coastdowns, coastdown_quality
+from rptcal.inertia import (
+    Coastdown,
+    analyse_coastdowns,
+    coastdown_quality,
+    drive_residual,
+    find_coastdowns,
+    smooth_speed,
+    torque_step_inertia,
+)
 from rptcal.io.channels import load_channel_map
 from rptcal.io.fragment import make_fragment, read_fragment
 from rptcal.io.hdf5tree import Node, read_tree
@@ -211,6 +237,43 @@ def _release_channels(setup: str, r: int) -> tuple[str, ...]:
     return (f"tau_set{r}", f"tau{r}")
 
 
+#: Coverage factor of the cross-check of eq. (11) against the torque steps [-].
+CROSS_CHECK_K = 2.0
+#: Least usable torque steps that make a log a torque-step test [-].
+MIN_TEST_STEPS = 3
+
+
+def _step_channel(setup: str, r: int, log) -> str | None:
+    """The torque of a torque-step test (module notes), or None if the log has none."""
+    order = (f"tau_set{r}",) if setup == "emulator" else (f"tau{r}", f"tau_set{r}")
+    return next((c for c in order if c in log), None)
+
+
+def _im_side(paths: Sequence[Path]) -> dict[int, tuple[Any, float, float, float]]:
+    """Runner → (IM friction table, J_im, u(J_im), u of the table) from emulator friction files
+    that hold the IM table and ``J_im`` (``fit-friction --component im``)."""
+    out: dict[int, tuple[Any, float, float, float]] = {}
+    for path in paths:
+        for key, node in _friction_groups(path).items():
+            if not key.startswith("/friction/emulator/runner"):
+                continue
+            if not ({"omega_im", "tau_im"} <= set(node.datasets) and "J_im" in node.attrs):
+                continue
+            J = float(node.attrs["J_im"])
+            if not (math.isfinite(J) and J > 0.0):
+                continue
+            try:
+                table = FrictionTable(np.asarray(node.datasets["omega_im"], dtype=float),
+                                      np.asarray(node.datasets["tau_im"], dtype=float))
+                r = int(key.rsplit("runner", 1)[1])
+            except (InputError, ValueError):
+                continue
+            uj = float(node.attrs.get("J_im_std", 0.0))
+            ut = float(node.attrs.get("tau_u_im", 0.0))
+            out[r] = (table, J, uj if math.isfinite(uj) else 0.0, ut if math.isfinite(ut) else 0.0)
+    return out
+
+
 def _t0_per_log(t0, n: int) -> list[float | None]:
     if t0 is None:
         return [None] * n
@@ -231,16 +294,18 @@ def identify_inertia(logs: Sequence[str | os.PathLike], *,
                      t0: float | Sequence[float] | None = None,
                      plot: str | os.PathLike | None = None,
                      channels: str | os.PathLike | None = None, force: bool = False,
-                     rate: float | None = None, accept_poor_fit: bool = False
-                     ) -> dict[str, Any]:
+                     rate: float | None = None, accept_poor_fit: bool = False,
+                     torque_steps: Sequence[str | os.PathLike] = ()) -> dict[str, Any]:
     """Identify the inertia of each drivetrain from coast-down logs and write an ``inertia`` fragment.
 
     Parameters
     ----------
     logs : sequence of path
-        Coast-down logs (SPEC §3.3), one test each, one or both drivetrains.
+        Coast-down logs (SPEC §3.3), one test each, one or both drivetrains; torque-step logs
+        among them are recognised (module notes).
     friction : path or sequence of path
-        Friction fragment(s) or a bundle with the friction of ``setup`` (module notes).
+        Friction fragment(s) or a bundle with the friction of ``setup`` (module notes); may be
+        empty when there are only torque-step logs.
     setup : {"hydraulic", "emulator"}
         Test setup of the logs.
     output : path
@@ -262,14 +327,17 @@ def identify_inertia(logs: Sequence[str | os.PathLike], *,
     accept_poor_fit : bool
         Keep a coast-down whose fit is bad (:func:`rptcal.inertia.coastdown_quality`) with a
         warning instead of failing.
+    torque_steps : sequence of path
+        Torque-step acceleration test logs (module notes).
 
     Returns
     -------
     dict
         ``{runnerN: {J, J_std, J_u, n_tests, T0, T, J_fit, J_tests, J_fit_tests, release_by,
-        release, warnings}}`` (SPEC §4; ``T0``, ``T``, ``release*`` and the ``*_tests`` are
-        lists, one entry per coast-down: a log may hold several). ``J_u`` is the standard
-        uncertainty of ``J`` [kg·m²]; ``warnings`` the marginal fits.
+        release, method, J_steps, J_steps_u, n_steps, drive_residual, warnings}}`` (SPEC §4;
+        ``T0``, ``T``, ``release*``, ``drive_residual`` and the ``*_tests`` are lists, one entry
+        per coast-down: a log may hold several). ``J_u`` is the standard uncertainty of ``J``
+        [kg·m²]; ``warnings`` the marginal fits, the cross-check and the drive residuals.
 
     Raises
     ------
@@ -289,22 +357,61 @@ def identify_inertia(logs: Sequence[str | os.PathLike], *,
     if not (math.isfinite(w_end) and w_end >= 0.0):
         raise InputError(f"--omega-end {omega_end}: expected a speed >= 0 [rad/s]")
     paths = [Path(p) for p in logs]
-    if not paths:
+    step_paths = [Path(p) for p in torque_steps]
+    if not paths and not step_paths:
         raise InputError("no log given")
     fpaths = [Path(friction)] if isinstance(friction, (str, os.PathLike)) else \
         [Path(f) for f in friction]
-    if not fpaths:
-        raise InputError("no --friction given")
     t0s = _t0_per_log(t0, len(paths))
     out_path, plot_path, plot_fmt = check_outputs(
-        output, plot, force, [*paths, *fpaths, *([channels] if channels is not None else [])])
+        output, plot, force, [*paths, *step_paths, *fpaths,
+                              *([channels] if channels is not None else [])])
     f_unc: dict[int, Any] = {}
-    models = load_friction(fpaths, setup, uncertainty=f_unc)
+    models = load_friction(fpaths, setup, uncertainty=f_unc) if fpaths else {}
+    im_side = _im_side(fpaths) if setup == "emulator" and fpaths else {}
     cmap = load_channel_map(channels) if channels is not None else None
     fsrc = ", ".join(str(f) for f in fpaths)
 
     results: dict[int, list[tuple[Path, Coastdown]]] = {}
+    steps: dict[int, list[tuple[Path, Any]]] = {}
+    residuals: dict[int, list[float]] = {}
     warnings: dict[int, list[str]] = {}
+
+    def step_test(path: Path, log, r: int, required: bool):
+        channel = _step_channel(setup, r, log)
+        if channel is None:
+            if not required:
+                return None
+            need = f"tau_set{r}" if setup == "emulator" else f"tau{r} or tau_set{r}"
+            raise InputError(f"{path}: runner{r}: no channel {need} for the torque steps (the "
+                             + ("emulator setup needs the stepping drive's command; the sensor "
+                                "sits between the IM and the AF-PMSM)" if setup == "emulator"
+                                else "drive torque)"))
+        st = torque_step_inertia(log.t, log[f"omega{r}"], log[channel])
+        if not required:
+            ws = smooth_speed(log.t, log[f"omega{r}"])
+            n_cd = len(find_coastdowns(log.t, ws, w_end))
+            if st.n_steps < MIN_TEST_STEPS or st.n_steps <= n_cd:
+                return None
+        if st.n_steps == 0:
+            raise ComputationError(f"{path}: runner{r}: no usable torque step in {channel} "
+                                   "(steps need 0.45 s of steady torque and free speed on each "
+                                   "side, no gap)")
+        info(f"{path}: runner{r}: {st.n_steps} torque steps in {channel}: J = {st.J:.5g} ± "
+             f"{st.J_u:.2g} kg·m² (J = Δτ/Δ(dω/dt), independent of the friction model)")
+        steps.setdefault(r, []).append((path, st))
+        return st
+
+    for path in step_paths:
+        log = read_log(path, channels=cmap, rate=rate)
+        for note in log.notes:
+            info(f"{path}: {note}")
+        runners = [r for r in log.runners() if f"omega{r}" in log]
+        if not runners:
+            log.require(*(f"omega{r}" for r in log.runners() or [1]))
+        for r in runners:
+            step_test(path, log, r, required=True)
+
     for path, t0_log in zip(paths, t0s, strict=True):
         log = read_log(path, channels=cmap, rate=rate)
         for note in log.notes:
@@ -313,6 +420,11 @@ def identify_inertia(logs: Sequence[str | os.PathLike], *,
         if not runners:
             log.require(*(f"omega{r}" for r in log.runners() or [1]))
         for r in runners:
+            if step_test(path, log, r, required=False) is not None:
+                continue
+            if not fpaths:
+                raise InputError(f"{path}: runner{r}: a coast-down needs the friction of the "
+                                 "same setup: give --friction")
             if r not in models:
                 raise BundleError(f"{fsrc}: no {setup} friction for runner{r} "
                                   f"(needed by {path})")
@@ -341,12 +453,50 @@ def identify_inertia(logs: Sequence[str | os.PathLike], *,
                     warn(text)
                     warnings.setdefault(r, []).append(text)
                 results.setdefault(r, []).append((path, cd))
+                residuals.setdefault(r, []).append(float("nan"))
+                if setup == "emulator" and r in im_side and f"tau{r}" in log \
+                        and f"tau_set{r}" in log:
+                    table, J_im, u_J, u_tab = im_side[r]
+                    res = drive_residual(log.t, log[f"omega{r}"], log[f"tau{r}"], cd.T0, cd.T,
+                                         table, J_im, u_J_im=u_J, u_friction_im=u_tab)
+                    residuals[r][-1] = res.torque
+                    if abs(res.torque) > 3.0 * res.u and abs(res.J_effect) > 1e-3 * cd.J:
+                        text = (f"{where}: the drive still applies {res.torque:+.3g} ± "
+                                f"{res.u:.2g} N·m after the release (sensor tau{r} + IM "
+                                f"friction + J_im·dω/dt): commanded to 0 N·m rather than "
+                                f"switched off? It makes eq. (11) J {res.J_effect:+.3g} kg·m² "
+                                f"({100 * res.J_effect / cd.J:+.2g} %) too "
+                                f"{'high' if res.J_effect > 0 else 'low'}; switch the drive "
+                                "off for the coast-down (docs/inertia-emulation.md)")
+                        warn(text)
+                        warnings.setdefault(r, []).append(text)
 
     groups: dict[str, Node] = {}
     summary: dict[str, Any] = {}
     plots = []
-    for r in sorted(results):
-        tests = results[r]
+    for r in sorted(set(results) | set(steps)):
+        tests = results.get(r, [])
+        found = steps.get(r, [])
+        st_J = np.concatenate([st.J_steps for _, st in found]) if found else np.empty(0)
+        st_t = np.concatenate([st.t_steps for _, st in found]) if found else np.empty(0)
+        n_st = int(st_J.size)
+        J_st = float(st_J.mean()) if n_st else float("nan")
+        J_st_u = float(st_J.std(ddof=1) / math.sqrt(n_st)) if n_st > 1 else float("nan")
+        step_attrs = ({"J_steps": J_st, "J_steps_u": J_st_u, "n_steps": n_st} if n_st else {})
+        step_sets = ({"J_step_tests": st_J, "t_steps": st_t} if n_st else {})
+        step_summary = {"J_steps": J_st, "J_steps_u": J_st_u, "n_steps": n_st,
+                        "step_logs": [str(p) for p, _ in found]}
+        if not tests:   # torque steps only
+            attrs = {"J": J_st, "J_u": J_st_u, "n_tests": len(found), "method": "torque_steps",
+                     **step_attrs}
+            if warnings.get(r):
+                attrs["warnings"] = list(warnings[r])
+            groups[f"/inertia/{setup}/runner{r}"] = Node(attrs=attrs, datasets=step_sets)
+            summary[f"runner{r}"] = {"J": J_st, "J_u": J_st_u, "n_tests": len(found),
+                                     "method": "torque_steps", **step_summary,
+                                     "warnings": list(warnings.get(r, []))}
+            info(f"runner{r}: J = {J_st:.5g} ± {J_st_u:.2g} kg·m² from {n_st} torque steps")
+            continue
         J = np.array([cd.J for _, cd in tests])
         Jf = np.array([cd.J_fit for _, cd in tests])
         T0 = np.array([cd.T0 for _, cd in tests])
@@ -359,10 +509,27 @@ def identify_inertia(logs: Sequence[str | os.PathLike], *,
         # standard uncertainty of the mean: the test-to-test spread (standard error) and the
         # per-test uncertainty, whose friction part is common to all tests (does not average)
         J_u = float(np.hypot(J_std / math.sqrt(n) if n > 1 else 0.0, float(np.mean(Ju))))
+        if n_st:
+            # the cross-check of the two methods (eq. 11 needs the friction model, the steps not)
+            comb = float(np.hypot(J_u, J_st_u if math.isfinite(J_st_u) else 0.0))
+            diff = J_mean - J_st
+            if abs(diff) > CROSS_CHECK_K * comb:
+                text = (f"runner{r}: eq. (11) J = {J_mean:.5g} ± {J_u:.2g} kg·m² and the torque "
+                        f"steps' J = {J_st:.5g} ± {J_st_u:.2g} kg·m² differ by "
+                        f"{100 * diff / J_st:+.2f} %, more than {CROSS_CHECK_K:g} combined "
+                        f"standard uncertainties ({comb:.2g} kg·m²): check the friction model "
+                        "and the release (the steps do not depend on them)")
+                warn(text)
+                warnings.setdefault(r, []).append(text)
+            else:
+                info(f"runner{r}: eq. (11) and the torque steps agree: {J_mean:.5g} vs "
+                     f"{J_st:.5g} kg·m² ({100 * (diff / J_st):+.2f} %, within "
+                     f"{CROSS_CHECK_K:g} × {comb:.2g} kg·m²)")
+        res = np.array(residuals.get(r, [float("nan")] * n), dtype=float)
         attrs = {"J": J_mean, "J_std": J_std, "J_u": J_u, "n_tests": n, "J_fit": J_fit,
                  "J_fit_u": float(np.hypot(Jf.std(ddof=1) / math.sqrt(n) if n > 1 else 0.0,
                                            np.mean([cd.J_fit_std for _, cd in tests]))),
-                 "omega_end": w_end}
+                 "omega_end": w_end, "method": "eq11", **step_attrs}
         if warnings.get(r):
             attrs["warnings"] = list(warnings[r])
         groups[f"/inertia/{setup}/runner{r}"] = Node(
@@ -373,12 +540,18 @@ def identify_inertia(logs: Sequence[str | os.PathLike], *,
                       "release_by": np.array([cd.release_by for _, cd in tests], dtype=object),
                       "release": np.array([cd.release_how for _, cd in tests], dtype=object),
                       "fit_rmse_ratio": np.array([cd.rmse_ratio for _, cd in tests]),
+                      **({"drive_residual": res} if np.isfinite(res).any() else {}),
+                      **step_sets,
                       **_trace_datasets([cd for _, cd in tests])})
         summary[f"runner{r}"] = {"J": J_mean, "J_std": J_std, "J_u": J_u, "n_tests": n,
                                  "T0": T0.tolist(), "T": T.tolist(), "J_fit": J_fit,
                                  "J_tests": J.tolist(), "J_fit_tests": Jf.tolist(),
                                  "release_by": [cd.release_by for _, cd in tests],
                                  "release": [cd.release_how for _, cd in tests],
+                                 "method": "eq11",
+                                 "drive_residual": [None if not math.isfinite(v) else v
+                                                    for v in res.tolist()],
+                                 **(step_summary if n_st else {}),
                                  "warnings": list(warnings.get(r, []))}
         spread = f" (sample std {J_std:.2g})" if n > 1 else " (one test: no spread)"
         info(f"runner{r}: J = {J_mean:.5g} ± {J_u:.2g} kg·m²{spread} over {n} test(s); "
@@ -392,7 +565,7 @@ def identify_inertia(logs: Sequence[str | os.PathLike], *,
                                              cd.T0, cd.T, cd.J, cd.J_fit))
 
     figure_bytes = None
-    if plot_path is not None:
+    if plot_path is not None and plots:
         from rptcal.report.friction_plot import coastdown_figure
 
         fig = coastdown_figure(plots, title=f"Coast-downs, {setup} setup")
@@ -403,8 +576,10 @@ def identify_inertia(logs: Sequence[str | os.PathLike], *,
                "friction": [str(f) for f in fpaths],
                "channels": str(channels) if channels is not None else None,
                "accept_poor_fit": bool(accept_poor_fit),
+               "torque_steps": [str(p) for p in step_paths],
                **({"rate": rate} if rate is not None else {})}
-    inputs: list[str | os.PathLike] = [*paths, *fpaths] + ([channels] if channels else [])
+    inputs: list[str | os.PathLike] = [*paths, *step_paths, *fpaths] + (
+        [channels] if channels else [])
     fragment = make_fragment("inertia", groups, inputs, options=options,
                              command="rptcal.identify_inertia")
     write_fragment_and_figure(out_path, fragment, plot_path, figure_bytes, force=force)

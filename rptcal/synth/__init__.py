@@ -9,7 +9,15 @@ calibration stage can be checked against the truth.
 Files written into the output folder: ``cfd_runs.parquet``, ``friction_hydraulic.parquet``,
 ``friction_emulator_im.parquet``, ``friction_emulator_pmsm.parquet``,
 ``coastdown_hydraulic_{1,2,3}.parquet``, ``coastdown_emulator_{1,2,3}.parquet``,
-``dtc_map.parquet``, ``rig.toml`` (the default rig) and ``truth.json``.
+``dtc_map.parquet``, ``torquestep_hydraulic.parquet``, ``torquestep_emulator.parquet`` (the
+torque-step acceleration tests of the second inertia method), ``rig.toml`` (the default rig),
+``plant.toml`` and ``truth.json``.
+
+Test shapes drawn from the seed (:func:`vary`): seed 0 draws nothing and gives the shapes of
+:class:`ExperimentPlan` ``()`` and :class:`MeasurementModel` ``()`` as they were before the
+draws existed (so the shipped ``datasets/`` stay valid); every other seed draws the hold before
+each release (0–10 s), the ramp rates, the release style, the bound of the sensor offsets, a
+Stribeck term and a slow drift of the friction (listed in ``truth.json["variation"]``).
 """
 
 from __future__ import annotations
@@ -27,7 +35,7 @@ from rptcal.errors import InputError
 from rptcal.io.atomic import atomic_write_text, ensure_can_write
 from rptcal.io.tables import write_table
 from rptcal.rig import load_rig
-from rptcal.synth.experiments import LOG_FILES, ExperimentPlan, run_experiments
+from rptcal.synth.experiments import LOG_FILES, TORQUESTEP_FILES, ExperimentPlan, run_experiments
 from rptcal.synth.measurement import MeasurementModel
 from rptcal.synth.rig_model import (
     LINEAR_FIT_RANGE,
@@ -47,10 +55,12 @@ __all__ = [
     "true_drive_torque",
     "true_dtc_error",
     "true_friction",
+    "vary",
 ]
 
 #: Every file :func:`generate` writes, in the order it writes them.
-OUTPUT_FILES = ("cfd_runs.parquet", *LOG_FILES, "rig.toml", "plant.toml", "truth.json")
+OUTPUT_FILES = ("cfd_runs.parquet", *LOG_FILES, *TORQUESTEP_FILES, "rig.toml", "plant.toml",
+                "truth.json")
 
 #: ``progress(stage, done, total)``: stage ``"simulate"`` (samples) or ``"write"`` (files).
 ProgressFn = Callable[[str, int, int], None]
@@ -118,6 +128,59 @@ def ground_truth(rig: ReferenceRig, plan: ExperimentPlan) -> dict:
     return _plain({"friction": friction, "inertia": inertia, "dtc": dtc})
 
 
+def vary(plan: ExperimentPlan, measurement: MeasurementModel, rng: np.random.Generator
+         ) -> tuple[ExperimentPlan, MeasurementModel, dict]:
+    """Draw the test shapes of a seed other than 0 (seed 0 keeps the plan as it is).
+
+    Drawn, uniformly: the peak acceleration of the ramp from standstill to each coast-down's
+    start speed (10–60 rad/s²) and of the staircases' ramps (15–60 rad/s²); the hold at the
+    start speed before each release (0–10 s, per coast-down and runner); the release style per
+    coast-down and runner (``"drop"``: setpoint to 0, in the emulator with the drive switched
+    off; ``"ramp"``: a linear ramp of the setpoint to 0 over 0.2–2 s, then drive off); the
+    standstill at the ends of the staircases (3–5 s, with the driving machine's speed control
+    off, so that ``fit-friction`` takes the sensor's zero from it); the bound of the sensor
+    offsets (0.05–0.5 N·m); a Stribeck term of every machine's friction (amplitude 0–50 % of
+    β, width 0.2–0.6 rad/s: far below the lowest plateau, so the truth α, β stay those of
+    eq. 10); and a linear drift of every friction torque
+    over each log (−0.3 … +0.3 %, centred on the log's middle, so the log's mean friction is the
+    truth). The release style ``"zero"`` (the IM drive merely commanded to 0 N·m, its torque
+    error acting) is not drawn: it is a mistake ``identify-inertia`` detects, not a shape whose
+    inertia can be recovered.
+
+    Parameters
+    ----------
+    plan : ExperimentPlan
+        The plan to vary (its speeds and durations otherwise kept).
+    measurement : MeasurementModel
+        The acquisition to vary (the offset bound).
+    rng : numpy.random.Generator
+        The seed's random source of the shapes.
+
+    Returns
+    -------
+    plan : ExperimentPlan
+    measurement : MeasurementModel
+    drawn : dict
+        The drawn values (``truth.json["variation"]``).
+    """
+    from dataclasses import replace
+
+    def u(lo, hi):
+        return round(float(rng.uniform(lo, hi)), 6)
+
+    styles = tuple(tuple(str(rng.choice(("drop", "ramp"))) for _ in range(2)) for _ in range(3))
+    drawn = {
+        "coastdown_accel": u(10.0, 60.0), "max_accel": u(15.0, 60.0),
+        "coastdown_holds": tuple((u(0.0, 10.0), u(0.0, 10.0)) for _ in range(3)),
+        "release_styles": styles, "release_ramp": u(0.2, 2.0), "edge_hold": u(3.0, 5.0),
+        "stribeck": (u(0.0, 0.5), u(0.2, 0.6)), "friction_drift": u(-0.003, 0.003),
+        "edge_drive_off": True,
+    }
+    offset_max = u(0.05, 0.5)
+    return (replace(plan, **drawn), replace(measurement, torque_offset_max=offset_max),
+            _plain({**drawn, "torque_offset_max": offset_max}))
+
+
 def plant_text(rig: ReferenceRig, measured: dict, seed: int) -> str:
     """``plant.toml``: the true emulator rig for ``rptcal emulate --plant`` (its drivetrains, the
     drives' true torque response and lag, the encoder and the torque sensors of the DTC-map log)."""
@@ -151,7 +214,8 @@ def generate(outdir: str | os.PathLike, *, seed: int = 0, force: bool = False,
     outdir : str or path-like
         Output folder (created if missing).
     seed : int
-        Seed of every random stream; the same seed gives identical files.
+        Seed of every random stream; the same seed gives identical files. Seeds other than 0
+        also draw the test shapes (:func:`vary`); seed 0 keeps ``plan`` and ``measurement``.
     force : bool
         Replace existing files. Without it, an existing output file is refused before anything
         is written.
@@ -190,6 +254,10 @@ def generate(outdir: str | os.PathLike, *, seed: int = 0, force: bool = False,
     measurement = MeasurementModel() if measurement is None else measurement
     root = np.random.SeedSequence(seed)
     cfd_seed, log_seed = root.spawn(2)
+    variation: dict | None = None
+    if seed != 0:   # seed 0: the shapes as they were before the draws (the shipped datasets)
+        plan, measurement, variation = vary(plan, measurement,
+                                            np.random.default_rng(root.spawn(1)[0]))
     cfd = _cfd()
     # the CFD set is made with the machine constants of the rig file written beside it, so that
     # build-tables with that rig file recovers the model's λ and C_h exactly
@@ -216,6 +284,7 @@ def generate(outdir: str | os.PathLike, *, seed: int = 0, force: bool = False,
                                       "channels": [str(c) for c in cfd_frame.columns]},
                  **{log.name: _plain(log.info) for log in logs}},
         "plan": plan.to_dict(),
+        "variation": variation,
     }
     text = json.dumps(_plain(truth), indent=2, sort_keys=True, allow_nan=False) + "\n"
 

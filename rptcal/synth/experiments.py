@@ -84,6 +84,9 @@ __all__ = [
     "measure_log",
     "run_experiments",
     "LOG_FILES",
+    "TORQUESTEP_FILES",
+    "RELEASE_STYLES",
+    "torquestep_logs",
 ]
 
 #: The time-series logs written by ``rptcal synth``, in the order they are simulated.
@@ -99,6 +102,13 @@ LOG_FILES = (
     "coastdown_emulator_3.parquet",
     "dtc_map.parquet",
 )
+
+#: The torque-step acceleration tests (the second inertia method), simulated apart from the
+#: logs of :data:`LOG_FILES` so that those stay what they were before the tests existed.
+TORQUESTEP_FILES = ("torquestep_hydraulic.parquet", "torquestep_emulator.parquet")
+
+#: How a coast-down's drive lets go (:class:`ExperimentPlan` ``release_styles``).
+RELEASE_STYLES = ("drop", "ramp", "zero")
 
 ProgressFn = Callable[[int, int], None]
 
@@ -157,6 +167,42 @@ class ExperimentPlan:
         Linear ramp from 0 to the first setpoint and from the last one back to 0 [s].
     substeps : int
         RK4 sub-steps per 1 ms sample [-].
+    coastdown_accel : float
+        Peak acceleration of the speed-controlled ramp from standstill to the start speed of a
+        coast-down; 0: the log starts at the start speed (the default) [rad/s²].
+    coastdown_holds : tuple of (float, float)
+        Per coast-down test, the hold at the start speed of runner 1 and runner 2 before its
+        release (after the ramp, if any); empty: ``coastdown_hold`` and ``coastdown_hold +
+        coastdown_stagger`` [s].
+    release_styles : tuple of (str, str)
+        Per coast-down test and runner, how the drive lets go: ``"drop"`` (the setpoint steps to
+        0; in the emulator setup the IM drive is switched off with it), ``"ramp"`` (the setpoint
+        ramps linearly to 0 over ``release_ramp``, then the drive is switched off) or
+        ``"zero"`` (emulator: the IM drive is commanded 0 N·m but keeps modulating, so its
+        torque error acts during the coast-down); empty: ``"drop"`` everywhere.
+    release_ramp : float
+        Duration of a ``"ramp"`` release [s].
+    stribeck : (float, float)
+        Stribeck term of every machine's friction, relative amplitude and width
+        (:class:`DrivetrainRun`); (0, ·): none [-], [rad/s].
+    friction_drift : float
+        Relative change of every friction torque over each log, linear in time and centred on
+        the log's middle (a machine warming up: < 0) [-].
+    torquestep_speeds : tuple of float
+        Speeds of the torque-step tests [rad/s].
+    torquestep_delta : float
+        Torque step ±Δ about the holding torque [N·m].
+    torquestep_period : float
+        Period of the ±Δ square wave of the torque-step tests [s].
+    torquestep_cycles : int
+        Square-wave periods at each speed [-].
+    torquestep_hold : float
+        Speed-controlled hold before and open-loop hold at the holding torque after the square
+        wave, at each speed [s].
+    edge_drive_off : bool
+        The driving machine's speed control is off during the standstill at the start and the
+        end of a staircase (a zero reference of the torque sensor: no holding torque); False:
+        it holds zero speed there (the default) [-].
     """
 
     speed_step: float = 5.24
@@ -184,12 +230,32 @@ class ExperimentPlan:
     dtc_settle: float = 1.0
     dtc_setpoint_ramp: float = 0.5
     substeps: int = 4
+    coastdown_accel: float = 0.0
+    coastdown_holds: tuple[tuple[float, float], ...] = ()
+    release_styles: tuple[tuple[str, str], ...] = ()
+    release_ramp: float = 0.5
+    stribeck: tuple[float, float] = (0.0, 1.0)
+    friction_drift: float = 0.0
+    torquestep_speeds: tuple[float, ...] = (40.0, 80.0, 120.0)
+    torquestep_delta: float = 10.0
+    torquestep_period: float = 1.2
+    torquestep_cycles: int = 2
+    torquestep_hold: float = 1.0
+    edge_drive_off: bool = False
 
     def __post_init__(self) -> None:
         if len(self.hydraulic_starts) != 3 or len(self.emulator_starts) != 3:
             raise ComputationError("ExperimentPlan: three coast-down tests per setup")
         if self.n_steps < 1 or self.substeps < 1:
             raise ComputationError("ExperimentPlan: 'n_steps' and 'substeps' must be >= 1")
+        for name in ("coastdown_holds", "release_styles"):
+            if getattr(self, name) and len(getattr(self, name)) != 3:
+                raise ComputationError(f"ExperimentPlan: '{name}': one pair per coast-down test")
+        for pair in self.release_styles:
+            for style in pair:
+                if style not in RELEASE_STYLES:
+                    raise ComputationError(f"ExperimentPlan: release style {style!r}: expected "
+                                           f"one of {', '.join(RELEASE_STYLES)}")
 
     @classmethod
     def quick(cls) -> ExperimentPlan:
@@ -199,7 +265,8 @@ class ExperimentPlan:
                    emulator_starts=((50.0, 46.0), (46.0, 49.0), (48.0, 45.0)),
                    coastdown_hold=2.0, hydraulic_rest=1.0, emulator_end_speed=28.0,
                    dtc_speeds=(20.0, 90.0),
-                   dtc_setpoints=(-200.0, -100.0, 0.0, 100.0, 200.0))
+                   dtc_setpoints=(-200.0, -100.0, 0.0, 100.0, 200.0),
+                   torquestep_speeds=(40.0,), torquestep_cycles=1)
 
     def plateau_levels(self) -> np.ndarray:
         """The positive plateau speeds ``k·speed_step``, k = 1..n_steps [rad/s]."""
@@ -207,17 +274,13 @@ class ExperimentPlan:
 
     def to_dict(self) -> dict:
         """The plan as plain JSON values."""
-        out = {}
-        for name in self.__dataclass_fields__:
-            value = getattr(self, name)
-            if isinstance(value, tuple):
-                value = [list(map(float, v)) if isinstance(v, tuple) else float(v) for v in value]
-            elif isinstance(value, int):
-                value = int(value)
-            else:
-                value = float(value)
-            out[name] = value
-        return out
+        def plain(v):
+            if isinstance(v, tuple):
+                return [plain(x) for x in v]
+            if isinstance(v, str):
+                return v
+            return int(v) if isinstance(v, int) else float(v)
+        return {name: plain(getattr(self, name)) for name in self.__dataclass_fields__}
 
 
 # --------------------------------------------------------------------------------------------
@@ -362,6 +425,18 @@ class DrivetrainRun:
         The DTC drive modulates (else its torque decays to 0).
     omega0, torque_a0, torque_b0, integrator0 : float
         Initial speed [rad/s], actuator torques and controller integrator [N·m].
+    setpoint_b : numpy.ndarray or None
+        Command of actuator B per sample when the speed controller does not drive it (None: 0,
+        an idle AF-PMSM) [N·m].
+    stribeck : (float, float)
+        Stribeck term of both parts' friction: relative amplitude ``s`` and width ``ω_s``; each
+        part's Coulomb term becomes ``β·(1 + s·exp(−(ω/ω_s)²))·sign(ω)`` [-], [rad/s].
+    drift : float
+        Slow (temperature) drift of both parts' friction: the whole friction torque is scaled
+        by ``1 + drift·(t − drift_t0)`` [1/s].
+    drift_t0 : float
+        Time at which the drift scale is 1 (the middle of the log: the log's mean friction is
+        the nominal one) [s].
     """
 
     inertia_a: float
@@ -382,6 +457,40 @@ class DrivetrainRun:
     torque_a0: float = 0.0
     torque_b0: float = 0.0
     integrator0: float = 0.0
+    setpoint_b: np.ndarray | None = None
+    stribeck: tuple[float, float] = (0.0, 1.0)
+    drift: float = 0.0
+    drift_t0: float = 0.0
+
+    def part_friction(self, part: str, omega: np.ndarray, t: np.ndarray | float | None,
+                      stop_width: float) -> np.ndarray:
+        """True friction torque of part ``"a"`` or ``"b"`` with the Stribeck term and the drift.
+
+        Parameters
+        ----------
+        part : {"a", "b"}
+            The part.
+        omega : array_like
+            Speed [rad/s].
+        t : array_like, float or None
+            Time (for the drift; None: no drift) [s].
+        stop_width : float
+            Smooth sign width of the simulation [rad/s].
+
+        Returns
+        -------
+        numpy.ndarray
+            Friction torque, positive when braking a positive speed [N·m].
+        """
+        fr = self.friction_a if part == "a" else self.friction_b
+        w = np.asarray(omega, dtype=float)
+        tau = fr.torque(w, stop_width)
+        amp, width = self.stribeck
+        if amp:
+            tau = tau + fr.beta * amp * np.exp(-(w / width) ** 2) * np.tanh(w / stop_width)
+        if self.drift and t is not None:
+            tau = tau * (1.0 + self.drift * (np.asarray(t, dtype=float) - self.drift_t0))
+        return tau
 
     @property
     def inertia(self) -> float:
@@ -416,7 +525,9 @@ def emulator_run(tr: EmulatorDrivetrain, rig: ReferenceRig, n: int, **program) -
 
 def _program(n: int, *, pi_actuator: str, bandwidth: float, omega_ref, pi_on=True,
              setpoint_a=0.0, enable_a=True, omega0: float = 0.0, torque_a0: float = 0.0,
-             torque_b0: float = 0.0, integrator0: float = 0.0) -> dict:
+             torque_b0: float = 0.0, integrator0: float = 0.0, setpoint_b=0.0,
+             stribeck: tuple[float, float] = (0.0, 1.0), drift: float = 0.0,
+             drift_t0: float = 0.0) -> dict:
     def arr(v, dtype):
         a = np.asarray(v, dtype=dtype)
         return np.full(n, a, dtype=dtype) if a.ndim == 0 else a[:n].copy()
@@ -424,7 +535,10 @@ def _program(n: int, *, pi_actuator: str, bandwidth: float, omega_ref, pi_on=Tru
             "omega_ref": arr(omega_ref, float), "pi_on": arr(pi_on, bool),
             "setpoint_a": arr(setpoint_a, float), "enable_a": arr(enable_a, bool),
             "omega0": float(omega0), "torque_a0": float(torque_a0),
-            "torque_b0": float(torque_b0), "integrator0": float(integrator0)}
+            "torque_b0": float(torque_b0), "integrator0": float(integrator0),
+            "setpoint_b": arr(setpoint_b, float),
+            "stribeck": (float(stribeck[0]), float(stribeck[1])), "drift": float(drift),
+            "drift_t0": float(drift_t0)}
 
 
 @dataclass
@@ -441,6 +555,8 @@ class SimulationResult:
         Actuator torques [N·m].
     command_a : numpy.ndarray
         The command sent to actuator A (``tau_set`` of the log) [N·m].
+    command_b : numpy.ndarray or None
+        The command sent to actuator B (``tau_set`` of a log whose AF-PMSM steps) [N·m].
     """
 
     dt: float
@@ -449,6 +565,7 @@ class SimulationResult:
     torque_a: np.ndarray
     torque_b: np.ndarray
     command_a: np.ndarray
+    command_b: np.ndarray | None = None
 
 
 def simulate(runs: list[DrivetrainRun], *, dt: float, substeps: int, stop_width: float,
@@ -502,6 +619,11 @@ def simulate(runs: list[DrivetrainRun], *, dt: float, substeps: int, stop_width:
     alpha = np.array([f.alpha for f in fric])
     beta = np.array([f.beta for f in fric])
     gamma = np.array([f.gamma for f in fric])
+    s_amp = np.array([r.stribeck[0] for r in runs]) * beta
+    s_inv = 1.0 / np.array([r.stribeck[1] for r in runs])
+    drift = col("drift")
+    drift_t0 = col("drift_t0")
+    with_stribeck, with_drift = bool(np.any(s_amp)), bool(np.any(drift))
     cog_amp = np.array([r.cogging_b.amplitude for r in runs])
     cog_n = np.array([r.cogging_b.periods_per_rev for r in runs])
     cog_phase = np.array([r.cogging_b.phase for r in runs])
@@ -520,12 +642,18 @@ def simulate(runs: list[DrivetrainRun], *, dt: float, substeps: int, stop_width:
     pi_on = program("pi_on", bool)
     setpoint_a = program("setpoint_a", float)
     enable_a = program("enable_a", bool)
+    setpoint_b = np.zeros((n_samples, n))
+    for j, r in enumerate(runs):
+        if r.setpoint_b is not None:
+            setpoint_b[: r.setpoint_b.size, j] = r.setpoint_b
+            setpoint_b[r.setpoint_b.size:, j] = r.setpoint_b[-1]
 
     theta_rec = np.empty((n_samples, n))
     omega_rec = np.empty((n_samples, n))
     ta_rec = np.empty((n_samples, n))
     tb_rec = np.empty((n_samples, n))
     cmd_rec = np.empty((n_samples, n))
+    cmd_b_rec = np.empty((n_samples, n))
 
     x = np.concatenate([np.zeros(n), col("omega0"), col("torque_a0"), col("torque_b0")])
     integ = col("integrator0")
@@ -534,7 +662,12 @@ def simulate(runs: list[DrivetrainRun], *, dt: float, substeps: int, stop_width:
 
     def f(_t: float, s: np.ndarray) -> np.ndarray:
         w = s[n:2 * n]
-        fr = w * (alpha + gamma * np.abs(w)) + beta * np.tanh(w * inv_width)
+        sgn = np.tanh(w * inv_width)
+        fr = w * (alpha + gamma * np.abs(w)) + beta * sgn
+        if with_stribeck:
+            fr = fr + s_amp * np.exp(-(w * s_inv) ** 2) * sgn
+        if with_drift:
+            fr = fr * (1.0 + drift * (_t - drift_t0))
         cog = cog_amp * np.sin(cog_n * s[:n] + cog_phase)
         dw = (s[2 * n:3 * n] + s[3 * n:] - fr - cog) * inertia_inv
         dtau = (target - s[2 * n:]) * inv_lag
@@ -561,8 +694,9 @@ def simulate(runs: list[DrivetrainRun], *, dt: float, substeps: int, stop_width:
             integ = np.where(on & ~windup, integ + ki * err * dt, integ)
             u = np.where(on, u, 0.0)
             cmd_a = np.where(pi_a & on, u, setpoint_a[k])
-            cmd_b = np.where(pi_b & on, u, 0.0)
+            cmd_b = np.where(pi_b & on, u, setpoint_b[k])
             cmd_rec[k] = cmd_a
+            cmd_b_rec[k] = cmd_b
             tgt_a = np.where(is_dtc, np.where(enable_a[k], drives.airgap_torque(cmd_a, w), 0.0),
                              cmd_a)
             target[:n] = tgt_a
@@ -575,11 +709,12 @@ def simulate(runs: list[DrivetrainRun], *, dt: float, substeps: int, stop_width:
         if progress is not None:
             progress(c1, total)
     return SimulationResult(dt=dt, theta=theta_rec, omega=omega_rec, torque_a=ta_rec,
-                            torque_b=tb_rec, command_a=cmd_rec)
+                            torque_b=tb_rec, command_a=cmd_rec, command_b=cmd_b_rec)
 
 
 def sensor_torque(run: DrivetrainRun, theta: np.ndarray, omega: np.ndarray, torque_a: np.ndarray,
-                  torque_b: np.ndarray, stop_width: float) -> np.ndarray:
+                  torque_b: np.ndarray, stop_width: float, t: np.ndarray | None = None
+                  ) -> np.ndarray:
     """True torque transmitted by the sensor from part A to part B, ``τ_A − τ_f,A − J_A·dω/dt``.
 
     Parameters
@@ -592,14 +727,16 @@ def sensor_torque(run: DrivetrainRun, theta: np.ndarray, omega: np.ndarray, torq
         Actuator torques [N·m].
     stop_width : float
         Smooth sign width of the simulation [rad/s].
+    t : numpy.ndarray or None
+        Sample times, for the friction drift of :class:`DrivetrainRun` [s].
 
     Returns
     -------
     numpy.ndarray
         Sensor torque [N·m].
     """
-    fa = run.friction_a.torque(omega, stop_width)
-    total = fa + run.friction_b.torque(omega, stop_width) + run.cogging_b.torque(theta)
+    fa = run.part_friction("a", omega, t, stop_width)
+    total = fa + run.part_friction("b", omega, t, stop_width) + run.cogging_b.torque(theta)
     domega = (torque_a + torque_b - total) / run.inertia
     return torque_a - fa - run.inertia_a * domega
 
@@ -632,6 +769,8 @@ class LogSpec:
         Windows a gap must not touch [s].
     end_speed : float or None
         Truncate the log once every runner is below this speed (+0.1 s) [rad/s].
+    setpoint_of : {"a", "b"}
+        The actuator whose command is logged as ``tau_set``.
     """
 
     name: str
@@ -643,6 +782,7 @@ class LogSpec:
     info: dict = field(default_factory=dict)
     keep_out: list[tuple[float, float]] = field(default_factory=list)
     end_speed: float | None = None
+    setpoint_of: str = "a"
 
 
 def _samples(duration: float, dt: float) -> int:
@@ -661,17 +801,22 @@ def _friction_logs(rig: ReferenceRig, plan: ExperimentPlan, dt: float) -> list[L
         prog, plateaus = _staircase(plan, lv)
         n = _samples(prog.t, dt) + 1
         ref = prog.sample(n, dt)["omega"]
+        tk = np.arange(n) * dt
+        pi_on = (~((tk < plan.edge_hold - 1e-9) | (tk > prog.t - plan.edge_hold + 1e-9))
+                 if plan.edge_drive_off else True)
+        extras = _extras(plan, n, dt)
         runs = []
         for i in range(2):
             if setup == "hydraulic":
                 runs.append(hydraulic_run(rig.hydraulic[i], rig, n, pi_actuator="a",
-                                          bandwidth=plan.staircase_bandwidth, omega_ref=ref))
+                                          bandwidth=plan.staircase_bandwidth, omega_ref=ref,
+                                          pi_on=pi_on, **extras))
             else:
                 drives_pmsm = component == "im"
                 runs.append(emulator_run(rig.emulator[i], rig, n,
                                          pi_actuator="b" if drives_pmsm else "a",
                                          bandwidth=plan.staircase_bandwidth, omega_ref=ref,
-                                         enable_a=not drives_pmsm))
+                                         enable_a=not drives_pmsm, pi_on=pi_on, **extras))
         driving = {"hydraulic": "pmsm", "im": "pmsm", "pmsm": "im"}[
             "hydraulic" if setup == "hydraulic" else component]
         info = {
@@ -697,12 +842,33 @@ def _coastdown_time(friction: MachineFriction, inertia: float, w0: float, w1: fl
     return inertia / a * math.log((w0 + b / a) / (w1 + b / a))
 
 
+def _extras(plan: ExperimentPlan, n: int, dt: float) -> dict:
+    """The Stribeck term and the friction drift of the runs of a log of ``n`` samples."""
+    out: dict = {}
+    if plan.stribeck[0]:
+        out["stribeck"] = plan.stribeck
+    if plan.friction_drift:
+        duration = (n - 1) * dt
+        out["drift"] = plan.friction_drift / duration
+        out["drift_t0"] = 0.5 * duration
+    return out
+
+
 def _coastdown_logs(rig: ReferenceRig, plan: ExperimentPlan, dt: float) -> list[LogSpec]:
     logs = []
     for setup, starts in (("hydraulic", plan.hydraulic_starts),
                           ("emulator", plan.emulator_starts)):
         for test, speeds in enumerate(starts, start=1):
-            t0s = [plan.coastdown_hold + i * plan.coastdown_stagger for i in range(2)]
+            holds = (plan.coastdown_holds[test - 1] if plan.coastdown_holds else
+                     tuple(plan.coastdown_hold + i * plan.coastdown_stagger for i in range(2)))
+            styles = plan.release_styles[test - 1] if plan.release_styles else ("drop", "drop")
+            ramps = [0.5 * math.pi * w / plan.coastdown_accel if plan.coastdown_accel > 0.0
+                     else 0.0 for w in speeds]
+            lead = plan.edge_hold if plan.coastdown_accel > 0.0 else 0.0
+            # t_rel: the release starts; t0: the free deceleration starts (truth T0)
+            t_rel = [lead + ramp + hold for ramp, hold in zip(ramps, holds, strict=True)]
+            t0s = [tr + (plan.release_ramp if st == "ramp" else 0.0)
+                   for tr, st in zip(t_rel, styles, strict=True)]
             trains = rig.hydraulic if setup == "hydraulic" else rig.emulator
             if setup == "hydraulic":
                 stops = [t0 + _coastdown_time(tr.friction, tr.inertia, w, 0.0)
@@ -711,24 +877,41 @@ def _coastdown_logs(rig: ReferenceRig, plan: ExperimentPlan, dt: float) -> list[
             else:
                 stops = [t0 + _coastdown_time(tr.friction, tr.inertia, w, plan.emulator_end_speed)
                          for t0, tr, w in zip(t0s, trains, speeds, strict=True)]
-                duration = max(stops) * 1.05 + 1.0
+                # a drive left on ("zero") slows the deceleration by its torque error
+                duration = max(stops) * (1.5 if "zero" in styles else 1.05) + 1.0
             n = _samples(duration, dt) + 1
             t = np.arange(n) * dt
+            extras = _extras(plan, n, dt)
             runs = []
-            for tr, w0, t0 in zip(trains, speeds, t0s, strict=True):
-                held = t < t0 - 1e-9
+            for tr, w0, t_r, t0, ramp, style in zip(trains, speeds, t_rel, t0s, ramps, styles,
+                                                    strict=True):
+                held = t < t_r - 1e-9
                 f0 = float(tr.friction.torque(w0))
+                start = {"omega_ref": w0, "omega0": w0, "torque_a0": f0}
+                if ramp > 0.0:
+                    p = Program(omega=0.0)
+                    p.hold(lead)
+                    p.move(ramp, omega=w0)
+                    start = {"omega_ref": p.sample(n, dt)["omega"], "omega0": 0.0,
+                             "torque_a0": 0.0}
+                hold_torque = f0 if setup == "hydraulic" else float(tr.drive.setpoint_for(f0, w0))
+                setpoint = 0.0
+                if style == "ramp":
+                    setpoint = hold_torque * np.clip((t0 - t) / plan.release_ramp, 0.0, 1.0)
+                    setpoint = np.where(held, 0.0, setpoint)
+                integ = 0.0 if ramp > 0.0 else hold_torque
                 if setup == "hydraulic":
                     runs.append(hydraulic_run(tr, rig, n, pi_actuator="a",
-                                              bandwidth=plan.staircase_bandwidth, omega_ref=w0,
-                                              pi_on=held, omega0=w0, torque_a0=f0,
-                                              integrator0=f0))
+                                              bandwidth=plan.staircase_bandwidth, pi_on=held,
+                                              integrator0=integ, setpoint_a=setpoint,
+                                              **start, **extras))
                 else:
-                    tau_hat = float(tr.drive.setpoint_for(f0, w0))
+                    enable = (True if style == "zero" else
+                              t < t0 - 1e-9 if style == "ramp" else held)
                     runs.append(emulator_run(tr, rig, n, pi_actuator="a",
-                                             bandwidth=plan.staircase_bandwidth, omega_ref=w0,
-                                             pi_on=held, enable_a=held, omega0=w0,
-                                             torque_a0=f0, integrator0=tau_hat))
+                                             bandwidth=plan.staircase_bandwidth, pi_on=held,
+                                             enable_a=enable, integrator0=integ,
+                                             setpoint_a=setpoint, **start, **extras))
             info = {
                 "kind": "coastdown", "setup": setup, "test": test,
                 "runners": ["runner1", "runner2"],
@@ -738,16 +921,105 @@ def _coastdown_logs(rig: ReferenceRig, plan: ExperimentPlan, dt: float) -> list[
                 "T_definition": "T: first sample after T0 at which the true speed is <= omega_T "
                                 "(hydraulic: <= 0.01 rad/s, standstill)",
             }
+            if plan.release_styles or plan.coastdown_holds or plan.coastdown_accel > 0.0:
+                info["released"] = (
+                    "per runner (release_style): drop: tau_set steps to 0 at T0 (emulator: the "
+                    "IM drive is switched off with it); ramp: tau_set ramps linearly to 0 from "
+                    "t_release to T0, then the drive is switched off; zero: the IM drive is "
+                    "commanded 0 N·m at T0 and keeps modulating (its torque error acts)")
+                info["release_style"] = {f"runner{i + 1}": st for i, st in enumerate(styles)}
+                info["t_release"] = {f"runner{i + 1}": round(v, 9) for i, v in enumerate(t_rel)}
+                info["hold"] = {f"runner{i + 1}": round(float(v), 9) for i, v in enumerate(holds)}
+                if plan.coastdown_accel > 0.0:
+                    info["ramp_accel"] = float(plan.coastdown_accel)
             if setup == "hydraulic":
                 info["omega_T"] = 0.0
             else:
                 info["omega_T"] = 35.0
                 info["omega_end"] = float(plan.emulator_end_speed)
-            keep = [(t0 - 1.0, t0 + 1.0) for t0 in t0s]
+            keep = [(min(t_r, t0) - 1.0, t0 + 1.0) for t_r, t0 in zip(t_rel, t0s, strict=True)]
             logs.append(LogSpec(name=f"coastdown_{setup}_{test}.parquet", setup=setup, runs=runs,
                                 n_rows=n - 1, with_setpoints=True, info=info, keep_out=keep,
                                 end_speed=plan.emulator_end_speed if setup == "emulator"
                                 else None))
+    return logs
+
+
+def torquestep_logs(rig: ReferenceRig, plan: ExperimentPlan, dt: float) -> list[LogSpec]:
+    """The torque-step acceleration tests of :data:`TORQUESTEP_FILES` (the second inertia method).
+
+    At each speed of ``plan.torquestep_speeds`` the drive that holds the speed (hydraulic: the
+    AF-PMSM of each runner drivetrain; emulator: the AF-PMSM, with the IM drive off) holds it
+    for ``torquestep_hold``, then leaves speed control and commands a square wave of torque
+    about the holding torque ``τ_f(ω)``: ``+Δ`` for half a period, ``∓Δ`` for whole periods,
+    then the holding torque again for ``torquestep_hold`` (open loop), so that ``dω/dt``
+    changes by ``±Δ/J`` or ``±2Δ/J`` at each step while the speed stays within
+    ``±Δ·period/(2J)`` of the plateau; then speed control takes over and moves to the next
+    speed. ``tau_setN`` is the command of the stepping drive (which follows it with its
+    current-loop lag); ``tauN`` is the sensor: hydraulic, the drive torque on the runner
+    drivetrain; emulator, the torque the idle IM transmits, ``−τ_f,IM − J_IM·dω/dt``.
+    """
+    p = Program(omega=0.0, tau=0.0, open=0.0)
+    p.hold(plan.edge_hold)
+    steps, segments = [], []
+    half, delta = 0.5 * plan.torquestep_period, plan.torquestep_delta
+    for w in plan.torquestep_speeds:
+        p.move(_ramp_time(plan, w - p.values["omega"]), omega=float(w))
+        p.hold(plan.torquestep_hold)
+        t_open = p.t
+        levels = [+1.0] + [(-1.0) ** k for k in range(1, 2 * plan.torquestep_cycles)] + [0.0]
+        durations = [half] + [2 * half] * (2 * plan.torquestep_cycles - 1) + [
+            plan.torquestep_hold]
+        # the last square-wave level lasts half a period, so the speed returns to the plateau
+        durations[-2] = half
+        for level, dur in zip(levels, durations, strict=True):
+            p.set(tau=level, open=1.0)
+            steps.append({"omega": float(w), "t": round(p.t, 9), "level": level})
+            p.hold(dur)
+        p.set(tau=0.0, open=0.0)
+        segments.append({"omega": float(w), "t_open": round(t_open, 9), "t_close": round(p.t, 9)})
+    p.move(_ramp_time(plan, p.values["omega"]), omega=0.0)
+    p.hold(plan.edge_hold)
+    n = _samples(p.t, dt) + 1
+    prog = p.sample(n, dt)
+    opened = prog["open"] > 0.5
+    ref = prog["omega"]
+    extras = _extras(plan, n, dt)
+    logs = []
+    for setup in ("hydraulic", "emulator"):
+        runs = []
+        for i in range(2):
+            if setup == "hydraulic":
+                tr = rig.hydraulic[i]
+                base = np.asarray(tr.friction.torque(ref), dtype=float)
+                cmd = np.where(opened, base + delta * prog["tau"], 0.0)
+                runs.append(hydraulic_run(tr, rig, n, pi_actuator="a",
+                                          bandwidth=plan.staircase_bandwidth, omega_ref=ref,
+                                          pi_on=~opened, setpoint_a=cmd, **extras))
+            else:
+                tr = rig.emulator[i]
+                base = np.asarray(tr.friction.torque(ref), dtype=float)
+                cmd = np.where(opened, base + delta * prog["tau"], 0.0)
+                runs.append(emulator_run(tr, rig, n, pi_actuator="b",
+                                         bandwidth=plan.staircase_bandwidth, omega_ref=ref,
+                                         pi_on=~opened, setpoint_b=cmd, enable_a=False,
+                                         **extras))
+        trains = rig.hydraulic if setup == "hydraulic" else rig.emulator
+        info = {"kind": "torque_steps", "setup": setup, "runners": ["runner1", "runner2"],
+                "speeds": [float(w) for w in plan.torquestep_speeds], "delta": float(delta),
+                "period": float(plan.torquestep_period), "steps": steps, "open_loop": segments,
+                "J": {f"runner{i + 1}": float(tr.inertia) for i, tr in enumerate(trains)},
+                "stepping_drive": "pmsm",
+                "measures": ("tau_set: torque command of the AF-PMSM drive of each drivetrain "
+                             "(holding torque tau_f(omega_plateau) +- delta while open loop); "
+                             + ("tau: the drive torque on the runner drivetrain"
+                                if setup == "hydraulic" else
+                                "tau: the torque the idle IM transmits, -tau_f_im - "
+                                "J_im*domega/dt"))}
+        keep = [(st["t"] - 0.6, st["t"] + 0.6) for st in steps]
+        logs.append(LogSpec(name=f"torquestep_{setup}.parquet", setup=setup, runs=runs,
+                            n_rows=n - 1, with_setpoints=True, info=info, keep_out=keep,
+                            setpoint_of="a" if setup == "hydraulic" else "b"))
     return logs
 
 
@@ -852,6 +1124,8 @@ def measure_log(spec: LogSpec, sim: SimulationResult, columns: list[int],
     if spec.end_speed is not None:
         w = sim.omega[: n_rows + 1, columns]
         below = np.all(w <= spec.end_speed, axis=1)
+        # only after the last release (a log that ramps up from standstill starts below it)
+        below &= np.arange(n_rows + 1) * dt > max(spec.info.get("T0", {"": 0.0}).values())
         if not below.any():
             raise ComputationError(f"{spec.name}: the coast-down did not reach "
                                    f"{spec.end_speed} rad/s in the simulated time")
@@ -872,10 +1146,11 @@ def measure_log(spec: LogSpec, sim: SimulationResult, columns: list[int],
         data[f"omega{r}"] = encoder_speed(encoder_counts(angle, cpr), cpr, dt).astype(np.float32)
         tau_true = spec.torque_sign * sensor_torque(
             run, theta[1:], omega[1:], sim.torque_a[1: n_rows + 1, c],
-            sim.torque_b[1: n_rows + 1, c], stop_width)
+            sim.torque_b[1: n_rows + 1, c], stop_width, t=np.arange(1, n_rows + 1) * dt)
         torques[f"tau{r}"] = torque_sensor(tau_true, spec.torque_sign * offsets[f"runner{r}"],
                                            model, rng)
-        setpoints[f"tau_set{r}"] = sim.command_a[1: n_rows + 1, c].astype(np.float32)
+        command = sim.command_b if spec.setpoint_of == "b" else sim.command_a
+        setpoints[f"tau_set{r}"] = command[1: n_rows + 1, c].astype(np.float32)
         if spec.info.get("kind") == "coastdown":
             t0 = spec.info["T0"][f"runner{r}"]
             truth_extra["omega_T0"][f"runner{r}"] = float(omega[int(round(t0 / dt))])
@@ -942,20 +1217,46 @@ def run_experiments(rig: ReferenceRig, plan: ExperimentPlan, model: MeasurementM
     Returns
     -------
     logs : list of MeasuredLog
-        In the order of :data:`LOG_FILES`.
+        In the order of :data:`LOG_FILES`, then :data:`TORQUESTEP_FILES`.
     measurement : dict
         ``truth.json["measurement"]`` (acquisition parameters, sensor offsets, outliers, gaps).
+
+    Notes
+    -----
+    The logs of :data:`LOG_FILES` are simulated together and measured with the random streams
+    they had before the torque-step tests were added; the torque-step tests are simulated
+    apart, with streams spawned after those, so a seed's earlier logs are unchanged.
     """
     sim_seed, offset_seed, gap_seed, *log_seeds = seed.spawn(3 + len(LOG_FILES))
+    step_sim_seed, step_gap_seed, *step_seeds = seed.spawn(2 + len(TORQUESTEP_FILES))
     dt = model.dt
     specs = plan_logs(rig, plan, dt)
+    step_specs = torquestep_logs(rig, plan, dt)
     runs, columns = [], []
     for spec in specs:
         columns.append(list(range(len(runs), len(runs) + len(spec.runs))))
         runs.extend(spec.runs)
+    step_runs, step_columns = [], []
+    for spec in step_specs:
+        step_columns.append(list(range(len(step_runs), len(step_runs) + len(spec.runs))))
+        step_runs.extend(spec.runs)
+    n_main = max(r.n_samples for r in runs)
+    n_total = n_main + max(r.n_samples for r in step_runs)
+
+    def main_progress(done: int, total: int) -> None:
+        if progress is not None:
+            progress(done, n_total)
+
+    def step_progress(done: int, total: int) -> None:
+        if progress is not None:
+            progress(n_main + done, n_total)
+
     sim = simulate(runs, dt=dt, substeps=plan.substeps, stop_width=rig.stop_width,
                    torque_limit=plan.torque_limit, feedback_noise=plan.feedback_noise,
-                   rng=np.random.default_rng(sim_seed), progress=progress)
+                   rng=np.random.default_rng(sim_seed), progress=main_progress)
+    step_sim = simulate(step_runs, dt=dt, substeps=plan.substeps, stop_width=rig.stop_width,
+                        torque_limit=plan.torque_limit, feedback_noise=plan.feedback_noise,
+                        rng=np.random.default_rng(step_sim_seed), progress=step_progress)
     off_rng = np.random.default_rng(offset_seed)
     offsets = {setup: {f"runner{i}": round(float(off_rng.uniform(-model.torque_offset_max,
                                                                  model.torque_offset_max)), 6)
@@ -967,6 +1268,11 @@ def run_experiments(rig: ReferenceRig, plan: ExperimentPlan, model: MeasurementM
     logs = [measure_log(spec, sim, cols, offsets[spec.setup], model, np.random.default_rng(s),
                         bool(g), rig.stop_width)
             for spec, cols, s, g in zip(specs, columns, log_seeds, with_gap, strict=True)]
+    step_gap = np.random.default_rng(step_gap_seed).random(len(step_specs)) < 0.5
+    logs += [measure_log(spec, step_sim, cols, offsets[spec.setup], model,
+                         np.random.default_rng(s), bool(g), rig.stop_width)
+             for spec, cols, s, g in zip(step_specs, step_columns, step_seeds, step_gap,
+                                         strict=True)]
     measurement = {
         **model.to_dict(),
         "torque_offsets": offsets,
