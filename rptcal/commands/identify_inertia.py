@@ -402,23 +402,23 @@ def identify_inertia(logs: Sequence[str | os.PathLike], *,
         steps.setdefault(r, []).append((path, st))
         return st
 
-    for path in step_paths:
+    def read_with_runners(path):
+        """The log and its drivetrains that have a speed (a log without any is an error)."""
         log = read_log(path, channels=cmap, rate=rate)
         for note in log.notes:
             info(f"{path}: {note}")
         runners = [r for r in log.runners() if f"omega{r}" in log]
         if not runners:
             log.require(*(f"omega{r}" for r in log.runners() or [1]))
+        return log, runners
+
+    for path in step_paths:
+        log, runners = read_with_runners(path)
         for r in runners:
             step_test(path, log, r, required=True)
 
     for path, t0_log in zip(paths, t0s, strict=True):
-        log = read_log(path, channels=cmap, rate=rate)
-        for note in log.notes:
-            info(f"{path}: {note}")
-        runners = [r for r in log.runners() if f"omega{r}" in log]
-        if not runners:
-            log.require(*(f"omega{r}" for r in log.runners() or [1]))
+        log, runners = read_with_runners(path)
         for r in runners:
             if step_test(path, log, r, required=False) is not None:
                 continue
