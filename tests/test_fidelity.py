@@ -131,12 +131,12 @@ def test_the_filtered_derivative_rings_and_the_observer_does_not(truth, datasets
     assert gap_new < gap_old / 5.0
 
 
-def test_apparent_inertia_against_frequency(truth, datasets_dir):
-    sc, run = _run(truth, datasets_dir, "multisine.toml")
+@pytest.mark.parametrize("seed", [0, 1])
+def test_apparent_inertia_against_frequency(truth, datasets_dir, seed):
+    sc, run = _run(truth, datasets_dir, "multisine.toml", seed=seed)
     fr = run.fidelity()["frequency_response"]
     f = np.asarray(fr["frequency"])
     assert f[0] == pytest.approx(0.1) and f[-1] == pytest.approx(5.0)
-    band = f <= 3.5 + 1e-9
     for i, ja in ((1, 0.51), (2, 1.08)):
         r = fr[f"runner{i}"]
         j_ref = np.asarray(r["J_app_ref_model"])
@@ -144,10 +144,12 @@ def test_apparent_inertia_against_frequency(truth, datasets_dir):
         # the hydraulic-setup model is eq. (7): its apparent inertia is J_a (the AF-PMSM's 1 ms
         # current lag adds ≈ 1 % at 5 Hz)
         np.testing.assert_allclose(j_ref, ja, rtol=0.02)
-        # the emulation: within 5 % of J_a up to 3.5 Hz (observed ≤ 1 % for runner 2, ≤ 4.1 % for
-        # runner 1, where J_b/J_a ≈ 2.9), within 8 % at 5 Hz (observed −5.9 %)
-        np.testing.assert_allclose(j_emu[band], ja, rtol=0.05)
-        np.testing.assert_allclose(j_emu, ja, rtol=0.08)
+        # the emulation: the issue's 5 % of J_a from 0.1 to 5 Hz (observed ≤ 1.8 %, runner 1,
+        # where J_b/J_a ≈ 2.9, at 5 Hz; ≤ 0.9 % for runner 2)
+        np.testing.assert_allclose(j_emu, ja, rtol=0.05)
+        # what the machine under test feels, water column included, is the hydraulic setup's
+        seen = np.asarray(r["J_pmsm_seen"]) - np.asarray(r["J_pmsm_seen_ref_model"])
+        np.testing.assert_allclose(seen, 0.0, atol=0.05 * ja)
 
 
 def test_step_metrics_on_a_hand_computed_second_order_response():
@@ -217,3 +219,49 @@ def test_bad_plant_files_name_file_and_key(datasets_dir, tmp_path, edit, message
         load_plant(bad)
     assert str(exc.value).startswith(f"{bad}: ") and message in str(exc.value)
     assert "\n" not in str(exc.value)
+
+
+def test_apparent_inertia_on_hand_computed_drivetrains():
+    """The measure on drivetrains whose inertia is known by construction.
+
+    Hydraulic setup: J_a·ω̇ = τ_h − τ_m with τ_h = −c·ω (a turbine's falling torque). Emulated
+    drivetrain: inertia J_e under the same water, −τ_m = J_e·ω̇ + c·ω, and an emulator that
+    reports the τ_h it computes for a horizon h later, −c·ω(t + h). The measure must read J_a and
+    J_e, and only the emulator's own τ_h (no hydraulic-setup columns) is misled, by −c·h.
+    """
+    from rptcal.runtime.fidelity import apparent_inertia
+
+    dt, c, ja, je, h = 1e-3, 2.5, 0.51, 0.53, 4.5e-3
+    t = np.arange(0.0, 32.0, dt)
+    exc = {"signal": "multisine", "f_min": 0.1, "f_max": 5.0, "lines": 12, "start": 1.0,
+           "stop": 31.0}
+    freqs = np.array([0.1, 0.3, 1.2, 5.0])
+    amp = np.array([0.5, 0.3, 0.4, 0.2])
+
+    def speed(tt):
+        return 100.0 + (amp[:, None] * np.sin(2 * np.pi * freqs[:, None] * tt)).sum(axis=0)
+
+    def accel(tt):
+        return (amp[:, None] * 2 * np.pi * freqs[:, None]
+                * np.cos(2 * np.pi * freqs[:, None] * tt)).sum(axis=0)
+
+    w = speed(t)
+    data = {"t": t, "omega1": w, "omega2": w, "omega1_ref_model": w, "omega2_ref_model": w}
+    for i in (1, 2):
+        data[f"tau_h{i}_ref_model"] = -c * w
+        data[f"tau_m{i}_ref_model"] = -c * w - ja * accel(t)
+        data[f"tau_m{i}"] = -c * w - je * accel(t)
+        data[f"tau_h{i}"] = -c * speed(t + h)
+    fr = apparent_inertia(data, exc)
+    f = np.asarray(fr["frequency"])
+    lines = np.isin(np.round(f, 6), np.round(freqs, 6))
+    r = fr["runner1"]
+    np.testing.assert_allclose(np.asarray(r["J_app_ref_model"])[lines], ja, rtol=1e-3)
+    np.testing.assert_allclose(np.asarray(r["J_app"])[lines], je, rtol=1e-3)
+    np.testing.assert_allclose(np.asarray(r["damping"])[lines], 0.0, atol=1e-3)
+    # what the AF-PMSM sees includes the water: J plus nothing reactive here, damping c
+    np.testing.assert_allclose(np.asarray(r["damping_pmsm_seen"])[lines], c, rtol=1e-3)
+    # without the hydraulic-setup model the emulator's τ_h (computed h ahead) reads J_e − c·h
+    bare = {k: v for k, v in data.items() if "ref_model" not in k}
+    rb = apparent_inertia(bare, exc)["runner1"]
+    np.testing.assert_allclose(np.asarray(rb["J_app"])[lines], je - c * h, rtol=2e-3)

@@ -112,7 +112,7 @@ plant = "{datasets_dir / 'plant.toml'}"
 n = 3
 seed = 7
 [monte_carlo.std]
-J_a = 0.02
+J_a = 0.06
 J_b = [0.01, 0.0]
 alpha = 0.001
 """
@@ -127,7 +127,9 @@ alpha = 0.001
     assert t["mc.draw"].tolist() == [0, 1, 2] and (t["status"] == "ok").all()
     assert t["mc.runner1.J_a"].nunique() == 3 and t["mc.runner2.J_b"].nunique() == 1
     assert t["mc.runner1.beta"].nunique() == 1            # the bundle's beta_std is 0
-    # the emulated inertia follows the draw; the hydraulic setup (the truth) does not move
+    # the emulated inertia follows the draw; the hydraulic setup (the truth) does not move. (The
+    # 0.15 s coast-down of this short case reads J to a few per cent only, hence a J_a std of
+    # 12 % of J_a, so that the draws stand out of that noise.)
     assert t["inertia.runner1.J_a"].nunique() == 1
     assert t["inertia.runner1.J_seen"].nunique() == 3
     rel = np.corrcoef(t["mc.runner1.J_a"], t["inertia.runner1.J_seen"])[0, 1]

@@ -350,7 +350,8 @@ def plot_frequency_response(response: Mapping, J_a: Sequence[float] | None = Non
     response : mapping
         :func:`rptcal.runtime.fidelity.apparent_inertia`'s result (``frequency`` [Hz],
         ``runner1``/``runner2`` with ``J_app``, ``J_app_ref_model`` [kg·m²], ``damping``,
-        ``damping_ref_model`` [N·m·s/rad]).
+        ``damping_ref_model`` [N·m·s/rad]; optionally ``J_pmsm_seen`` (+ ``_ref_model``), what
+        the AF-PMSM sees, water column included, drawn thin).
     J_a : (float, float), optional
         The hydraulic setup's inertia, drawn with a ±5 % band [kg·m²].
     title : str, optional
@@ -375,6 +376,12 @@ def plot_frequency_response(response: Mapping, J_a: Sequence[float] | None = Non
         if "J_app_ref_model" in d:
             a_j.semilogx(f, d["J_app_ref_model"], "s--", color="C1", label="hydraulic setup")
             a_c.semilogx(f, d["damping_ref_model"], "s--", color="C1", label="hydraulic setup")
+        if "J_pmsm_seen" in d:
+            a_j.semilogx(f, d["J_pmsm_seen"], "-", color="C0", lw=0.8, alpha=0.6,
+                         label="seen by the AF-PMSM, emulated (water included)")
+            if "J_pmsm_seen_ref_model" in d:
+                a_j.semilogx(f, d["J_pmsm_seen_ref_model"], "--", color="C1", lw=0.8, alpha=0.6,
+                             label="seen by the AF-PMSM, hydraulic setup")
         a_j.set_title(r)
         a_j.set_ylabel("apparent inertia Im Z/ω [kg·m²]")
         a_c.set_ylabel("damping Re Z [N·m·s/rad]")
@@ -382,5 +389,6 @@ def plot_frequency_response(response: Mapping, J_a: Sequence[float] | None = Non
         a_j.legend(fontsize=8)
         for a in (a_j, a_c):
             a.grid(True, which="both", alpha=0.3)
-    fig.suptitle(title or "Apparent inertia and damping against frequency, Z = (τ_h − τ_m)/ω")
+    fig.suptitle(title or "Apparent inertia and damping against frequency: hydraulic setup "
+                 "Z = (τ_h − τ_m)/ω, emulated Z + Δ(−τ_m/ω)")
     return fig

@@ -405,7 +405,8 @@ class EmulatorOptions:
         The drives' torque lag used by the observer when the bundle has none identified
         (None: 4 ms, a typical DTC torque response) [s].
     prediction : bool
-        Predict the load over the drive's lag and the sample delay (``h = T_d + 1.5·Δt``).
+        Predict the load and the speed for the hydraulic model over the drive's lag and the
+        sample hold (``h = T_d + Δt/2``).
     use_shaft_torque : bool
         Use the shaft torque when :meth:`Emulator.step` receives it (and the bundle knows the
         drivetrain's IM/AF-PMSM inertia split).
@@ -506,7 +507,7 @@ def pack_emulator(pack: Pack, params: EmulatorParams, options: EmulatorOptions) 
                                  angle_quantum=quantum, shaft_noise=options.shaft_noise,
                                  J_im=J_im)
         lag = observer_drive_lag(params, options, i)
-        horizon = lag + 1.5 * dt if options.prediction else 0.0
+        horizon = lag + 0.5 * dt if options.prediction else 0.0
         pack.set(e + so, pack_observer_block(pack, design, J_b=params.J_b[i], J_im=J_im,
                                              drive_lag=lag, dt=dt, horizon=horizon))
         im = params.friction_im[i]
@@ -717,10 +718,13 @@ def emulator_step_measured(P, S, omega1, omega2, tau_shaft1, tau_shaft2, theta1,
                                            fim1)
             S[S_TH2] = S[S_TH2] - _observe(P, o2, S, S_OX2, S_TD2, S_CP2, th_2, tau_shaft2, sh2,
                                            fim2)
-            wq1 = S[S_OX1 + 1]
-            wq2 = S[S_OX2 + 1]
             d1 = (S[S_TD1] - S[S_OX1 + 2]) / P[e + E_JB1]
             d2 = (S[S_TD2] - S[S_OX2 + 2]) / P[e + E_JB2]
+            # the torques computed now act a horizon h later (drive lag + half a sample): the
+            # hydraulic model and the friction terms are evaluated at the speed predicted for
+            # then, as the load is (docs/inertia-emulation.md §3)
+            wq1 = S[S_OX1 + 1] + P[o1 + O_HORIZON] * d1
+            wq2 = S[S_OX2 + 1] + P[o2 + O_HORIZON] * d2
         # 3. flow rate
         q_old = S[S_Q]
         if P[CON_BASE + C_WATER_INERTIA] > 0.5:

@@ -175,15 +175,22 @@ def apparent_inertia(data: dict[str, np.ndarray], excitation: dict[str, Any]) ->
     -------
     dict or None
         ``frequency`` [Hz] and per runner ``J_app``, ``J_app_ref_model`` [kg·m²], ``damping``,
-        ``damping_ref_model`` [N·m·s/rad]; None if the window is too short.
+        ``damping_ref_model`` [N·m·s/rad] (the drivetrains' own inertia and damping) and
+        ``J_pmsm_seen``, ``damping_pmsm_seen`` (+ ``_ref_model``): Im and Re of Z_m = −τ_m/ω,
+        what the AF-PMSM drives, the hydraulic torque and water column included; None if the
+        window is too short.
 
     Notes
     -----
-    Each side uses what its drivetrain did: the emulated one the emulator's τ_h and the AF-PMSM
-    torque, the hydraulic-setup model its own τ_h and τ_m (``tau_h{i}_ref_model``,
-    ``tau_m{i}_ref_model``; without them only the emulated curve is given). τ_m is the torque
-    commanded to the AF-PMSM drives, whose current-loop lag (both setups alike) is part of what
-    is measured.
+    The hydraulic-setup model's inertia is measured from its own τ_h and τ_m
+    (``tau_h{i}_ref_model``, ``tau_m{i}_ref_model``): Z_a = (τ_h − τ_m)/ω. The emulated
+    drivetrain's hydraulic torque is not observable (the emulator computes τ_h for the time it
+    acts, a prediction horizon later), so its inertia is that of the hydraulic setup plus the
+    difference of what the two AF-PMSMs see, Z_a + (Z_m,emu − Z_m,a): only the motion of the
+    emulated drivetrain and the torque of the machine under test enter, not the emulator's own
+    numbers. Without the hydraulic-setup columns the emulator's τ_h is used instead (a
+    comparison only). τ_m is the torque commanded to the AF-PMSM drives, whose current-loop lag
+    (both setups alike) is part of what is measured.
     """
     t = np.asarray(data["t"], dtype=float)
     start, stop = float(excitation["start"]), float(excitation["stop"])
@@ -209,16 +216,31 @@ def apparent_inertia(data: dict[str, np.ndarray], excitation: dict[str, Any]) ->
     if np.count_nonzero(sel) < 100:
         return None
     out: dict[str, Any] = {"frequency": [float(f) for f in freqs], "t_range": [a, b]}
+    w_f = 2 * np.pi * freqs
+    col = {k: np.asarray(v, dtype=float)[sel] for k, v in data.items()
+           if k != "t" and np.ndim(v) == 1 and len(v) == t.size}
     for i in (1, 2):
-        net = np.asarray(data[f"tau_h{i}"], dtype=float) - np.asarray(data[f"tau_m{i}"], dtype=float)
-        z = method(t[sel], net[sel], np.asarray(data[f"omega{i}"], dtype=float)[sel], freqs)
-        row = {"J_app": (z.imag / (2 * np.pi * freqs)).tolist(), "damping": z.real.tolist()}
-        if f"tau_h{i}_ref_model" in data:
-            net_r = (np.asarray(data[f"tau_h{i}_ref_model"], dtype=float)
-                     - np.asarray(data[f"tau_m{i}_ref_model"], dtype=float))
-            zr = method(t[sel], net_r[sel], np.asarray(data[f"omega{i}_ref_model"],
-                                                       dtype=float)[sel], freqs)
-            row["J_app_ref_model"] = (zr.imag / (2 * np.pi * freqs)).tolist()
+        # what the AF-PMSM sees: Z_m = −τ_m/ω, hydraulic torque and water column included
+        zm = method(t[sel], -col[f"tau_m{i}"], col[f"omega{i}"], freqs)
+        row: dict[str, Any] = {"J_pmsm_seen": (zm.imag / w_f).tolist(),
+                               "damping_pmsm_seen": zm.real.tolist()}
+        if f"tau_h{i}_ref_model" in col:
+            zr = method(t[sel], col[f"tau_h{i}_ref_model"] - col[f"tau_m{i}_ref_model"],
+                        col[f"omega{i}_ref_model"], freqs)
+            zmr = method(t[sel], -col[f"tau_m{i}_ref_model"], col[f"omega{i}_ref_model"], freqs)
+            # the emulated drivetrain's inertia: the hydraulic setup's, plus the difference of
+            # what the AF-PMSMs of the two setups see (the same water acts on both)
+            z = zr + (zm - zmr)
+            row["J_pmsm_seen_ref_model"] = (zmr.imag / w_f).tolist()
+            row["damping_pmsm_seen_ref_model"] = zmr.real.tolist()
+            row["J_app_ref_model"] = (zr.imag / w_f).tolist()
             row["damping_ref_model"] = zr.real.tolist()
+        else:
+            # no hydraulic-setup model: the emulator's own τ_h, which it computes for the time
+            # it acts (the prediction horizon later), so this reads the emulated inertia low by
+            # ≈ h·Im(∂τ_h/∂ω)-type terms; a comparison, not a measurement
+            z = method(t[sel], col[f"tau_h{i}"] - col[f"tau_m{i}"], col[f"omega{i}"], freqs)
+        row["J_app"] = (z.imag / w_f).tolist()
+        row["damping"] = z.real.tolist()
         out[f"runner{i}"] = row
     return out

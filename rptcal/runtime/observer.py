@@ -48,11 +48,13 @@ angle-only filter's poles sit near ω_o (a Butterworth-like pattern for a four-i
 
 Prediction over the drive's lag
 -------------------------------
-The drive answers a setpoint after one sample and then through its lag T_d, so the torque computed
-now acts about h = T_d + 1.5·Δt later. The emulator therefore uses the load predicted over that
-horizon, ``τ_L + h·ρ``: the delay between a change of the PMSM torque and the drive's answer
-cancels to first order (the transfer function from τ_L to the delivered correction is
-1 + O(s²) instead of e^(−s·h)), which removes the negative damping instead of trading it for noise.
+The drive holds a setpoint over the next sample and answers it through its lag T_d, so the torque
+computed now acts, on average, h = T_d + Δt/2 later (an I/O transport delay is inside the lag
+that ``calibrate-dtc`` identifies). The emulator therefore uses the load predicted over that
+horizon, ``τ_L + h·ρ``, and evaluates the hydraulic model at the speed predicted for then:
+the delay between a change of the PMSM torque and the drive's answer cancels to first order
+(the transfer function from τ_L to the delivered correction is 1 + O(s²) instead of e^(−s·h)),
+which removes the negative damping instead of trading it for noise.
 The derivation, its assumptions and the stability margin are in ``docs/inertia-emulation.md``.
 """
 
