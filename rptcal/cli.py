@@ -430,6 +430,10 @@ def _fit_friction(
         "--offset", metavar="auto|none|VALUE",
         help="Zero offset of the torque sensor: auto (from plateaus in both directions, else "
         "standstill), none, or a value [N·m] (hydraulic); kept out of beta.")] = "auto",
+    offset_from: Annotated[list[Path] | None, typer.Option(
+        "--offset-from", metavar="LOG",
+        help="Hydraulic setup: also take the sensor's zero from the standstill stretches of "
+        "this log (e.g. a coast-down to rest); repeatable.", show_default=False)] = None,
     accept_poor_fit: Annotated[bool, typer.Option(
         "--accept-poor-fit", help="Keep a fit that fails the quality gate (a warning instead "
         "of an error).")] = False,
@@ -442,7 +446,8 @@ def _fit_friction(
     summary = fit_friction(logs, setup=setup, output=output, component=component, plot=plot,
                            channels=channels, robust=robust, f_scale=f_scale, settle=settle,
                            min_duration=min_duration, omega_min=omega_min, force=force,
-                           rate=rate, offset=offset, accept_poor_fit=accept_poor_fit)
+                           rate=rate, offset=offset, offset_from=offset_from or (),
+                           accept_poor_fit=accept_poor_fit)
     if json_out:
         emit_json(_friction_keys(summary), output=_paths(output, plot))
 

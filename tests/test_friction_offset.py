@@ -146,3 +146,66 @@ def test_few_plateaus_marginal_and_bad_fit_gate(tmp_path):
     assert any("bad friction fit" in x for x in r["warnings"])
     node = read_fragment(tmp_path / "a.h5", kind="friction").group("/friction/hydraulic/runner1")
     assert any("only 3 plateaus" in x for x in node.attrs["warnings"])
+
+
+def _rest_log(path, offset, seed, seconds=8.0):
+    """A coast-down's tail: standstill with the AF-PMSM off, the sensor reading offset + noise."""
+    rng = np.random.default_rng(seed)
+    n = int(seconds / DT)
+    pd.DataFrame({"t": np.arange(n) * DT, "omega1": np.zeros(n),
+                  "tau1": np.round(offset + rng.normal(0, 0.2, n), 2)}).to_parquet(path)
+
+
+def test_offset_from_other_logs_standstill(tmp_path):
+    """A one-way staircase without a standstill (the shipped hydraulic case) gets its zero from
+    the coast-downs' rest (--offset-from): over 20 seeds the offset within the issue's 0.01 N·m
+    (7.5 s of rest in two logs: standard error 0.2/√7500 ≈ 0.0023 N·m), β within 0.5 %."""
+    for seed in range(20):
+        frame, alpha, beta, offset = staircase(100 + seed, both=False, still=0.5)
+        log = tmp_path / f"s{seed}.parquet"
+        frame.to_parquet(log)
+        rest = [tmp_path / f"rest{seed}_{k}.parquet" for k in (1, 2)]
+        for k, p in enumerate(rest):
+            _rest_log(p, offset, 1000 * seed + k, seconds=4.25)
+        res = run("fit-friction", log, "--setup", "hydraulic", "-o", tmp_path / f"f{seed}.h5",
+                  "--json", "--offset-from", rest[0], "--offset-from", rest[1])
+        assert res.exit_code == 0, res.stderr
+        r = json.loads(res.stdout)["runner1"]
+        assert r["offset_source"].startswith("standstill"), r
+        assert r["offset"] == pytest.approx(offset, abs=0.01)
+        assert r["beta"] == pytest.approx(beta, rel=0.005)
+        assert "beta includes its offset" not in res.stderr
+
+
+def test_offset_from_the_shipped_coastdowns(datasets_dir, truth, tmp_path):
+    rest = [datasets_dir / f"coastdown_hydraulic_{k}.parquet" for k in (1, 2, 3)]
+    args = [a for p in rest for a in ("--offset-from", p)]
+    res = run("fit-friction", datasets_dir / "friction_hydraulic.parquet", "--setup",
+              "hydraulic", "-o", tmp_path / "f.h5", "--json", *args)
+    assert res.exit_code == 0, res.stderr
+    out = json.loads(res.stdout)
+    for r in ("runner1", "runner2"):
+        true_offset = truth["measurement"]["torque_offsets"]["hydraulic"][r]
+        assert out[r]["offset"] == pytest.approx(true_offset, abs=0.01)
+        assert out[r]["beta"] == pytest.approx(truth["friction"]["hydraulic"][r]["beta"],
+                                               rel=0.005)
+
+
+def test_offset_from_bad_uses(tmp_path):
+    frame, *_ = staircase(7, both=False, still=0.5)
+    log = tmp_path / "s.parquet"
+    frame.to_parquet(log)
+    out = tmp_path / "a.h5"
+    # a log without a standstill: one line naming it, no output
+    res = run("fit-friction", log, "--setup", "hydraulic", "-o", out, "--offset-from", log)
+    assert res.exit_code == 1
+    last = res.stderr.strip().splitlines()[-1]
+    assert last.startswith("error: ") and "s.parquet: --offset-from: no standstill" in last
+    assert sum(line.startswith("error") for line in res.stderr.splitlines()) == 1
+    assert "Traceback" not in res.stderr and not out.exists()
+    # with a given offset, or in the emulator setup, it has no meaning
+    for extra in (["--setup", "hydraulic", "--offset", "0.01"], ["--setup", "emulator",
+                                                                  "--component", "im"]):
+        res = run("fit-friction", log, *extra, "-o", out, "--offset-from", log)
+        assert res.exit_code == 1 and "--offset-from applies to" in res.stderr
+        assert not out.exists()

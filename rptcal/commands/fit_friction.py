@@ -398,6 +398,7 @@ def fit_friction(logs: Sequence[str | os.PathLike], *, setup: str, output: str |
                  robust: str | None = None, f_scale: float | None = None, settle: float = 0.5,
                  min_duration: float = 1.0, omega_min: float = 1.0, merge_tol: float = 0.5,
                  force: bool = False, rate: float | None = None, offset="auto",
+                 offset_from: Sequence[str | os.PathLike] = (),
                  accept_poor_fit: bool = False) -> dict[str, Any]:
     """Identify friction from friction-step logs and write a ``friction`` fragment.
 
@@ -438,6 +439,10 @@ def fit_friction(logs: Sequence[str | os.PathLike], *, setup: str, output: str |
         Zero offset of the torque sensor (module notes): ``auto`` estimates it from plateaus in
         both directions or, failing those, standstill stretches; ``none`` assumes none; a value
         is the offset in the logs' torque [N·m] (hydraulic setup). Hydraulic: kept out of beta.
+    offset_from : sequence of path
+        Hydraulic setup, ``offset="auto"``: more logs whose standstill stretches give the
+        sensor's zero (e.g. the coast-downs, which end at rest with the AF-PMSM off); pooled
+        with the friction logs' own standstills by inverse variance.
     accept_poor_fit : bool
         Keep a fit that fails the quality gate (a warning instead of an error).
 
@@ -477,10 +482,14 @@ def fit_friction(logs: Sequence[str | os.PathLike], *, setup: str, output: str |
     paths = [Path(p) for p in logs]
     if not paths:
         raise InputError("no log given")
+    zero_paths = [Path(p) for p in offset_from]
+    if zero_paths and (setup != "hydraulic" or offset_mode != "auto"):
+        raise InputError("--offset-from applies to --setup hydraulic with --offset auto (in the "
+                         "emulator setup the sensor's offset cancels in the drivetrain sum)")
     comps = _components(paths, setup, component)
     _check_distinct_machines(paths, comps)
     out_path, plot_path, plot_fmt = check_outputs(
-        output, plot, force, [*paths, *([channels] if channels is not None else [])])
+        output, plot, force, [*paths, *zero_paths, *([channels] if channels is not None else [])])
     cmap = load_channel_map(channels) if channels is not None else None
 
     # -- plateaus of every log, pooled per (runner, component) --------------------------------
@@ -527,6 +536,25 @@ def fit_friction(logs: Sequence[str | os.PathLike], *, setup: str, output: str |
             if comp is not None:
                 steps.setdefault((r, comp), []).append((log.t, log[f"omega{r}"], log[f"tau{r}"],
                                                         plats))
+
+    # -- the sensor's zero from other logs' standstills (--offset-from) ------------------------
+    for path in zero_paths:
+        log = read_log(path, channels=cmap, keep_float32=True, rate=rate)
+        if str(path) not in hashes:
+            hashes[str(path)] = file_sha256_later(path)
+        found = []
+        for r in _runner_channels(log):
+            if (r, None) not in pooled:
+                continue
+            zero = standstill_zero(log.t, log[f"omega{r}"], log[f"tau{r}"])
+            if zero is not None:
+                stills.setdefault((r, None), []).append(zero)
+                found.append(f"runner{r} {zero[0]:+.4g} ± {zero[1]:.2g} N·m ({zero[2]:.3g} s)")
+        if not found:
+            raise ComputationError(f"{path}: --offset-from: no standstill of at least "
+                                   f"{STANDSTILL_MIN:g} s (encoder speed exactly 0) of a runner "
+                                   "whose friction is fitted")
+        info(f"{path}: sensor zero at standstill: {'; '.join(found)}")
 
     # -- fits and tables ---------------------------------------------------------------------
     fits: dict[tuple[int, str | None], FrictionFit] = {}

@@ -52,7 +52,7 @@ from rptcal.errors import ConfigError
 _SCHEMA: dict[str, dict[str, type | tuple]] = {
     "project": {"name": str, "rig": str, "bundles": str, "reports": str, "work": str, "truth": str},
     "tables": {"cfd": list, "zeta_tol": float, "channels": str, "strict": bool},
-    "friction.hydraulic": {"logs": list, "channels": str, "robust": bool},
+    "friction.hydraulic": {"logs": list, "channels": str, "robust": bool, "offset_from": list},
     "friction.emulator": {"im": list, "pmsm": list, "channels": str, "robust": bool},
     "inertia.hydraulic": {"logs": list, "channels": str, "omega_end": float},
     "inertia.emulator": {"logs": list, "channels": str, "omega_end": float},
@@ -70,7 +70,7 @@ _INPUT_KEYS: dict[str, tuple[str, ...]] = {
     "emulate": ("scenarios",),
 }
 _PATH_KEYS = {"rig", "bundles", "reports", "work", "truth", "channels", "plant"}
-_PATH_LISTS = {"cfd", "logs", "im", "pmsm", "scenarios"}
+_PATH_LISTS = {"cfd", "logs", "im", "pmsm", "scenarios", "offset_from"}
 
 
 @dataclass

@@ -282,12 +282,13 @@ def run_pipeline(project_file: str | Path, *, rerun: bool = False,
     fric: dict[str, Path] = {}
     if (opt := project.stage("friction.hydraulic")) is not None:
         out = work / "friction_hydraulic.h5"
-        o = {k: v for k, v in opt.items() if k != "logs"}
-        fric["hydraulic"] = r.stage("fit-friction hydraulic", out, [*opt["logs"]], o,
+        o = {k: v for k, v in opt.items() if k not in ("logs", "offset_from")}
+        zero_logs = [*opt.get("offset_from", [])]
+        fric["hydraulic"] = r.stage("fit-friction hydraulic", out, [*opt["logs"], *zero_logs], o,
                                     lambda: fit_friction(opt["logs"], setup="hydraulic", output=out,
                                                          channels=opt.get("channels"),
                                                          robust="soft_l1" if opt.get("robust") else None,
-                                                         force=True))
+                                                         offset_from=zero_logs, force=True))
         fragments.append(fric["hydraulic"])
     if (opt := project.stage("friction.emulator")) is not None:
         logs = [*opt.get("im", []), *opt.get("pmsm", [])]
