@@ -36,6 +36,7 @@ import numpy as np
 import pandas as pd
 from scipy.ndimage import median_filter
 
+from rptcal.conventions import REFERENCES
 from rptcal.errors import InputError
 from rptcal.io.hdf5tree import Node
 
@@ -67,8 +68,6 @@ DEFAULT_SETTLE = 0.5
 DEFAULT_OMEGA_TOL = 2.0
 #: Segment setpoints closer than this belong to the same grid setpoint [N·m].
 DEFAULT_TAU_TOL = 0.5
-#: The desired torque the calibration delivers: the sensor (shaft) or the air-gap torque.
-REFERENCES = ("shaft", "airgap")
 
 _OUTLIER_K = 5.0          # robust-sigma multiple beyond which a sample is an outlier
 _MAD_TO_SIGMA = 1.4826    # σ = 1.4826·MAD for a normal distribution

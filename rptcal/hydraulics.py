@@ -20,9 +20,8 @@ from typing import Any
 
 import numpy as np
 
+from rptcal.conventions import MODES
 from rptcal.errors import ComputationError, ConfigError, InputError
-
-MODES = ("pump", "turbine")
 
 #: Reynolds number below which :func:`colebrook_white` uses the laminar friction factor 64/Re [-]
 RE_LAMINAR = 2300.0

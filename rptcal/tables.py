@@ -64,6 +64,7 @@ from typing import Any
 
 import numpy as np
 
+from rptcal.conventions import MODES, RUNNERS
 from rptcal.errors import BundleError, InputError
 from rptcal.io.hdf5tree import Node, Tree, norm_path
 
@@ -91,8 +92,6 @@ __all__ = [
     "table_set",
 ]
 
-MODES = ("pump", "turbine")
-RUNNERS = ("runner1", "runner2")
 QUANTITIES = ("Ch", "eta")
 
 #: Default tolerance on ζ within one line [-]

@@ -35,6 +35,7 @@ from typing import Any
 import numpy as np
 
 from rptcal.bundle.canonical import values_equal
+from rptcal.conventions import MODES, RUNNERS, SETUPS
 from rptcal.errors import BundleError, ConfigError
 from rptcal.io.hdf5tree import Node, Tree, norm_path
 from rptcal.provenance import PROVENANCE_COLUMNS
@@ -62,9 +63,6 @@ __all__ = [
 
 SCHEMA = "rptcal.bundle"
 SCHEMA_VERSION = "1.0"
-MODES = ("pump", "turbine")
-RUNNERS = ("runner1", "runner2")
-SETUPS = ("hydraulic", "emulator")
 #: The groups each stage contributes to a complete bundle.
 STAGE_GROUPS: dict[str, tuple[str, ...]] = {
     "tables": tuple(f"/tables/{m}/{r}" for m in MODES for r in RUNNERS),

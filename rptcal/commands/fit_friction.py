@@ -58,6 +58,7 @@ from rptcal.commands.outputs import (
     write_fragment_and_figure,
 )
 from rptcal.console import info, warn
+from rptcal.conventions import COMPONENTS, SETUPS
 from rptcal.cores import usable_cores, worker_pool
 from rptcal.errors import ComputationError, InputError
 from rptcal.friction import (
@@ -79,8 +80,6 @@ from rptcal.provenance import file_sha256_later
 __all__ = ["fit_friction", "SETUPS", "COMPONENTS", "component_from_name", "render_figure",
            "check_outputs"]
 
-SETUPS = ("hydraulic", "emulator")
-COMPONENTS = ("im", "pmsm")
 
 
 def component_from_name(path: str | os.PathLike) -> str | None:

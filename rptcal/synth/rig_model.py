@@ -45,6 +45,7 @@ from typing import Any
 
 import numpy as np
 
+from rptcal.conventions import SETUPS as _SETUPS
 from rptcal.errors import ConfigError, InputError
 
 __all__ = [
@@ -63,7 +64,6 @@ __all__ = [
 #: Speed range of the "for information" linear fit of the emulator drivetrain friction [rad/s].
 LINEAR_FIT_RANGE = (10.0, 150.0)
 
-_SETUPS = ("hydraulic", "emulator")
 _COMPONENTS = ("drivetrain", "im", "pmsm")
 
 
