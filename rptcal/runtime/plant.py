@@ -50,9 +50,9 @@ from rptcal.friction import FrictionTable, LinearFriction
 from rptcal.integrator import kernel, rk4_kernel
 from rptcal.runtime.conduit import C_INERTANCE, C_WATER_INERTIA, CON_BASE, head_loss, quasi_static_flow
 from rptcal.runtime.correction import friction_table_torque, linear_friction
-from rptcal.runtime.emulator import EMULATOR_SIZE, ES_SIZE, _friction_table
 from rptcal.runtime.lookup import Pack, lookup2d, pack_table2d
 from rptcal.runtime.rpt import R_TURBINE, RPT_BASE, operating_point
+from rptcal.runtime.step import EMULATOR_SIZE, ES_SIZE, _friction_table
 
 __all__ = [
     "SpeedController",

@@ -33,20 +33,8 @@ from rptcal.errors import ComputationError
 from rptcal.integrator import kernel, kernel_backend, kernel_buffer
 from rptcal.runtime.conduit import HydraulicSystem
 from rptcal.runtime.correction import friction_table_torque, linear_friction
-from rptcal.runtime.emulator import (
-    HAVE_SHAFT1,
-    HAVE_SHAFT2,
-    HAVE_THETA1,
-    HAVE_THETA2,
-    S_Q,
-    S_RELEASED,
-    EmulatorParams,
-    emulator_step,
-    emulator_step_measured,
-    pack_emulator,
-    reset_emulator_state,
-)
 from rptcal.runtime.lookup import Pack
+from rptcal.runtime.params import EmulatorParams
 from rptcal.runtime.plant import (
     PL_DT,
     PL_ERR1,
@@ -117,6 +105,18 @@ from rptcal.runtime.plant import (
 from rptcal.runtime.rpt import operating_point
 from rptcal.runtime.run import RUN_COLUMNS, Run
 from rptcal.runtime.scenario import Scenario
+from rptcal.runtime.step import (
+    HAVE_SHAFT1,
+    HAVE_SHAFT2,
+    HAVE_THETA1,
+    HAVE_THETA2,
+    S_Q,
+    S_RELEASED,
+    emulator_step,
+    emulator_step_measured,
+    pack_emulator,
+    reset_emulator_state,
+)
 
 __all__ = ["COLUMNS", "closed_loop", "closed_loop_init", "simulate"]
 
