@@ -1,32 +1,51 @@
 """File formats and logger channel names: the only package that knows them (docs/architecture.md).
 
-The readers and writers most callers need are re-exported here; the lead's ``hdf5tree`` and
-``fragment`` modules are imported from their own modules.
+The readers and writers most callers need are available here (``from rptcal.io import
+read_table``); the lead's ``hdf5tree`` and ``fragment`` modules are imported from their own
+modules. They are imported when first asked for, so that a module that needs only
+:mod:`rptcal.io.config` (a scenario or rig file) does not import pandas and h5py.
 """
 
 from __future__ import annotations
 
-from rptcal.io.atomic import atomic_write, atomic_write_bytes, atomic_write_text, ensure_can_write
-from rptcal.io.channels import ChannelMap, apply_channel_map, load_channel_map
-from rptcal.io.logs import RigLog, read_log
-from rptcal.io.tables import bool_column, numeric_column, read_table, write_table
-from rptcal.io.units import split_unit, to_si, unit_factor
+from importlib import import_module
 
-__all__ = [
-    "atomic_write",
-    "atomic_write_bytes",
-    "atomic_write_text",
-    "ensure_can_write",
-    "ChannelMap",
-    "apply_channel_map",
-    "load_channel_map",
-    "RigLog",
-    "read_log",
-    "bool_column",
-    "numeric_column",
-    "read_table",
-    "write_table",
-    "split_unit",
-    "to_si",
-    "unit_factor",
-]
+#: name → the module that defines it.
+_EXPORTS = {
+    "atomic_write": "rptcal.io.atomic",
+    "atomic_write_bytes": "rptcal.io.atomic",
+    "atomic_write_text": "rptcal.io.atomic",
+    "ensure_can_write": "rptcal.io.atomic",
+    "ChannelMap": "rptcal.io.channels",
+    "apply_channel_map": "rptcal.io.channels",
+    "load_channel_map": "rptcal.io.channels",
+    "RigLog": "rptcal.io.logs",
+    "read_log": "rptcal.io.logs",
+    "bool_column": "rptcal.io.tables",
+    "numeric_column": "rptcal.io.tables",
+    "read_table": "rptcal.io.tables",
+    "write_table": "rptcal.io.tables",
+    "split_unit": "rptcal.io.units",
+    "to_si": "rptcal.io.units",
+    "unit_factor": "rptcal.io.units",
+}
+
+__all__ = list(_EXPORTS)
+
+
+def __getattr__(name: str):
+    module = _EXPORTS.get(name)
+    if module is not None:
+        return getattr(import_module(module), name)
+    if name.startswith("_"):
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    try:  # a submodule not imported yet (rptcal.io.tables after ``import rptcal.io``)
+        return import_module(f"{__name__}.{name}")
+    except ModuleNotFoundError as exc:
+        if exc.name != f"{__name__}.{name}":
+            raise
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}") from None
+
+
+def __dir__() -> list[str]:
+    return sorted([*globals(), *_EXPORTS])

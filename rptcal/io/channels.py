@@ -22,11 +22,11 @@ from __future__ import annotations
 
 import os
 import re
-import tomllib
 from collections.abc import Iterable
 from pathlib import Path
 
 from rptcal.errors import ConfigError, InputError
+from rptcal.io.config import Wording, read_toml
 from rptcal.io.units import UNITS, is_known_unit, lookup_unit, normalize_unit, split_unit
 
 __all__ = ["ChannelMap", "load_channel_map", "apply_channel_map", "CHANNEL_SI", "channel_si",
@@ -49,6 +49,11 @@ CHANNEL_SI: tuple[tuple[str, str], ...] = (
     (r"J\d*", "kg·m²"),
 )
 _CHANNEL_SI = tuple((re.compile(pattern), si) for pattern, si in CHANNEL_SI)
+
+
+#: A channel map's own words for a missing file and a syntax error.
+_WORDING = Wording(not_found="{name}: channel map not found",
+                   syntax="{name}: invalid TOML: {position}{message}")
 
 
 class ChannelMap(dict):
@@ -79,22 +84,12 @@ def load_channel_map(path: str | os.PathLike) -> ChannelMap:
     Raises
     ------
     ConfigError
-        The file is missing or unreadable, is not valid TOML (the message gives the line), holds a
-        value that is not a non-empty string, or maps two canonical names to the same raw channel.
+        The file is missing or unreadable, is not UTF-8 or not valid TOML (the message gives the
+        line, :mod:`rptcal.io.config`), holds a value that is not a non-empty string, or maps two
+        canonical names to the same raw channel.
     """
     source = Path(path)
-    try:
-        raw = source.read_bytes()
-    except FileNotFoundError as exc:
-        raise ConfigError(f"{source}: channel map not found") from exc
-    except OSError as exc:
-        raise ConfigError(f"{source}: cannot read the channel map ({exc.strerror or exc})") from exc
-    try:
-        data = tomllib.loads(raw.decode("utf-8"))
-    except UnicodeDecodeError as exc:
-        raise ConfigError(f"{source}: channel map is not UTF-8 text") from exc
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{source}: invalid TOML: {exc}") from exc
+    data = read_toml(source, "a channel map", _WORDING)[1]
 
     if "channels" in data and isinstance(data["channels"], dict):
         others = [k for k in data if k != "channels"]

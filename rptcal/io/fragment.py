@@ -32,7 +32,7 @@ from rptcal.provenance import (
 
 FRAGMENT_SCHEMA = "rptcal.fragment"
 FRAGMENT_SCHEMA_VERSION = "1.0"
-FRAGMENT_KINDS = ("tables", "friction", "inertia", "dtc")
+FRAGMENT_KINDS = ("tables", "friction", "inertia", "dtc")   # rptcal.bundle.layout.STAGES
 
 
 @dataclass
@@ -120,6 +120,8 @@ def read_provenance(node: Node | None) -> list[ProvenanceRow]:
 
 def write_fragment(path: str | Path, fragment: Fragment, *, force: bool = False) -> Path:
     """Write a fragment atomically (refusing an existing file unless ``force``)."""
+    from rptcal.bundle.layout import PROVENANCE, ROOT
+
     path = Path(path)
     rows = [ProvenanceRow(r.path, r.sha256, r.fragment or path.name, r.command, r.creator_version)
             for r in fragment.provenance]
@@ -133,7 +135,7 @@ def write_fragment(path: str | Path, fragment: Fragment, *, force: bool = False)
         "command": fragment.command,
         "options": json.dumps(fragment.options, sort_keys=True, default=str),
     })
-    tree: Tree = {"/": root, **fragment.groups, "/provenance": provenance_node(rows)}
+    tree: Tree = {ROOT: root, **fragment.groups, PROVENANCE: provenance_node(rows)}
     return write_tree(path, tree, force=force)
 
 
@@ -147,8 +149,10 @@ def read_fragment(path: str | Path, *, kind: str | None = None) -> Fragment:
     kind : str, optional
         Require this kind (e.g. ``friction``); BundleError otherwise.
     """
+    from rptcal.bundle.layout import PROVENANCE, ROOT
+
     tree = read_tree(path)
-    root = tree.pop("/")
+    root = tree.pop(ROOT)
     if root.attrs.get("schema") != FRAGMENT_SCHEMA:
         raise BundleError(f"{path}: not an rptcal fragment (schema "
                           f"{root.attrs.get('schema', 'missing')!r})")
@@ -160,7 +164,7 @@ def read_fragment(path: str | Path, *, kind: str | None = None) -> Fragment:
     fkind = str(root.attrs.get("kind", ""))
     if kind is not None and fkind != kind:
         raise BundleError(f"{path}: a '{fkind}' fragment, expected a '{kind}' fragment")
-    prov = read_provenance(tree.pop("/provenance", None))
+    prov = read_provenance(tree.pop(PROVENANCE, None))
     try:
         options = json.loads(root.attrs.get("options", "{}"))
     except json.JSONDecodeError:

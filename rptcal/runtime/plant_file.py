@@ -43,15 +43,24 @@ known key suggested.
 from __future__ import annotations
 
 import json
-import math
 import os
-import tomllib
 from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
 
+from rptcal.conventions import RUNNERS
 from rptcal.errors import ConfigError, InputError
+from rptcal.io.config import (
+    number,
+    parse_toml,
+    read_text,
+    reject_unknown,
+    require,
+    table,
+    toml_value,
+    whole,
+)
 
 __all__ = ["load_plant", "plant_from_dict", "plant_toml", "FRICTION_GRID", "ERROR_GRID_OMEGA",
            "ERROR_GRID_TAU"]
@@ -70,27 +79,20 @@ ERROR_GRID_OMEGA = np.linspace(-200.0, 200.0, 161)
 ERROR_GRID_TAU = np.linspace(-300.0, 300.0, 61)
 
 
-def _scenario_helpers():
-    from rptcal.runtime import scenario as sc
-
-    return sc._unknown, sc._number, sc._require, sc._table
-
-
 def _friction(where: str, key: str, raw: Any):
     from rptcal.friction import FrictionTable
 
-    unknown, number, require, table = _scenario_helpers()
     raw = table(where, key, raw)
     if "omega" in raw or "tau" in raw:
-        unknown(where, key, raw.keys(), ("omega", "tau"))
-        omega = _array(where, f"{key}.omega", require(where, raw, "omega", f"{key}.omega"), 1)
-        tau = _array(where, f"{key}.tau", require(where, raw, "tau", f"{key}.tau"), 1)
+        reject_unknown(where, key, raw.keys(), ("omega", "tau"))
+        omega = _array(where, f"{key}.omega", require(where, raw, "omega", key), 1)
+        tau = _array(where, f"{key}.tau", require(where, raw, "tau", key), 1)
         try:
             return FrictionTable(omega, tau)
         except InputError as exc:
             raise ConfigError(f"{where}: '{key}': {exc}") from None
-    unknown(where, key, raw.keys(), ("alpha", "beta", "gamma"))
-    coef = [number(where, f"{key}.{n}", require(where, raw, n, f"{key}.{n}") if n != "gamma"
+    reject_unknown(where, key, raw.keys(), ("alpha", "beta", "gamma"))
+    coef = [number(where, f"{key}.{n}", require(where, raw, n, key) if n != "gamma"
                    else raw.get("gamma", 0.0), 0.0, 1e3, "") for n in ("alpha", "beta", "gamma")]
     w = FRICTION_GRID
     tau = coef[0] * w + coef[1] * np.sign(w) + coef[2] * w * np.abs(w)
@@ -102,9 +104,8 @@ def _array(where: str, key: str, value: Any, ndim: int) -> np.ndarray:
     try:
         arr = np.asarray(value, dtype=float)
     except (TypeError, ValueError):
-        raise ConfigError(f"{where}: '{key}' must be {'a list' if ndim == 1 else 'a list of lists'}"
-                          " of numbers") from None
-    if arr.ndim != ndim or arr.size == 0:
+        arr = None
+    if arr is None or arr.ndim != ndim or arr.size == 0:
         raise ConfigError(f"{where}: '{key}' must be {'a list' if ndim == 1 else 'a list of lists'}"
                           " of numbers")
     if not np.all(np.isfinite(arr)):
@@ -116,23 +117,22 @@ def _runner(where: str, name: str, raw: Mapping):
     from rptcal.dtc import DTCErrorMap
     from rptcal.runtime.plant import Cogging
 
-    unknown, number, require, table = _scenario_helpers()
-    unknown(where, name, raw.keys(), _RUNNER)
-    j_im = number(where, f"{name}.J_im", require(where, raw, "J_im", f"{name}.J_im"), 0.0, 1e3,
+    reject_unknown(where, name, raw.keys(), _RUNNER)
+    j_im = number(where, f"{name}.J_im", require(where, raw, "J_im", name), 0.0, 1e3,
                   "kg·m²", lo_open=True)
-    j_pm = number(where, f"{name}.J_pmsm", require(where, raw, "J_pmsm", f"{name}.J_pmsm"), 0.0,
+    j_pm = number(where, f"{name}.J_pmsm", require(where, raw, "J_pmsm", name), 0.0,
                   1e3, "kg·m²", lo_open=True)
-    lag = number(where, f"{name}.drive_lag", require(where, raw, "drive_lag", f"{name}.drive_lag"),
+    lag = number(where, f"{name}.drive_lag", require(where, raw, "drive_lag", name),
                  0.0, 1.0, "s")
     offset = number(where, f"{name}.shaft_offset", raw.get("shaft_offset", 0.0), -1e3, 1e3, "N·m")
     f_im = _friction(where, f"{name}.friction_im",
-                     require(where, raw, "friction_im", f"{name}.friction_im"))
+                     require(where, raw, "friction_im", name))
     f_pm = _friction(where, f"{name}.friction_pmsm",
-                     require(where, raw, "friction_pmsm", f"{name}.friction_pmsm"))
+                     require(where, raw, "friction_pmsm", name))
     cog = Cogging()
     if "cogging" in raw:
         c = table(where, f"{name}.cogging", raw["cogging"])
-        unknown(where, f"{name}.cogging", c.keys(), _COGGING)
+        reject_unknown(where, f"{name}.cogging", c.keys(), _COGGING)
         cog = Cogging(number(where, f"{name}.cogging.amplitude", c.get("amplitude", 0.0), 0.0,
                              1e3, "N·m"),
                       number(where, f"{name}.cogging.periods_per_rev",
@@ -143,10 +143,10 @@ def _runner(where: str, name: str, raw: Mapping):
     if "drive_error" in raw:
         key = f"{name}.drive_error"
         d = table(where, key, raw["drive_error"])
-        unknown(where, key, d.keys(), _ERROR)
-        omega = _array(where, f"{key}.omega", require(where, d, "omega", f"{key}.omega"), 1)
-        tau = _array(where, f"{key}.tau_set", require(where, d, "tau_set", f"{key}.tau_set"), 1)
-        err = _array(where, f"{key}.error", require(where, d, "error", f"{key}.error"), 2)
+        reject_unknown(where, key, d.keys(), _ERROR)
+        omega = _array(where, f"{key}.omega", require(where, d, "omega", key), 1)
+        tau = _array(where, f"{key}.tau_set", require(where, d, "tau_set", key), 1)
+        err = _array(where, f"{key}.error", require(where, d, "error", key), 2)
         if err.shape != (tau.size, omega.size):
             raise ConfigError(f"{where}: '{key}.error' has shape {err.shape[0]} × {err.shape[1]}, "
                               f"expected {tau.size} × {omega.size} (tau_set × omega)")
@@ -180,35 +180,29 @@ def plant_from_dict(data: Mapping[str, Any], source: str = "<plant>"):
     from rptcal.friction import LinearFriction
     from rptcal.runtime.plant import EmulatorRig, HydraulicSetup
 
-    unknown, number, require, table = _scenario_helpers()
     w = source
-    unknown(w, "", data.keys(), _TOP)
+    reject_unknown(w, "", data.keys(), _TOP)
     fmt = data.get("format", "rptcal.plant")
     if fmt != "rptcal.plant":
         raise ConfigError(f"{w}: 'format' = {fmt!r}, expected 'rptcal.plant'")
-    ppr = data.get("encoder_ppr", 1024)
-    if isinstance(ppr, bool) or not isinstance(ppr, int) or not 0 <= ppr <= 10**7:
-        raise ConfigError(f"{w}: 'encoder_ppr' must be a whole number in [0, 10000000], got "
-                          f"{ppr!r}")
-    seed = data.get("seed", 0)
-    if isinstance(seed, bool) or not isinstance(seed, int):
-        raise ConfigError(f"{w}: 'seed' must be a whole number, got {seed!r}")
-    runners = [_runner(w, r, table(w, r, require(w, data, r, r))) for r in ("runner1", "runner2")]
+    ppr = whole(w, "encoder_ppr", data.get("encoder_ppr", 1024), 0, 10**7)
+    seed = whole(w, "seed", data.get("seed", 0))
+    runners = [_runner(w, r, table(w, r, require(w, data, r))) for r in RUNNERS]
     hydraulic = None
     if "hydraulic" in data:
         h = table(w, "hydraulic", data["hydraulic"])
-        unknown(w, "hydraulic", h.keys(), ("runner1", "runner2"))
+        reject_unknown(w, "hydraulic", h.keys(), RUNNERS)
         J, fa = [], []
-        for r in ("runner1", "runner2"):
+        for r in RUNNERS:
             key = f"hydraulic.{r}"
-            node = table(w, key, require(w, h, r, key))
-            unknown(w, key, node.keys(), _HYD)
-            J.append(number(w, f"{key}.J", require(w, node, "J", f"{key}.J"), 0.0, 1e3, "kg·m²",
+            node = table(w, key, require(w, h, r, "hydraulic"))
+            reject_unknown(w, key, node.keys(), _HYD)
+            J.append(number(w, f"{key}.J", require(w, node, "J", key), 0.0, 1e3, "kg·m²",
                             lo_open=True))
             fa.append(LinearFriction(
-                number(w, f"{key}.alpha", require(w, node, "alpha", f"{key}.alpha"), 0.0, 1e3,
+                number(w, f"{key}.alpha", require(w, node, "alpha", key), 0.0, 1e3,
                        "N·m·s"),
-                number(w, f"{key}.beta", require(w, node, "beta", f"{key}.beta"), 0.0, 1e3,
+                number(w, f"{key}.beta", require(w, node, "beta", key), 0.0, 1e3,
                        "N·m")))
         hydraulic = HydraulicSetup(J_a=(J[0], J[1]), friction_a=(fa[0], fa[1]))
     emaps = tuple(r["emap"] for r in runners)
@@ -272,22 +266,6 @@ def plant_dict(rr, *, encoder_ppr: int, shaft_noise: float, offsets: tuple[float
     return d
 
 
-def _toml_value(v: Any) -> str:
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, int):
-        return str(v)
-    if isinstance(v, float):
-        return repr(v) if math.isfinite(v) else "nan"
-    if isinstance(v, str):
-        return json.dumps(v, ensure_ascii=False)
-    if isinstance(v, list):
-        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
-    if isinstance(v, Mapping):
-        return "{ " + ", ".join(f"{k} = {_toml_value(x)}" for k, x in v.items()) + " }"
-    raise TypeError(f"cannot write {type(v).__name__} to TOML")
-
-
 def plant_toml(d: Mapping[str, Any]) -> str:
     """A plant-file dict as TOML text (the layout of the module documentation)."""
     lines = ["# rptcal plant file: the emulator rig for `rptcal emulate --plant` (docs/formats.md)",
@@ -295,8 +273,8 @@ def plant_toml(d: Mapping[str, Any]) -> str:
              "# drive_error: steady air-gap torque minus setpoint e(tau_set, omega) [N·m]."]
     for k, v in d.items():
         if not isinstance(v, Mapping):
-            lines.append(f"{k} = {_toml_value(v)}")
-    for k in ("runner1", "runner2"):
+            lines.append(f"{k} = {toml_value(v)}")
+    for k in RUNNERS:
         if k not in d:
             continue
         lines.append("")
@@ -304,23 +282,23 @@ def plant_toml(d: Mapping[str, Any]) -> str:
         sub = d[k]
         for kk, vv in sub.items():
             if kk != "drive_error":
-                lines.append(f"{kk} = {_toml_value(vv)}")
+                lines.append(f"{kk} = {toml_value(vv)}")
         if "drive_error" in sub:
             lines.append("")
             lines.append(f"[{k}.drive_error]")
             de = sub["drive_error"]
-            lines.append(f"omega = {_toml_value(list(de['omega']))}")
-            lines.append(f"tau_set = {_toml_value(list(de['tau_set']))}")
+            lines.append(f"omega = {toml_value(list(de['omega']))}")
+            lines.append(f"tau_set = {toml_value(list(de['tau_set']))}")
             lines.append("error = [")
             for row in de["error"]:
-                lines.append(f"  {_toml_value(list(row))},")
+                lines.append(f"  {toml_value(list(row))},")
             lines.append("]")
     if "hydraulic" in d:
         for r, node in d["hydraulic"].items():
             lines.append("")
             lines.append(f"[hydraulic.{r}]")
             for kk, vv in node.items():
-                lines.append(f"{kk} = {_toml_value(vv)}")
+                lines.append(f"{kk} = {toml_value(vv)}")
     return "\n".join(lines) + "\n"
 
 
@@ -342,8 +320,6 @@ def load_plant(path: str | os.PathLike):
         Missing or unreadable file, syntax error, or an invalid plant (one line naming the file
         and the key).
     """
-    from rptcal.io.textfile import read_text
-
     name, text = read_text(path, "a plant file")
     if name.lower().endswith(".json"):
         try:
@@ -355,8 +331,5 @@ def load_plant(path: str | os.PathLike):
                               "(no 'rig_model')")
         data = _truth_to_dict(data, name)
     else:
-        try:
-            data = tomllib.loads(text)
-        except tomllib.TOMLDecodeError as exc:   # the same message as rptcal.io.textfile's
-            raise ConfigError(f"{name}: TOML syntax error: {exc}") from None
+        data = parse_toml(text, name)
     return plant_from_dict(data, source=name)

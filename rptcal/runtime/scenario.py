@@ -67,9 +67,6 @@ range; every error is one line naming the file and the key.
 
 from __future__ import annotations
 
-import difflib
-import math
-import numbers
 import os
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -77,7 +74,19 @@ from typing import Any
 
 import numpy as np
 
+from rptcal.conventions import MODES
 from rptcal.errors import ConfigError
+from rptcal.io.config import (
+    boolean,
+    choice,
+    number,
+    read_toml,
+    reject_unknown,
+    require,
+    string,
+    table,
+    whole,
+)
 from rptcal.runtime.emulator import EmulatorOptions
 from rptcal.runtime.plant import SpeedController
 
@@ -85,6 +94,7 @@ __all__ = ["ProfilePoint", "PlantOptions", "EmulatorSettings", "Excitation", "Sc
            "load_scenario", "INTERPS"]
 
 INTERPS = ("step", "ramp")
+ESTIMATORS = ("observer", "derivative")
 _TOP_KEYS = ("mode", "fallhead", "duration", "dt", "release_at", "trip_at", "interp", "profile",
              "pmsm1", "pmsm2", "plant", "emulator", "excitation", "description")
 _POINT_KEYS = ("t", "omega1", "omega2", "interp")
@@ -403,55 +413,15 @@ class Scenario:
 
 # --- reading ---------------------------------------------------------------------------------------
 
-def _unknown(where: str, table: str, keys, allowed) -> None:
-    for key in keys:
-        if key in allowed:
-            continue
-        path = f"{table}.{key}" if table else str(key)
-        close = difflib.get_close_matches(str(key), allowed, n=1)
-        if close:
-            hint = f" (did you mean '{table + '.' if table else ''}{close[0]}'?)"
-        else:
-            hint = " (known keys: " + ", ".join(allowed) + ")"
-        raise ConfigError(f"{where}: unknown key '{path}'{hint}")
-
-
-def _number(where: str, key: str, value: Any, lo: float | None, hi: float | None, unit: str,
-            *, lo_open: bool = False) -> float:
-    if isinstance(value, bool) or not isinstance(value, numbers.Real):
-        raise ConfigError(f"{where}: '{key}' must be a number, got {value!r}")
-    x = float(value)
-    ok = math.isfinite(x)
-    if ok and lo is not None:
-        ok = x > lo if lo_open else x >= lo
-    if ok and hi is not None:
-        ok = x <= hi
-    if not ok:
-        op = ">" if lo_open else "≥"
-        rng = f"{op} {lo:g}" if hi is None else f"in {'(' if lo_open else '['}{lo:g}, {hi:g}]"
-        raise ConfigError(f"{where}: '{key}' = {value!r} is out of range (allowed: {rng} {unit})"
-                          .rstrip())
+def _before_end(w: str, key: str, value: Any, duration: float) -> float | None:
+    """An optional time inside the run and before its end [s] (``release_at``, ``trip_at``)."""
+    if value is None:
+        return None
+    x = number(w, key, value, 0.0, duration, "s", lo_open=True)
+    if x >= duration:
+        raise ConfigError(f"{w}: '{key}' = {x:g} s must be before the end of the run "
+                          f"(duration = {duration:g} s)")
     return x
-
-
-def _table(where: str, key: str, value: Any) -> Mapping:
-    if not isinstance(value, Mapping):
-        raise ConfigError(f"{where}: '{key}' must be a table [{key}], got {value!r}")
-    return value
-
-
-def _interp(where: str, key: str, value: Any) -> str:
-    if value not in INTERPS:
-        close = difflib.get_close_matches(str(value), INTERPS, n=1)
-        hint = f" (did you mean '{close[0]}'?)" if close else ""
-        raise ConfigError(f"{where}: '{key}' must be 'step' or 'ramp', got {value!r}{hint}")
-    return str(value)
-
-
-def _require(where: str, table: Mapping, key: str, path: str) -> Any:
-    if key not in table:
-        raise ConfigError(f"{where}: missing key '{path}'")
-    return table[key]
 
 
 def scenario_from_dict(data: Mapping[str, Any], source: str = "<scenario>") -> Scenario:
@@ -472,54 +442,40 @@ def scenario_from_dict(data: Mapping[str, Any], source: str = "<scenario>") -> S
     ------
     ConfigError
         Unknown key (with a suggestion), missing key, wrong type, value out of range, profile
-        times not increasing; one line naming the file and the key.
+        times not increasing; one line naming the file and the key (:mod:`rptcal.io.config`).
     """
     w = source
-    _unknown(w, "", data.keys(), _TOP_KEYS)
-    mode = _require(w, data, "mode", "mode")
-    if mode not in ("pump", "turbine"):
-        close = difflib.get_close_matches(str(mode), ("pump", "turbine"), n=1)
-        hint = f" (did you mean '{close[0]}'?)" if close else ""
-        raise ConfigError(f"{w}: 'mode' must be 'pump' or 'turbine', got {mode!r}{hint}")
-    fallhead = _number(w, "fallhead", _require(w, data, "fallhead", "fallhead"), 0.0, 1000.0, "m",
-                       lo_open=True)
-    duration = _number(w, "duration", _require(w, data, "duration", "duration"), 0.0, 1e5, "s",
-                       lo_open=True)
-    dt = _number(w, "dt", data.get("dt", 1e-3), 1e-6, 0.1, "s")
+    reject_unknown(w, "", data.keys(), _TOP_KEYS)
+    mode = choice(w, "mode", require(w, data, "mode"), MODES, alternatives=True)
+    fallhead = number(w, "fallhead", require(w, data, "fallhead"), 0.0, 1000.0, "m",
+                      lo_open=True)
+    duration = number(w, "duration", require(w, data, "duration"), 0.0, 1e5, "s", lo_open=True)
+    dt = number(w, "dt", data.get("dt", 1e-3), 1e-6, 0.1, "s")
     if duration / dt > MAX_STEPS:
         raise ConfigError(f"{w}: 'duration'/'dt' = {duration / dt:.3g} steps, more than "
                           f"{MAX_STEPS:d}")
-    release = data.get("release_at")
-    if release is not None:
-        release = _number(w, "release_at", release, 0.0, duration, "s", lo_open=True)
-        if release >= duration:
-            raise ConfigError(f"{w}: 'release_at' = {release:g} s must be before the end of the "
-                              f"run (duration = {duration:g} s)")
-    trip = data.get("trip_at")
-    if trip is not None:
-        trip = _number(w, "trip_at", trip, 0.0, duration, "s", lo_open=True)
-        if trip >= duration:
-            raise ConfigError(f"{w}: 'trip_at' = {trip:g} s must be before the end of the run "
-                              f"(duration = {duration:g} s)")
-        if release is not None and trip >= release:
-            raise ConfigError(f"{w}: 'trip_at' = {trip:g} s must be before 'release_at' = "
-                              f"{release:g} s (the release already zeroes τ_m)")
-    default_interp = _interp(w, "interp", data.get("interp", "step"))
-    raw = _require(w, data, "profile", "profile")
+    release = _before_end(w, "release_at", data.get("release_at"), duration)
+    trip = _before_end(w, "trip_at", data.get("trip_at"), duration)
+    if trip is not None and release is not None and trip >= release:
+        raise ConfigError(f"{w}: 'trip_at' = {trip:g} s must be before 'release_at' = "
+                          f"{release:g} s (the release already zeroes τ_m)")
+    default_interp = choice(w, "interp", data.get("interp", "step"), INTERPS, alternatives=True)
+    raw = require(w, data, "profile")
     if isinstance(raw, Mapping) or not isinstance(raw, list) or not raw:
         raise ConfigError(f"{w}: 'profile' must be one or more [[profile]] tables with t, "
                           "omega1, omega2")
     points = []
     for i, item in enumerate(raw, start=1):
         key = f"profile[{i}]"
-        item = _table(w, key, item)
-        _unknown(w, key, item.keys(), _POINT_KEYS)
-        t = _number(w, f"{key}.t", _require(w, item, "t", f"{key}.t"), 0.0, duration, "s")
-        w1 = _number(w, f"{key}.omega1", _require(w, item, "omega1", f"{key}.omega1"), 0.0,
-                     1e4, "rad/s", lo_open=True)
-        w2 = _number(w, f"{key}.omega2", _require(w, item, "omega2", f"{key}.omega2"), 0.0,
-                     1e4, "rad/s", lo_open=True)
-        interp = _interp(w, f"{key}.interp", item.get("interp", default_interp))
+        item = table(w, key, item)
+        reject_unknown(w, key, item.keys(), _POINT_KEYS)
+        t = number(w, f"{key}.t", require(w, item, "t", key), 0.0, duration, "s")
+        w1 = number(w, f"{key}.omega1", require(w, item, "omega1", key), 0.0, 1e4, "rad/s",
+                    lo_open=True)
+        w2 = number(w, f"{key}.omega2", require(w, item, "omega2", key), 0.0, 1e4, "rad/s",
+                    lo_open=True)
+        interp = choice(w, f"{key}.interp", item.get("interp", default_interp), INTERPS,
+                        alternatives=True)
         if i == 1 and t != 0.0:
             raise ConfigError(f"{w}: '{key}.t' = {t:g} s: the first profile point must be at "
                               "t = 0")
@@ -529,113 +485,82 @@ def scenario_from_dict(data: Mapping[str, Any], source: str = "<scenario>") -> S
         points.append(ProfilePoint(t, w1, w2, interp))
     ctrl = []
     for name in ("pmsm1", "pmsm2"):
-        table = _table(w, name, _require(w, data, name, name))
-        _unknown(w, name, table.keys(), _PMSM_KEYS)
-        kp = _number(w, f"{name}.kp", _require(w, table, "kp", f"{name}.kp"), 0.0, 1e5,
-                     "N·m·s/rad")
-        ki = _number(w, f"{name}.ki", _require(w, table, "ki", f"{name}.ki"), 0.0, 1e7,
-                     "N·m/rad")
-        tmax = _number(w, f"{name}.torque_max",
-                       _require(w, table, "torque_max", f"{name}.torque_max"), 0.0, 1e5, "N·m",
-                       lo_open=True)
+        pmsm = table(w, name, require(w, data, name))
+        reject_unknown(w, name, pmsm.keys(), _PMSM_KEYS)
+        kp = number(w, f"{name}.kp", require(w, pmsm, "kp", name), 0.0, 1e5, "N·m·s/rad")
+        ki = number(w, f"{name}.ki", require(w, pmsm, "ki", name), 0.0, 1e7, "N·m/rad")
+        tmax = number(w, f"{name}.torque_max", require(w, pmsm, "torque_max", name), 0.0, 1e5,
+                      "N·m", lo_open=True)
         ctrl.append(SpeedController(kp, ki, tmax))
-    plant_raw = _table(w, "plant", data.get("plant", {}))
-    _unknown(w, "plant", plant_raw.keys(), _PLANT_KEYS)
-    d = PlantOptions()
-    ppr = plant_raw.get("encoder_ppr", d.encoder_ppr)
-    if isinstance(ppr, bool) or not isinstance(ppr, numbers.Integral) or not 0 <= ppr <= 10**7:
-        raise ConfigError(f"{w}: 'plant.encoder_ppr' must be a whole number in [0, 10000000] "
-                          f"(0: no quantisation), got {ppr!r}")
-    plant = PlantOptions(
-        encoder_ppr=int(ppr),
-        drive_lag=_number(w, "plant.drive_lag", plant_raw.get("drive_lag", d.drive_lag), 0.0,
-                          1.0, "s"),
-        derivative_filter=_number(w, "plant.derivative_filter",
-                                  plant_raw.get("derivative_filter", d.derivative_filter), 0.0,
-                                  1.0, "s"),
-        lambda_fault_time=_number(w, "plant.lambda_fault_time",
-                                  plant_raw.get("lambda_fault_time", d.lambda_fault_time), 0.0,
-                                  1e5, "s"),
-        fault_ramp_time=_number(w, "plant.fault_ramp_time",
-                                plant_raw.get("fault_ramp_time", d.fault_ramp_time), 0.0, 1e3,
-                                "s"),
-    )
-    description = data.get("description", "")
-    if not isinstance(description, str):
-        raise ConfigError(f"{w}: 'description' must be a string")
-    emulator = _emulator_settings(w, _table(w, "emulator", data.get("emulator", {})), dt)
+    plant = _plant_options(w, table(w, "plant", data.get("plant", {})))
+    description = string(w, "description", data.get("description", ""))
+    emulator = _emulator_settings(w, table(w, "emulator", data.get("emulator", {})), dt)
     excitation = None
     if "excitation" in data:
         end = release if release is not None else duration
-        excitation = _excitation(w, _table(w, "excitation", data["excitation"]), end, dt)
-    return Scenario(mode=str(mode), fallhead=fallhead, duration=duration, dt=dt,
+        excitation = _excitation(w, table(w, "excitation", data["excitation"]), end, dt)
+    return Scenario(mode=mode, fallhead=fallhead, duration=duration, dt=dt,
                     profile=tuple(points), pmsm=(ctrl[0], ctrl[1]), release_at=release,
                     plant=plant, description=description, source=source, emulator=emulator,
                     excitation=excitation, trip_at=trip)
 
 
-def _choice(where: str, key: str, value: Any, allowed: tuple[str, ...]) -> str:
-    if value not in allowed:
-        close = difflib.get_close_matches(str(value), allowed, n=1)
-        hint = f" (did you mean '{close[0]}'?)" if close else ""
-        raise ConfigError(f"{where}: '{key}' must be one of {', '.join(repr(a) for a in allowed)}, "
-                          f"got {value!r}{hint}")
-    return str(value)
-
-
-def _bool(where: str, key: str, value: Any) -> bool:
-    if not isinstance(value, bool):
-        raise ConfigError(f"{where}: '{key}' must be true or false, got {value!r}")
-    return value
-
-
-def _whole(where: str, key: str, value: Any, lo: int, hi: int) -> int:
-    if isinstance(value, bool) or not isinstance(value, numbers.Integral) or not lo <= value <= hi:
-        raise ConfigError(f"{where}: '{key}' must be a whole number in [{lo}, {hi}], got {value!r}")
-    return int(value)
+def _plant_options(w: str, raw: Mapping) -> PlantOptions:
+    reject_unknown(w, "plant", raw.keys(), _PLANT_KEYS)
+    d = PlantOptions()
+    return PlantOptions(
+        encoder_ppr=whole(w, "plant.encoder_ppr", raw.get("encoder_ppr", d.encoder_ppr), 0,
+                          10**7, note="0: no quantisation"),
+        drive_lag=number(w, "plant.drive_lag", raw.get("drive_lag", d.drive_lag), 0.0, 1.0, "s"),
+        derivative_filter=number(w, "plant.derivative_filter",
+                                 raw.get("derivative_filter", d.derivative_filter), 0.0, 1.0, "s"),
+        lambda_fault_time=number(w, "plant.lambda_fault_time",
+                                 raw.get("lambda_fault_time", d.lambda_fault_time), 0.0, 1e5, "s"),
+        fault_ramp_time=number(w, "plant.fault_ramp_time",
+                               raw.get("fault_ramp_time", d.fault_ramp_time), 0.0, 1e3, "s"),
+    )
 
 
 def _emulator_settings(w: str, raw: Mapping, dt: float) -> EmulatorSettings:
-    _unknown(w, "emulator", raw.keys(), _EMULATOR_KEYS)
+    reject_unknown(w, "emulator", raw.keys(), _EMULATOR_KEYS)
     d = EmulatorSettings()
     ppr = raw.get("encoder_ppr")
     lag = raw.get("drive_lag")
     return EmulatorSettings(
-        estimator=_choice(w, "emulator.estimator", raw.get("estimator", d.estimator),
-                          ("observer", "derivative")),
+        estimator=choice(w, "emulator.estimator", raw.get("estimator", d.estimator), ESTIMATORS),
         observer_bandwidth=None if raw.get("observer_bandwidth") is None else
-        _number(w, "emulator.observer_bandwidth", raw["observer_bandwidth"], 0.0, 0.25 / dt, "Hz",
-                lo_open=True),
-        use_shaft_torque=_bool(w, "emulator.use_shaft_torque",
-                               raw.get("use_shaft_torque", d.use_shaft_torque)),
-        prediction=_bool(w, "emulator.prediction", raw.get("prediction", d.prediction)),
-        encoder_ppr=None if ppr is None else _whole(w, "emulator.encoder_ppr", ppr, 1, 10**7),
-        shaft_noise=_number(w, "emulator.shaft_noise", raw.get("shaft_noise", d.shaft_noise),
-                            0.0, 1e3, "N·m", lo_open=True),
-        drive_lag=None if lag is None else _number(w, "emulator.drive_lag", lag, 0.0, 1.0, "s"),
+        number(w, "emulator.observer_bandwidth", raw["observer_bandwidth"], 0.0, 0.25 / dt, "Hz",
+               lo_open=True),
+        use_shaft_torque=boolean(w, "emulator.use_shaft_torque",
+                                 raw.get("use_shaft_torque", d.use_shaft_torque)),
+        prediction=boolean(w, "emulator.prediction", raw.get("prediction", d.prediction)),
+        encoder_ppr=None if ppr is None else whole(w, "emulator.encoder_ppr", ppr, 1, 10**7),
+        shaft_noise=number(w, "emulator.shaft_noise", raw.get("shaft_noise", d.shaft_noise),
+                           0.0, 1e3, "N·m", lo_open=True),
+        drive_lag=None if lag is None else number(w, "emulator.drive_lag", lag, 0.0, 1.0, "s"),
     )
 
 
 def _excitation(w: str, raw: Mapping, end: float, dt: float) -> Excitation:
-    _unknown(w, "excitation", raw.keys(), _EXCITATION_KEYS)
+    reject_unknown(w, "excitation", raw.keys(), _EXCITATION_KEYS)
     d = Excitation()
-    signal = _choice(w, "excitation.signal", raw.get("signal", d.signal), SIGNALS)
-    target = _choice(w, "excitation.target", raw.get("target", d.target), TARGETS)
-    amp = _number(w, "excitation.amplitude", raw.get("amplitude", d.amplitude), 0.0, 1e4,
-                  "N·m or rad/s", lo_open=True)
+    signal = choice(w, "excitation.signal", raw.get("signal", d.signal), SIGNALS)
+    target = choice(w, "excitation.target", raw.get("target", d.target), TARGETS)
+    amp = number(w, "excitation.amplitude", raw.get("amplitude", d.amplitude), 0.0, 1e4,
+                 "N·m or rad/s", lo_open=True)
     nyq = 0.5 / dt
-    f_min = _number(w, "excitation.f_min", raw.get("f_min", d.f_min), 0.0, nyq, "Hz",
-                    lo_open=True)
-    f_max = _number(w, "excitation.f_max", raw.get("f_max", d.f_max), 0.0, nyq, "Hz",
-                    lo_open=True)
+    f_min = number(w, "excitation.f_min", raw.get("f_min", d.f_min), 0.0, nyq, "Hz",
+                   lo_open=True)
+    f_max = number(w, "excitation.f_max", raw.get("f_max", d.f_max), 0.0, nyq, "Hz",
+                   lo_open=True)
     if not f_max > f_min:
         raise ConfigError(f"{w}: 'excitation.f_max' = {f_max:g} Hz must be above 'f_min' = "
                           f"{f_min:g} Hz")
-    lines = _whole(w, "excitation.lines", raw.get("lines", d.lines), 1, 1000)
-    start = _number(w, "excitation.start", raw.get("start", d.start), 0.0, end, "s")
+    lines = whole(w, "excitation.lines", raw.get("lines", d.lines), 1, 1000)
+    start = number(w, "excitation.start", raw.get("start", d.start), 0.0, end, "s")
     stop = raw.get("stop")
     if stop is not None:
-        stop = _number(w, "excitation.stop", stop, 0.0, end, "s")
+        stop = number(w, "excitation.stop", stop, 0.0, end, "s")
     window = (stop if stop is not None else end) - start
     if not window * f_min >= 1.0:
         raise ConfigError(f"{w}: the excitation window ({window:g} s from 'excitation.start' to "
@@ -659,9 +584,8 @@ def load_scenario(path: str | os.PathLike) -> Scenario:
     Raises
     ------
     ConfigError
-        Missing or unreadable file, TOML syntax error (with the line), or an invalid scenario.
+        Missing or unreadable file, TOML syntax error (with the line and column), or an invalid
+        scenario.
     """
-    from rptcal.io.textfile import read_toml
-
     name, data = read_toml(path, "a scenario file")
     return scenario_from_dict(data, source=name)
