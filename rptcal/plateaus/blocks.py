@@ -1,10 +1,8 @@
-"""Plateau (steady segment) detection in rig logs and robust per-plateau statistics.
+"""The block detector: plateaus of signals held constant (friction staircases, SPEC §3.3).
 
-A *plateau* is a stretch of a log during which one or more signals are held constant: the speed
-steps of a friction characterisation (SPEC §3.3, paper §4.1) or the (speed, torque-setpoint) cells
-of a DTC map (paper §4.2). :func:`find_plateaus` finds the steady part of each one;
+:func:`find_plateaus` finds the steady part of each plateau of one or several signals;
 :func:`find_plateaus_with_stats` also gives an outlier-resistant mean and spread of each signal
-over them, and :func:`plateau_stats` does so for any other signal.
+over them (the rule of :mod:`rptcal.plateaus.stats` applied to block means).
 
 The detector is vectorised (no Python loop over samples) and works in four steps:
 
@@ -34,37 +32,32 @@ The detector is vectorised (no Python loop over samples) and works in four steps
    ``trim`` seconds at its end; runs shorter than ``min_duration`` after trimming are discarded.
    Plateaus therefore start and end on block boundaries.
 
-Statistics (:func:`robust_mean`, :func:`plateau_stats`): the robust centre is the median, the
-robust scale the larger of 1.4826·MAD and (q99 − q1)/4.653 (both σ for Gaussian noise; the second
-does not collapse to zero on quantised data with few distinct levels); values farther than
-``reject`` scales from the centre are outliers. :func:`find_plateaus_with_stats` applies this rule
-to the block means of each plateau and leaves out whole blocks (a block holding a torque spike),
-which costs a few samples and makes it fast on hour-long logs; there the second scale is
+:func:`find_plateaus_with_stats` applies the rule of :func:`rptcal.plateaus.robust_mean` to the
+block means of each plateau and leaves out whole blocks (a block holding a torque spike), which
+costs a few samples and makes it fast on hour-long logs; there the second scale is
 (q90 − q10)/2.563: a plateau has only tens of blocks, and the one with a spike would be their q99.
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 from scipy import ndimage
 
 from rptcal.errors import InputError
+from rptcal.plateaus.filters import (
+    GAP_DEFAULT,
+    _median_dt,
+    as_samples,
+    despike,
+    resolution,
+    running_range,
+    runs,
+)
+from rptcal.plateaus.stats import _ROBUST_BLOCKS, _SPREAD_BLOCKS, PlateauStats, _centre_and_threshold
 
-__all__ = ["Plateau", "PlateauStats", "find_plateaus", "find_plateaus_with_stats",
-           "plateau_stats", "robust_mean", "resolution", "despike", "as_samples", "GAP_DEFAULT",
-           "window_ok"]
-
-#: Running-median length in blocks (or samples) of the Hampel filter.
-_MEDIAN_BLOCKS = 5
-#: Values per plateau used to estimate its robust centre and scale (the mean uses all).
-_ROBUST_SUBSAMPLE = 256
-#: Block means per plateau used to estimate its robust centre and scale.
-_ROBUST_BLOCKS = 64
-#: Default gap threshold in median sample steps (as rptcal.io.logs reports gaps).
-GAP_DEFAULT = 5.0
+__all__ = ["Plateau", "find_plateaus", "find_plateaus_with_stats"]
 
 
 @dataclass(frozen=True)
@@ -102,44 +95,6 @@ class Plateau:
         return self.stop - self.start
 
 
-@dataclass(frozen=True)
-class PlateauStats:
-    """Robust statistics of one signal over a list of plateaus (one entry per plateau).
-
-    Attributes
-    ----------
-    mean : numpy.ndarray
-        Mean over the samples kept [signal unit].
-    std : numpy.ndarray
-        Sample standard deviation of the samples kept (NaN with fewer than 2) [signal unit].
-    n : numpy.ndarray
-        Number of samples kept.
-    n_rejected : numpy.ndarray
-        Number of samples rejected as outliers or missing.
-    duration : numpy.ndarray
-        Length of each plateau [s].
-    """
-
-    mean: np.ndarray
-    std: np.ndarray
-    n: np.ndarray
-    n_rejected: np.ndarray
-    duration: np.ndarray
-
-
-# --------------------------------------------------------------------------------------------
-# helpers
-# --------------------------------------------------------------------------------------------
-
-def as_samples(x) -> np.ndarray:
-    """``x`` as a float array: float32 and float64 arrays as they are (no copy), else float64.
-
-    Long logs may be read with their float32 channels kept (:func:`rptcal.io.logs.read_log`
-    with ``keep_float32``); the detector works on them without a float64 copy.
-    """
-    a = np.asarray(x)
-    return a if a.dtype in (np.float32, np.float64) else a.astype(np.float64)
-
 
 def _as_channels(signal, n: int) -> list[np.ndarray]:
     """The signal(s) as a list of float 1-D arrays of length ``n`` (no copy when possible)."""
@@ -169,237 +124,6 @@ def _per_channel(value, k: int, name: str) -> list:
     return vals
 
 
-def _chunk_starts(n: int, chunks: int, length: int) -> np.ndarray:
-    """Starts of ``chunks`` evenly spread runs of ``length`` consecutive indices in ``range(n)``."""
-    return np.unique(np.linspace(0, max(n - length, 0), chunks).astype(np.int64))
-
-
-def _consecutive_diffs(x: np.ndarray, most: int) -> np.ndarray:
-    """Differences of consecutive samples, at most ``most`` of them, from evenly spread runs
-    (contiguous runs read fast; a strided sample would touch every cache line of a long log)."""
-    n = x.size
-    if n - 1 <= most:
-        return np.diff(x)
-    length = 1000
-    starts = _chunk_starts(n, max(1, most // length), length + 1)
-    idx = (starts[:, None] + np.arange(length + 1)[None, :]).ravel()
-    return np.diff(x[idx].reshape(starts.size, length + 1), axis=1).ravel()
-
-
-def _median_dt(t: np.ndarray) -> float:
-    """Median sample step [s], from at most 20 000 steps in evenly spread runs."""
-    return float(np.median(_consecutive_diffs(t, 20_000)))
-
-
-def _median(x: np.ndarray, most: int = 20_000) -> float:
-    """Median of at most ``most`` evenly strided samples of ``x`` (a robust scale needs no more)."""
-    return float(np.median(x[:: max(1, x.size // most)]))
-
-
-def resolution(x, pairs: int = 10_000) -> float:
-    """Per-sample resolution of a signal: the median non-zero step between consecutive samples.
-
-    For a quantised signal (an encoder speed, a torque logged to 0.01 N·m) this is the
-    quantum; for a noisy one, about its sample-to-sample noise. Estimated on at most ``pairs``
-    pairs of consecutive samples from evenly spread runs.
-
-    Parameters
-    ----------
-    x : array_like
-        The samples [unit].
-    pairs : int
-        Most pairs of consecutive samples used.
-
-    Returns
-    -------
-    float
-        The resolution (0 for a constant signal) [unit].
-    """
-    x = as_samples(x)
-    if x.size < 2:
-        return 0.0
-    d = np.abs(_consecutive_diffs(x, pairs).astype(np.float64, copy=False))
-    d = d[np.isfinite(d) & (d > 0.0)]
-    return float(np.median(d)) if d.size else 0.0
-
-
-def _running_median5(x: np.ndarray) -> np.ndarray:
-    """``ndimage.median_filter(x, size=5, mode="nearest")`` of a 1-D array, by min/max.
-
-    For finite values the median of 5 is the median of the middle one and the two middle values
-    of the other four, ``max(min(a, b), min(d, e))`` and ``min(max(a, b), max(d, e))``: ten
-    vectorised min/max passes instead of a selection per sample. Other input goes to ndimage.
-    """
-    if x.ndim != 1 or x.size == 0 or not np.isfinite(x).all():
-        return ndimage.median_filter(x, size=5, mode="nearest")
-    n = x.size
-    p = np.concatenate((x[:1], x[:1], x, x[-1:], x[-1:]))
-    a, b, c, d, e = (p[k:k + n] for k in range(5))
-    lo, tmp, hi = np.minimum(a, b), np.minimum(d, e), np.maximum(a, b)  # three work arrays
-    np.maximum(lo, tmp, out=lo)            # the larger of the two pair minima
-    np.maximum(d, e, out=tmp)
-    np.minimum(hi, tmp, out=hi)            # the smaller of the two pair maxima
-    np.minimum(lo, hi, out=tmp)            # median of (c, lo, hi) =
-    np.maximum(lo, hi, out=lo)             #   max(min(lo, hi), min(max(lo, hi), c))
-    np.minimum(lo, c, out=lo)
-    return np.maximum(tmp, lo, out=tmp)
-
-
-def _running_range(x: np.ndarray, w: int) -> np.ndarray:
-    """Max − min over ``w`` samples around each one, with ndimage's window and ``nearest`` edges.
-
-    Short windows of finite values by ``w − 1`` vectorised max/min passes over shifted views;
-    otherwise ``ndimage.maximum_filter1d − ndimage.minimum_filter1d``.
-    """
-    if w > 9 or x.size == 0 or not np.isfinite(x).all():
-        return (ndimage.maximum_filter1d(x, size=w, mode="nearest")
-                - ndimage.minimum_filter1d(x, size=w, mode="nearest"))
-    n, left = x.size, w // 2  # ndimage centres a window of w on its element w // 2
-    p = np.concatenate((np.full(left, x[0]), x, np.full(w - 1 - left, x[-1])))
-    hi, lo = p[:n].copy(), p[:n].copy()
-    for k in range(1, w):
-        np.maximum(hi, p[k:k + n], out=hi)
-        np.minimum(lo, p[k:k + n], out=lo)
-    return np.subtract(hi, lo, out=hi)
-
-
-def _spikes(x: np.ndarray, floor: float, factor: float, valid) -> tuple[np.ndarray, np.ndarray]:
-    med = (_running_median5(x) if _MEDIAN_BLOCKS == 5
-           else ndimage.median_filter(x, size=_MEDIAN_BLOCKS, mode="nearest"))
-    dev = np.abs(x - med)
-    sel = dev if valid is None else dev[valid]
-    scale = 1.4826 * _median(sel) if sel.size else 0.0
-    return dev > max(factor * scale, floor), med
-
-
-def window_ok(t, *arrays, gap: float = GAP_DEFAULT, dt: float | None = None) -> bool:
-    """Whether a window of a log can be used by a step method: every value finite, no gap.
-
-    The one check of the inertia step methods (:func:`rptcal.friction.step_inertia`,
-    :func:`rptcal.inertia.torque_step_inertia`): a window with a missing value or a run of
-    missing rows (a time step above ``gap`` × the median one) is left out, not bridged.
-
-    Parameters
-    ----------
-    t : array_like
-        Times of the window [s].
-    *arrays : array_like
-        Its channels [unit].
-    gap : float
-        Largest time step, in median (or ``dt``) steps [-].
-    dt : float or None
-        Nominal time step (default: the window's median step) [s].
-
-    Returns
-    -------
-    bool
-    """
-    t = np.asarray(t, dtype=float)
-    if t.size < 2 or not all(np.all(np.isfinite(a)) for a in arrays):
-        return False
-    steps = np.diff(t)
-    ref = float(np.median(steps)) if dt is None else float(dt)
-    return bool(steps.max() <= gap * ref)
-
-
-def despike(x, *, floor: float = 0.0, factor: float = 8.0, valid=None) -> np.ndarray:
-    """Replace isolated outliers by the running median of 5 samples (a Hampel filter).
-
-    Only samples farther than ``max(factor·scale, floor)`` from the running median are replaced
-    (``scale`` = 1.4826·the median absolute departure from it), so a quantised signal keeps its
-    values, and with them the telescoping property of its running means, and only real spikes
-    are removed.
-
-    Parameters
-    ----------
-    x : array_like
-        Samples, finite [unit].
-    floor : float
-        Smallest departure that counts as a spike, e.g. a few quanta of a quantised signal
-        [unit].
-    factor : float
-        Departure that counts as a spike, in robust standard deviations [-].
-    valid : array_like of bool or None
-        Samples that take part in the scale estimate (default all).
-
-    Returns
-    -------
-    numpy.ndarray
-        The samples with spikes replaced (``x`` itself when there are none).
-    """
-    xb = np.asarray(x, dtype=float)
-    if xb.size < _MEDIAN_BLOCKS:
-        return xb
-    spikes, med = _spikes(xb, floor, factor, valid)
-    return np.where(spikes, med, xb) if spikes.any() else xb
-
-
-#: Quantiles whose spread bounds the robust scale from below, and that spread in σ of a normal
-#: distribution: of samples, (q1, q99), so that quantised data with a level as rare as 1 % keeps
-#: it; of block means, (q10, q90), since a plateau has only tens of blocks and one block with a
-#: spike would be its q99 (block means of quantised data take many levels).
-_SPREAD_SAMPLES = (0.01, 0.99, 4.653)
-_SPREAD_BLOCKS = (0.10, 0.90, 2.563)
-
-
-def _centre_and_threshold(y: np.ndarray, starts: np.ndarray, stops: np.ndarray, reject: float,
-                          floor: float, most: int = _ROBUST_SUBSAMPLE,
-                          spread: tuple[float, float, float] = _SPREAD_SAMPLES
-                          ) -> tuple[np.ndarray, np.ndarray]:
-    """Robust centre and rejection threshold of each slice ``y[start:stop]`` (vectorised).
-
-    Estimated on ``most`` evenly spread values per slice (repeated for short slices), with one
-    percentile call over all slices. The scale is the larger of 1.4826·MAD and the spread of
-    the quantiles ``spread[:2]`` divided by ``spread[2]``.
-    """
-    lo_q, hi_q, sigmas = spread
-    lens = stops - starts
-    k = np.arange(most)
-    idx = starts[:, None] + (k[None, :] * lens[:, None]) // most
-    sub = y[idx]
-    if np.isnan(sub).any():
-        q_lo, centre, q_hi = np.nanpercentile(sub, [100.0 * lo_q, 50.0, 100.0 * hi_q], axis=1)
-        mad = np.nanpercentile(np.abs(sub - centre[:, None]), 50.0, axis=1)
-    else:  # order statistics of the sorted rows (linear interpolation, as np.percentile)
-        sub.sort(axis=1)
-        q_lo, centre, q_hi = (_sorted_quantile(sub, q) for q in (lo_q, 0.5, hi_q))
-        dev = np.abs(sub - centre[:, None])
-        dev.sort(axis=1)
-        mad = _sorted_quantile(dev, 0.5)
-    scale = np.maximum(1.4826 * mad, (q_hi - q_lo) / sigmas)
-    thr = np.maximum(reject * scale, floor)
-    return centre, thr
-
-
-def _sorted_quantile(rows: np.ndarray, q: float) -> np.ndarray:
-    """Quantile ``q`` of each sorted row (linear interpolation between order statistics)."""
-    pos = q * (rows.shape[1] - 1)
-    lo = int(np.floor(pos))
-    hi = min(lo + 1, rows.shape[1] - 1)
-    frac = pos - lo
-    return rows[:, lo] + frac * (rows[:, hi] - rows[:, lo])
-
-
-def _kept_stats(seg: np.ndarray, centre: float, thr: float) -> tuple[float, float, int]:
-    """Mean, sample std and count of the samples of ``seg`` within ``thr`` of ``centre``."""
-    dev = seg - centre
-    keep = np.abs(dev) <= thr  # NaN compares False
-    n_kept = int(np.count_nonzero(keep))
-    if n_kept == 0:
-        return float("nan"), float("nan"), 0
-    if n_kept != seg.size:
-        dev = dev[keep]
-    s1 = float(dev.sum())
-    mean_dev = s1 / n_kept
-    if n_kept < 2:
-        return centre + mean_dev, float("nan"), n_kept
-    var = max(float(dev @ dev) - s1 * mean_dev, 0.0) / (n_kept - 1)
-    return centre + mean_dev, var ** 0.5, n_kept
-
-
-# --------------------------------------------------------------------------------------------
-# detection
-# --------------------------------------------------------------------------------------------
 
 #: Samples per chunk when block sums are taken: a chunk of float64 stays in the L2 cache.
 _SUM_CHUNK = 1 << 16
@@ -524,7 +248,7 @@ def _detect(t, signal, *, tol, min_tol, tol_factor, window, block, min_duration,
     moving = np.logical_and.reduce([d > 0.0 for d in diffs]) if diffs else np.empty(0, bool)
     use = moving if 2 * int(np.count_nonzero(moving)) > pos.size else slice(None)
     for (res, xs), d, tol_c, floor_c in zip(smoothed, diffs, tols, floors, strict=True):
-        rng = _running_range(xs, w)
+        rng = running_range(xs, w)
         if tol_c is None and nb > 2 * w:
             d = d[use]
             sigma = 1.4826 * float(np.median(d)) / np.sqrt(6.0) if d.size else 0.0
@@ -535,9 +259,7 @@ def _detect(t, signal, *, tol, min_tol, tol_factor, window, block, min_duration,
 
     steady &= valid
 
-    edges = np.diff(np.concatenate(([0], steady.view(np.int8), [0])))
-    run_start = np.flatnonzero(edges == 1)
-    run_stop = np.flatnonzero(edges == -1)
+    run_start, run_stop = runs(steady)
     # Trim in whole blocks: settle at the start, trim at the end.
     block_dt = b * dt_med
     b0 = run_start + int(np.ceil(settle / block_dt - 1e-9))
@@ -695,85 +417,3 @@ def find_plateaus_with_stats(t, signal, *, tol=None, min_tol=0.0, tol_factor: fl
 find_plateaus_with_stats.__doc__ = find_plateaus_with_stats.__doc__.replace(
     "    {params}", _DETECT_DOC_PARAMS.lstrip("\n"))
 
-
-# --------------------------------------------------------------------------------------------
-# statistics of any signal
-# --------------------------------------------------------------------------------------------
-
-def robust_mean(y, *, reject: float = 6.0, floor: float = 0.0) -> tuple[float, float, int, int]:
-    """Mean and standard deviation of samples after rejecting outliers and missing values.
-
-    The centre is the median and the scale the larger of 1.4826·MAD and (q99 − q1)/4.653, both
-    estimated on 256 evenly spread samples (module notes). Samples farther than
-    ``max(reject·scale, floor)`` from the centre are rejected.
-
-    Parameters
-    ----------
-    y : array_like
-        Samples [unit].
-    reject : float
-        Rejection threshold in robust standard deviations [-].
-    floor : float
-        Smallest rejection threshold [unit].
-
-    Returns
-    -------
-    tuple
-        ``(mean, std, n_kept, n_rejected)``; std is the sample standard deviation (ddof 1),
-        NaN with fewer than 2 samples kept.
-
-    Examples
-    --------
-    >>> y = np.r_[np.full(99, 2.0), 50.0]            # one outlier
-    >>> robust_mean(y)[0], robust_mean(y)[3]
-    (2.0, 1)
-    """
-    y = np.asarray(y, dtype=float).ravel()
-    finite = np.isfinite(y)
-    if not finite.any():
-        return float("nan"), float("nan"), 0, int(y.size)
-    fin = y if finite.all() else y[finite]
-    centre, thr = _centre_and_threshold(fin, np.array([0]), np.array([fin.size]), reject, floor)
-    mean, std, n_kept = _kept_stats(y, float(centre[0]), float(thr[0]))
-    return mean, std, n_kept, int(y.size - n_kept)
-
-
-def plateau_stats(y, plateaus: Sequence[Plateau], *, reject: float = 6.0, floor: float = 0.0
-                  ) -> PlateauStats:
-    """Outlier-resistant mean and spread of a signal over each plateau (sample by sample).
-
-    See :func:`robust_mean` for the rejection rule; the robust centres and scales of all
-    plateaus are estimated in one vectorised call.
-
-    Parameters
-    ----------
-    y : array_like
-        The signal, same samples as the ``t`` given to :func:`find_plateaus` [unit].
-    plateaus : sequence of Plateau
-        From :func:`find_plateaus`.
-    reject : float
-        Rejection threshold in robust standard deviations [-].
-    floor : float
-        Smallest rejection threshold [unit].
-
-    Returns
-    -------
-    PlateauStats
-        One entry per plateau.
-    """
-    y = np.asarray(y, dtype=float)
-    m = len(plateaus)
-    mean = np.full(m, np.nan)
-    std = np.full(m, np.nan)
-    n = np.zeros(m, dtype=np.int64)
-    starts = np.fromiter((p.start for p in plateaus), dtype=np.int64, count=m)
-    stops = np.fromiter((p.stop for p in plateaus), dtype=np.int64, count=m)
-    duration = np.array([p.duration for p in plateaus], dtype=float)
-    if m:
-        centre, thr = _centre_and_threshold(y, starts, stops, reject, floor)
-        for i, (a, z, c, h) in enumerate(zip(starts.tolist(), stops.tolist(), centre.tolist(),
-                                             thr.tolist(), strict=True)):
-            if np.isfinite(c):
-                mean[i], std[i], n[i] = _kept_stats(y[a:z], c, h)
-    return PlateauStats(mean=mean, std=std, n=n, n_rejected=(stops - starts) - n,
-                        duration=duration)
