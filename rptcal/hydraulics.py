@@ -40,6 +40,16 @@ def _float(x: Any) -> np.ndarray | float:
     return a if a.ndim else float(a)
 
 
+def _axial_velocity(Q, A) -> np.ndarray:
+    """Mean axial velocity c_m = Q/A of eq. (1) and (2) [m/s]."""
+    return np.asarray(Q, dtype=float) / np.asarray(A, dtype=float)
+
+
+def _hydraulic_power(Q, h, rho, g) -> np.ndarray:
+    """ρ·g·Q·h, the hydraulic power of eq. (3) [W]."""
+    return rho * g * np.asarray(Q, dtype=float) * np.asarray(h, dtype=float)
+
+
 # ---------------------------------------------------------------------------------------------
 # eq. (1), (2): dimensionless runner characteristics
 # ---------------------------------------------------------------------------------------------
@@ -70,7 +80,7 @@ def head_coefficient(h, Q, A, g):
     >>> round(head_coefficient(5.0, 0.3, 0.06, 9.81), 6)
     3.924
     """
-    c_m = np.asarray(Q, dtype=float) / np.asarray(A, dtype=float)
+    c_m = _axial_velocity(Q, A)
     return _float(g * np.asarray(h, dtype=float) / (0.5 * c_m**2))
 
 
@@ -93,7 +103,7 @@ def head_from_coefficient(Ch, Q, A, g):
     numpy.ndarray or float
         Net head ``h = C_h·½(Q/A)²/g`` [m].
     """
-    c_m = np.asarray(Q, dtype=float) / np.asarray(A, dtype=float)
+    c_m = _axial_velocity(Q, A)
     return _float(np.asarray(Ch, dtype=float) * 0.5 * c_m**2 / g)
 
 
@@ -121,8 +131,7 @@ def tip_speed_ratio(omega, Q, R, A):
     >>> round(tip_speed_ratio(150.0, 0.37, 0.138, 0.0598), 6)
     3.345568
     """
-    c_m = np.asarray(Q, dtype=float) / np.asarray(A, dtype=float)
-    return _float(R * np.asarray(omega, dtype=float) / c_m)
+    return _float(R * np.asarray(omega, dtype=float) / _axial_velocity(Q, A))
 
 
 def flow_from_tip_speed_ratio(lam, omega, R, A):
@@ -186,11 +195,9 @@ def hydraulic_torque(mode, Q, h, eta, omega, rho, g):
     76.658675
     """
     _check_mode(mode)
-    Q = np.asarray(Q, dtype=float)
-    h = np.asarray(h, dtype=float)
     eta = np.asarray(eta, dtype=float)
     omega = np.asarray(omega, dtype=float)
-    hydraulic_power = rho * g * Q * h
+    hydraulic_power = _hydraulic_power(Q, h, rho, g)
     if mode == "turbine":
         return _float(hydraulic_power * eta / omega)
     return _float(-hydraulic_power / (eta * omega))
@@ -226,7 +233,7 @@ def efficiency_from_torque(mode, tau_abs, omega, Q, h, rho, g):
     """
     _check_mode(mode)
     shaft_power = np.asarray(tau_abs, dtype=float) * np.asarray(omega, dtype=float)
-    hydraulic_power = rho * g * np.asarray(Q, dtype=float) * np.asarray(h, dtype=float)
+    hydraulic_power = _hydraulic_power(Q, h, rho, g)
     if mode == "turbine":
         return _float(shaft_power / hydraulic_power)
     return _float(hydraulic_power / shaft_power)
@@ -363,9 +370,9 @@ def darcy_weisbach_head(f, L, D, v, g):
     >>> round(darcy_weisbach_head(0.02, 10.0, 0.5, 2.0, 9.81), 6)
     0.081549
     """
-    v = np.asarray(v, dtype=float)
-    return _float(np.asarray(f, dtype=float) * np.asarray(L, dtype=float)
-                  / np.asarray(D, dtype=float) * v * np.abs(v) / (2.0 * g))
+    # eq. (6) with the coefficient k = f·L/D (the same operations in the same order)
+    return minor_loss_head(np.asarray(f, dtype=float) * np.asarray(L, dtype=float)
+                           / np.asarray(D, dtype=float), v, g)
 
 
 def minor_loss_head(k_total, v, g):
@@ -383,7 +390,7 @@ def minor_loss_head(k_total, v, g):
     Returns
     -------
     numpy.ndarray or float
-        Head loss [m].
+        Head loss, with the sign of ``v`` [m].
 
     Examples
     --------

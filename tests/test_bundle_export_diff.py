@@ -131,8 +131,10 @@ def test_hold_line_ends_by_hand():
     t = np.array([[np.nan, 2.0, 4.0, np.nan],
                   [1.0, np.nan, 3.0, 5.0]])
     f = hold_line_ends(t, lam)
-    # line 0: ends held at 2 and 4; line 1: the gap at λ = 2 interpolated between 1 and 3
-    np.testing.assert_array_equal(f, [[2.0, 2.0, 4.0, 4.0], [1.0, 2.0, 3.0, 5.0]])
+    # issue #15: one NaN-fill rule for the runtime and the export, the runtime's — each line
+    # continued linearly beyond its measured range (line 0: slope 2 → 0 and 6); line 1: the gap
+    # at λ = 2 interpolated between 1 and 3
+    np.testing.assert_array_equal(f, [[0.0, 2.0, 4.0, 6.0], [1.0, 2.0, 3.0, 5.0]])
     with pytest.raises(BundleError, match=r"line \[0\] has no finite value"):
         hold_line_ends(np.full((1, 4), np.nan), lam)
 

@@ -17,10 +17,11 @@ rows along the first breakpoint vector. Each table group has a char field ``layo
 * ``tables.<mode>.<runner>``: ``Ch``, ``eta`` are n_zeta × n_lambda, Breakpoints 1 = ``zeta``,
   Breakpoints 2 = ``lambda``. They are NaN outside each ζ line's measured λ range
   (``lambda_min``, ``lambda_max``). Simulink tables must not hold NaN, so ``Ch_filled`` and
-  ``eta_filled`` are exported too: along each ζ line the end values are held constant outside the
-  measured range (and interior gaps, if any, are interpolated linearly in λ). Inside the stability
-  limits they equal ``Ch``, ``eta``; outside them they are a finite guard only — the emulator
-  keeps λ inside the limits (SPEC §6).
+  ``eta_filled`` are exported too: along each ζ line the end segments are continued linearly
+  outside the measured range (and interior gaps, if any, are interpolated linearly in λ), the
+  same filled table as rptcal's own runtime (:func:`rptcal.tables.fill.fill_lines`). Inside the
+  stability limits they equal ``Ch``, ``eta``; outside them they are a finite guard only — the
+  emulator keeps λ inside the limits (SPEC §6).
 * ``dtc.<runner>``: ``tau_setpoint`` is n_tau × n_omega with Breakpoints 1 = ``tau_target``,
   Breakpoints 2 = ``omega`` (use linear extrapolation, SPEC §4.3); the measured ``error`` is
   n_tau_set_meas × n_omega_meas with Breakpoints 1 = ``tau_set_meas``, Breakpoints 2 =
@@ -47,20 +48,23 @@ from typing import Any
 
 import numpy as np
 
+from rptcal.bundle.layout import PROVENANCE, ROOT, split_group
 from rptcal.bundle.schema import EMULATOR_TABLES
 from rptcal.errors import BundleError, InputError
 from rptcal.io.atomic import atomic_write_bytes
 from rptcal.io.fragment import read_provenance
 from rptcal.io.hdf5tree import Node, Tree, norm_path
+from rptcal.tables.fill import empty_line, fill_lines
 
-__all__ = ["FORMATS", "TABLE_LAYOUT", "DTC_LAYOUT", "FRICTION_LAYOUT", "hold_line_ends",
-           "export_structure", "mat_bytes", "json_text", "write_export"]
+__all__ = ["FORMATS", "TABLE_LAYOUT", "DTC_LAYOUT", "FRICTION_LAYOUT", "filled_table",
+           "hold_line_ends", "export_structure", "mat_bytes", "json_text", "write_export"]
 
 FORMATS = ("mat", "json")
 TABLE_LAYOUT = ("Ch, eta, Ch_filled, eta_filled: n_zeta x n_lambda; rows = Breakpoints 1 = zeta, "
                 "columns = Breakpoints 2 = lambda (Simulink 2-D Lookup Table, linear). Ch and eta "
                 "are NaN outside each zeta line's measured lambda range [lambda_min, lambda_max]; "
-                "Ch_filled and eta_filled hold each line's end values constant there (no NaN).")
+                "Ch_filled and eta_filled continue each line's end segments linearly there (no "
+                "NaN), as rptcal's runtime does.")
 DTC_LAYOUT = ("tau_setpoint: n_tau x n_omega; rows = Breakpoints 1 = tau_target, columns = "
               "Breakpoints 2 = omega (linear interpolation and extrapolation). error: "
               "n_tau_set_meas x n_omega_meas; rows = tau_set_meas, columns = omega_meas.")
@@ -71,8 +75,11 @@ _ROOT_FIELDS = ("schema", "schema_version", "name", "version", "created", "creat
                 "creator_version", "git_revision", "parent_sha256", "content_sha256")
 
 
-def hold_line_ends(table: np.ndarray, breakpoints: np.ndarray, where: str = "table") -> np.ndarray:
-    """A 2-D table without NaN: each row's end values held constant beyond its finite range.
+def filled_table(table: np.ndarray, breakpoints: np.ndarray, where: str = "table") -> np.ndarray:
+    """A 2-D table without NaN: each row's end segments continued linearly beyond its finite range.
+
+    The rule of rptcal's runtime (:func:`rptcal.tables.fill.fill_lines`), so that a Simulink
+    model of the export and ``rptcal emulate`` see the same table outside the stability limits.
 
     Parameters
     ----------
@@ -94,16 +101,15 @@ def hold_line_ends(table: np.ndarray, breakpoints: np.ndarray, where: str = "tab
     BundleError
         If a row has no finite value.
     """
-    a = np.asarray(table, dtype=float)
-    x = np.asarray(breakpoints, dtype=float)
-    out = np.empty_like(a)
-    for i, row in enumerate(a):
-        fin = np.isfinite(row)
-        if not fin.any():
-            raise BundleError(f"{where}: line [{i}] has no finite value to fill from")
-        # np.interp holds the end values constant outside [x[fin][0], x[fin][-1]]
-        out[i] = np.interp(x, x[fin], row[fin])
-    return out
+    i = empty_line(table)
+    if i is not None:
+        raise BundleError(f"{where}: line [{i}] has no finite value to fill from")
+    return fill_lines(table, breakpoints)
+
+
+#: The former name of :func:`filled_table` (the end values were held constant before rptcal
+#: used the runtime's rule in the export too).
+hold_line_ends = filled_table
 
 
 def _root_struct(attrs: Mapping[str, Any], source: str) -> dict[str, Any]:
@@ -119,11 +125,11 @@ def _group_fields(gp: str, node: Node) -> dict[str, Any]:
         fields[k] = v
     for k, v in node.datasets.items():
         fields[k if k not in fields else f"{k}_data"] = np.asarray(v)
-    parts = gp.strip("/").split("/")
+    parts = split_group(gp)
     if parts[0] == "tables" and len(parts) == 3 and {"Ch", "eta", "lambda"} <= node.datasets.keys():
         lam = np.asarray(node.datasets["lambda"], dtype=float)
         for name in ("Ch", "eta"):
-            fields[f"{name}_filled"] = hold_line_ends(node.datasets[name], lam, f"{gp} {name}")
+            fields[f"{name}_filled"] = filled_table(node.datasets[name], lam, f"{gp} {name}")
         fields["layout"] = TABLE_LAYOUT
     elif parts[0] == "dtc" and len(parts) == 2:
         fields["layout"] = DTC_LAYOUT
@@ -150,19 +156,19 @@ def export_structure(tree: Mapping[str, Node], source: str = "") -> dict[str, An
         values are numpy arrays, numbers, booleans and text.
     """
     tree = {norm_path(k): v for k, v in tree.items()}
-    out: dict[str, Any] = {"bundle": _root_struct(tree.get("/", Node()).attrs, source)}
+    out: dict[str, Any] = {"bundle": _root_struct(tree.get(ROOT, Node()).attrs, source)}
     for gp in sorted(tree):
-        if gp == "/" or gp == "/provenance":
+        if gp == ROOT or gp == PROVENANCE:
             continue
         d = out
-        for part in gp.strip("/").split("/"):
+        for part in split_group(gp):
             sub = d.get(part)
             if not isinstance(sub, dict):
                 part = part if sub is None else f"{part}_group"
                 sub = d.setdefault(part, {})
             d = sub
         d.update(_group_fields(gp, tree[gp]))
-    prov = tree.get("/provenance")
+    prov = tree.get(PROVENANCE)
     if prov is not None:
         rows = read_provenance(prov)
         extra = [c for c in prov.datasets if c not in ("path", "sha256", "fragment", "command",

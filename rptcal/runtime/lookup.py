@@ -235,10 +235,8 @@ def lookup2d(P, o, x, y):
 
     Parameters
     ----------
-    P : buffer
-        Parameter buffer.
-    o : int
-        Offset of the table block.
+    P, o : buffer, int
+        Parameter buffer and the offset of the table block in it.
     x, y : float
         Coordinates on the first and second axis.
 

@@ -18,8 +18,9 @@ produce finite values until its safety layer acts (SPEC §6), so the lookup *hol
 ζ is clamped to the table's ζ range and λ to the usable range at that ζ, and the lookup reports
 ``inside = False``. The emulator counts how long the point stays outside
 (:mod:`rptcal.runtime.safety`). For the clamped lookups the NaN nodes of each line (outside its
-measured range) are filled with the linear extension of the line's end segments; inside the limits
-they carry zero weight, so the values there are exactly the table's.
+measured range) are filled with the linear extension of the line's end segments
+(:func:`rptcal.tables.fill.fill_lines`, the rule of the MATLAB export too); inside the limits they
+carry zero weight, so the values there are exactly the table's.
 
 The per-step functions are kernels (:func:`rptcal.integrator.kernel`) on the flat parameter buffer
 of :mod:`rptcal.runtime.lookup`; :class:`rptcal.runtime.conduit.HydraulicSystem` is the
@@ -32,11 +33,11 @@ import math
 
 import numpy as np
 
-from rptcal.dtc import interp_linear
+from rptcal.conventions import MODES
 from rptcal.errors import InputError
-from rptcal.hydraulics import MODES
 from rptcal.integrator import kernel
 from rptcal.runtime.lookup import A_INV, A_N, A_XS, Pack, locate, pack_axis
+from rptcal.tables.fill import empty_line, fill_lines
 
 __all__ = [
     "RPT_BASE",
@@ -82,14 +83,6 @@ T_NL = 6
 T_SIZE = 7
 
 
-def _filled_row(lam: np.ndarray, row: np.ndarray) -> np.ndarray:
-    """A table line with its NaN nodes replaced by the linear continuation of its finite part."""
-    fin = np.isfinite(row)
-    if fin.sum() == 1:
-        return np.full(lam.size, row[fin][0])
-    return interp_linear(lam, lam[fin], row[fin])
-
-
 def pack_runner_table(pack: Pack, runner_tables, name: str = "runner") -> int:
     """Append one runner's C_h and η tables (SPEC §4.1) to a parameter buffer.
 
@@ -118,12 +111,10 @@ def pack_runner_table(pack: Pack, runner_tables, name: str = "runner") -> int:
     values = {}
     for q, tab in (("Ch", ch), ("eta", eta)):
         v = np.asarray(tab.values, dtype=float)
-        rows = []
-        for j in range(zeta.size):
-            if not np.isfinite(v[j]).any():
-                raise InputError(f"{name}: {q} line ζ = {zeta[j]:g} has no finite value")
-            rows.append(_filled_row(lam, v[j]))
-        values[q] = np.array(rows)
+        j = empty_line(v)
+        if j is not None:
+            raise InputError(f"{name}: {q} line ζ = {zeta[j]:g} has no finite value")
+        values[q] = fill_lines(v, lam)
     o = pack.append(np.zeros(T_SIZE))
     pack.set(o + T_AXIS_L, pack_axis(pack, lam, f"{name} lambda"))
     pack.set(o + T_AXIS_Z, pack_axis(pack, zeta, f"{name} zeta"))
@@ -223,10 +214,8 @@ def runner_coefficients(P, ot, lam, zeta):
 
     Parameters
     ----------
-    P : buffer
-        Parameter buffer.
-    ot : int
-        Offset of the runner's table block.
+    P, ot : buffer, int
+        Parameter buffer and the offset of the runner's table block in it.
     lam : float
         The runner's tip speed ratio λ_i, eq. (2) [-].
     zeta : float
@@ -261,6 +250,33 @@ def runner_coefficients(P, ot, lam, zeta):
 
 
 @kernel
+def _floored_speed(P, omega):
+    """``omega`` [rad/s], or ±OMEGA_FLOOR (the sign of omega, + at 0) when it is smaller, for the
+    divisions ω2/ω1 and ρgQhη/ω."""
+    wmin = P[RPT_BASE + R_OMEGA_MIN]
+    if abs(omega) < wmin:
+        return wmin if omega >= 0.0 else -wmin
+    return omega
+
+
+@kernel
+def _coefficients(P, Q, omega1, omega2):
+    """Eq. (2) and the tables at (Q, ω1, ω2), the common part of :func:`heads` and
+    :func:`operating_point`: ``(q, c_m, λ1, λ2, ζ, C_h1, C_h2, η1, η2, inside)`` with q the
+    floored flow [m³/s] and c_m = q/A [m/s]."""
+    b = RPT_BASE
+    q = Q if Q > P[b + R_Q_MIN] else P[b + R_Q_MIN]
+    cm = q / P[b + R_AREA]
+    zeta = omega2 / _floored_speed(P, omega1)
+    rc = P[b + R_RADIUS] / cm
+    lam1 = rc * omega1
+    lam2 = rc * omega2
+    ch1, eta1, in1 = runner_coefficients(P, int(P[b + R_TAB1]), lam1, zeta)
+    ch2, eta2, in2 = runner_coefficients(P, int(P[b + R_TAB2]), lam2, zeta)
+    return q, cm, lam1, lam2, zeta, ch1, ch2, eta1, eta2, in1 and in2
+
+
+@kernel
 def hydraulic_torque(P, Q, h, eta, omega):
     """Eq. (3) with the signs of SPEC §1, guarded against ω → 0 and η → 0.
 
@@ -283,10 +299,7 @@ def hydraulic_torque(P, Q, h, eta, omega):
         τ_h [N·m]: turbine ``+ρgQhη/ω``, pump ``−ρgQh/(ηω)``.
     """
     b = RPT_BASE
-    wmin = P[b + R_OMEGA_MIN]
-    w = omega
-    if abs(w) < wmin:
-        w = wmin if w >= 0.0 else -wmin
+    w = _floored_speed(P, omega)
     power = P[b + R_RHO] * P[b + R_G] * Q * h
     if P[b + R_TURBINE] > 0.5:
         return power * eta / w
@@ -300,31 +313,18 @@ def heads(P, Q, omega1, omega2):
 
     Parameters
     ----------
-    P : buffer
-        Parameter buffer (RPT block and tables).
-    Q : float
-        Flow rate (floored at a tiny positive value) [m³/s].
-    omega1, omega2 : float
-        Runner speeds [rad/s].
+    P, Q, omega1, omega2
+        As for :func:`operating_point`: the parameter buffer, the flow rate [m³/s] (floored at a
+        tiny positive value) and the runner speeds [rad/s].
 
     Returns
     -------
     (float, float, bool)
         h1, h2 [m] and whether both runners are inside their stability limits.
     """
-    b = RPT_BASE
-    q = Q if Q > P[b + R_Q_MIN] else P[b + R_Q_MIN]
-    cm = q / P[b + R_AREA]
-    wmin = P[b + R_OMEGA_MIN]
-    w1 = omega1
-    if abs(w1) < wmin:
-        w1 = wmin if w1 >= 0.0 else -wmin
-    zeta = omega2 / w1
-    rc = P[b + R_RADIUS] / cm
-    ch1, eta1, in1 = runner_coefficients(P, int(P[b + R_TAB1]), rc * omega1, zeta)
-    ch2, eta2, in2 = runner_coefficients(P, int(P[b + R_TAB2]), rc * omega2, zeta)
-    dyn = 0.5 * cm * cm / P[b + R_G]
-    return ch1 * dyn, ch2 * dyn, in1 and in2
+    q, cm, lam1, lam2, zeta, ch1, ch2, eta1, eta2, inside = _coefficients(P, Q, omega1, omega2)
+    dyn = 0.5 * cm * cm / P[RPT_BASE + R_G]
+    return ch1 * dyn, ch2 * dyn, inside
 
 
 @kernel
@@ -347,26 +347,13 @@ def operating_point(P, Q, omega1, omega2):
         λ [-], ζ [-], C_h [-], η [-], h [m] (eq. 1), τ_h [N·m] (eq. 3), and whether both runners
         are inside their stability limits.
     """
-    b = RPT_BASE
-    q = Q if Q > P[b + R_Q_MIN] else P[b + R_Q_MIN]
-    area = P[b + R_AREA]
-    cm = q / area
-    wmin = P[b + R_OMEGA_MIN]
-    w1 = omega1
-    if abs(w1) < wmin:
-        w1 = wmin if w1 >= 0.0 else -wmin
-    zeta = omega2 / w1
-    rc = P[b + R_RADIUS] / cm
-    lam1 = rc * omega1
-    lam2 = rc * omega2
-    ch1, eta1, in1 = runner_coefficients(P, int(P[b + R_TAB1]), lam1, zeta)
-    ch2, eta2, in2 = runner_coefficients(P, int(P[b + R_TAB2]), lam2, zeta)
-    dyn = 0.5 * cm * cm / P[b + R_G]
+    q, cm, lam1, lam2, zeta, ch1, ch2, eta1, eta2, inside = _coefficients(P, Q, omega1, omega2)
+    dyn = 0.5 * cm * cm / P[RPT_BASE + R_G]
     h1 = ch1 * dyn
     h2 = ch2 * dyn
     t1 = hydraulic_torque(P, q, h1, eta1, omega1)
     t2 = hydraulic_torque(P, q, h2, eta2, omega2)
-    return lam1, lam2, zeta, ch1, ch2, eta1, eta2, h1, h2, t1, t2, in1 and in2
+    return lam1, lam2, zeta, ch1, ch2, eta1, eta2, h1, h2, t1, t2, inside
 
 
 @kernel
@@ -374,11 +361,7 @@ def _flow_limits(P, omega1, omega2):
     """The flow range ``(Q_low, Q_high)`` [m³/s] in which both runners are inside their
     stability limits at these speeds; NaN, NaN when the two runners' ranges do not overlap."""
     b = RPT_BASE
-    wmin = P[b + R_OMEGA_MIN]
-    w1 = omega1
-    if abs(w1) < wmin:
-        w1 = wmin if w1 >= 0.0 else -wmin
-    zeta = omega2 / w1
+    zeta = omega2 / _floored_speed(P, omega1)
     lo1, hi1, j1, v1, ok1 = usable_range(P, int(P[b + R_TAB1]), zeta)
     lo2, hi2, j2, v2, ok2 = usable_range(P, int(P[b + R_TAB2]), zeta)
     ar = P[b + R_AREA] * P[b + R_RADIUS]

@@ -1,0 +1,72 @@
+"""C_h and η lookup tables of the CR RPT (paper §3.1, eq. 1–3, Fig. 4; SPEC §4.1).
+
+The quasi-steady-state RPT model describes each runner i by its head coefficient C_hi (eq. 1) and
+hydraulic efficiency η_i as functions of the runner's own tip speed ratio λ_i (eq. 2) and the speed
+ratio ζ = ω2/ω1, stored as 2D lookup tables with linear interpolation (paper §3.1). This package
+builds those tables from a set of steady CFD runs and looks them up.
+
+Table layout (SPEC §4.1)
+------------------------
+Per mode and runner: breakpoints ``zeta`` (the ζ lines, strictly increasing) and ``lambda`` (one λ
+grid common to every line), values ``Ch`` and ``eta`` of shape (n_zeta, n_lambda), NaN outside
+the λ range of a line, and the stability limits ``lambda_min``, ``lambda_max`` (n_zeta), the λ
+range of each line. The λ axis of runner i is that runner's own λ_i (λ2 = ζ·λ1), so the two
+runners of a mode have different λ grids but the same ζ lines.
+
+Modules
+-------
+* :mod:`~rptcal.tables.lookup` — :class:`Table2D` (the bilinear lookup with stability limits),
+  :class:`RunnerTables`, :class:`ModeTables`;
+* :mod:`~rptcal.tables.tableset` — :class:`TableSet` and its fragment groups;
+* :mod:`~rptcal.tables.points` — :class:`OperatingPoints` (one per run) and :class:`ZetaLine`;
+* :mod:`~rptcal.tables.lines` — grouping runs into ζ lines, duplicates, a runner's tables on the
+  lines (the rules of a set *on ζ lines*);
+* :mod:`~rptcal.tables.resample` — resampling a *scattered* set onto ζ lines (Delaunay);
+* :mod:`~rptcal.tables.build` — :func:`build_mode_tables`, the tables of one mode;
+* :mod:`~rptcal.tables.fill` — the NaN-free table used outside the stability limits (runtime and
+  export).
+"""
+
+from __future__ import annotations
+
+from rptcal.conventions import MODES, RUNNERS
+from rptcal.tables.build import ModeBuild, build_mode_tables, table_set
+from rptcal.tables.fill import empty_line, fill_lines
+from rptcal.tables.lines import (
+    DEFAULT_ZETA_TOL,
+    DUPLICATE_RTOL,
+    LINED_FRACTION,
+    MIN_RUNS_PER_LINE,
+    group_zeta_lines,
+    line_tables,
+)
+from rptcal.tables.lookup import QUANTITIES, ModeTables, RunnerTables, Table2D
+from rptcal.tables.points import OperatingPoints, ZetaLine
+from rptcal.tables.resample import auto_zeta_step, nice_step, resample_scattered
+from rptcal.tables.tableset import TableSet
+
+__all__ = [
+    "MODES",
+    "RUNNERS",
+    "QUANTITIES",
+    "DEFAULT_ZETA_TOL",
+    "MIN_RUNS_PER_LINE",
+    "DUPLICATE_RTOL",
+    "LINED_FRACTION",
+    "Table2D",
+    "RunnerTables",
+    "ModeTables",
+    "TableSet",
+    "OperatingPoints",
+    "ZetaLine",
+    "ModeBuild",
+    "group_zeta_lines",
+    "nice_step",
+    "auto_zeta_step",
+    "line_tables",
+    "resample_scattered",
+    "build_mode_tables",
+    "table_set",
+    "empty_line",
+    "fill_lines",
+]
