@@ -18,6 +18,14 @@ Test shapes drawn from the seed (:func:`vary`): seed 0 draws nothing and gives t
 draws existed (so the shipped ``datasets/`` stay valid); every other seed draws the hold before
 each release (0–10 s), the ramp rates, the release style, the bound of the sensor offsets, a
 Stribeck term and a slow drift of the friction (listed in ``truth.json["variation"]``).
+
+Modules: the true physics (:mod:`~rptcal.synth.rig_model`, built from
+:mod:`~rptcal.synth.machines` and :mod:`~rptcal.synth.dtc_drive`); the tests
+(:mod:`~rptcal.synth.experiments`: the plan, the programs, the drivetrains, one module per kind of
+test, the simulation kernel and the measured logs); the acquisition
+(:mod:`~rptcal.synth.measurement`); the CFD set (:mod:`~rptcal.synth.cfd`,
+:mod:`~rptcal.synth.meanline`); the shapes a seed draws (:mod:`~rptcal.synth.variation`) and the
+ground truth (:mod:`~rptcal.synth.truth`).
 """
 
 from __future__ import annotations
@@ -25,12 +33,13 @@ from __future__ import annotations
 import json
 import os
 from collections.abc import Callable
+from concurrent import futures
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
 from rptcal import __version__
+from rptcal.cores import worker_pool
 from rptcal.errors import InputError
 from rptcal.io.atomic import atomic_write_text, ensure_can_write
 from rptcal.io.tables import write_table
@@ -38,12 +47,14 @@ from rptcal.rig import load_rig
 from rptcal.synth.experiments import LOG_FILES, TORQUESTEP_FILES, ExperimentPlan, run_experiments
 from rptcal.synth.measurement import MeasurementModel
 from rptcal.synth.rig_model import (
-    LINEAR_FIT_RANGE,
     ReferenceRig,
     true_drive_torque,
     true_dtc_error,
     true_friction,
 )
+from rptcal.synth.simulation import may_use_workers
+from rptcal.synth.truth import ground_truth, plain, plant_text
+from rptcal.synth.variation import vary
 
 __all__ = [
     "OUTPUT_FILES",
@@ -66,133 +77,13 @@ OUTPUT_FILES = ("cfd_runs.parquet", *LOG_FILES, *TORQUESTEP_FILES, "rig.toml", "
 ProgressFn = Callable[[str, int, int], None]
 
 
-def _plain(obj: Any) -> Any:
-    """JSON-ready copy: numpy scalars and arrays become Python numbers and lists."""
-    if isinstance(obj, dict):
-        return {str(k): _plain(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_plain(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return [_plain(v) for v in obj.tolist()]
-    if isinstance(obj, (bool, np.bool_)):
-        return bool(obj)
-    if isinstance(obj, (np.integer,)):
-        return int(obj)
-    if isinstance(obj, (np.floating, float)):
-        return float(obj)
-    return obj
+class _Inline(futures.Executor):
+    """Runs each task at once in this thread (where the worker threads may not be waited for)."""
 
-
-def ground_truth(rig: ReferenceRig, plan: ExperimentPlan) -> dict:
-    """The rig-level parts of ``truth.json``: friction, inertia and DTC drive.
-
-    Parameters
-    ----------
-    rig : ReferenceRig
-        True physics.
-    plan : ExperimentPlan
-        The tests (the DTC grid of the ``dtc`` entry is the plan's map grid).
-
-    Returns
-    -------
-    dict
-        ``{"friction", "inertia", "dtc"}``.
-    """
-    friction: dict[str, dict] = {"hydraulic": {}, "emulator": {}}
-    inertia: dict[str, dict] = {"hydraulic": {}, "emulator": {}}
-    dtc: dict[str, Any] = {}
-    omega = np.asarray(plan.dtc_speeds, dtype=float)
-    tau_set = np.asarray(plan.dtc_setpoints, dtype=float)
-    for i in (1, 2):
-        r = f"runner{i}"
-        hyd = rig.hydraulic_drivetrain(i)
-        friction["hydraulic"][r] = {"alpha": hyd.friction.alpha, "beta": hyd.friction.beta}
-        inertia["hydraulic"][r] = hyd.inertia
-        emu = rig.emulator_drivetrain(i)
-        alpha, beta = rig.emulator_linear_fit(i)
-        friction["emulator"][r] = {"im": emu.friction_im.to_dict(),
-                                   "pmsm": emu.friction_pmsm.to_dict(),
-                                   "alpha": alpha, "beta": beta,
-                                   "fit_range": list(LINEAR_FIT_RANGE)}
-        inertia["emulator"][r] = emu.inertia
-        sensor = rig.true_drive_torque(i, tau_set[:, None], omega[None, :])
-        dtc[r] = {"lag": emu.drive.lag, "drive": emu.drive.to_dict(),
-                  "grid": {"omega": omega, "tau_set": tau_set, "sensor_torque": sensor,
-                           "error": sensor - tau_set[:, None]}}
-    dtc["model"] = ("steady sensor torque tau = tau_set + e(tau_set, omega) - tau_f_im(omega); "
-                    "air-gap torque = first-order lag 'lag' of tau_set + e; grid arrays are "
-                    "(n_tau_set x n_omega)")
-    friction["emulator"]["note"] = ("alpha, beta: best linear fit of im + pmsm over fit_range "
-                                    "(for information); each machine: alpha*omega + "
-                                    "beta*sign(omega) + gamma*omega*|omega|")
-    return _plain({"friction": friction, "inertia": inertia, "dtc": dtc})
-
-
-def vary(plan: ExperimentPlan, measurement: MeasurementModel, rng: np.random.Generator
-         ) -> tuple[ExperimentPlan, MeasurementModel, dict]:
-    """Draw the test shapes of a seed other than 0 (seed 0 keeps the plan as it is).
-
-    Drawn, uniformly: the peak acceleration of the ramp from standstill to each coast-down's
-    start speed (10–60 rad/s²) and of the staircases' ramps (15–60 rad/s²); the hold at the
-    start speed before each release (0–10 s, per coast-down and runner); the release style per
-    coast-down and runner (``"drop"``: setpoint to 0, in the emulator with the drive switched
-    off; ``"ramp"``: a linear ramp of the setpoint to 0 over 0.2–2 s, then drive off); the
-    standstill at the ends of the staircases (3–5 s, with the driving machine's speed control
-    off, so that ``fit-friction`` takes the sensor's zero from it); the bound of the sensor
-    offsets (0.05–0.5 N·m); a Stribeck term of every machine's friction (amplitude 0–50 % of
-    β, width 0.2–0.6 rad/s: far below the lowest plateau, so the truth α, β stay those of
-    eq. 10); and a linear drift of every friction torque
-    over each log (−0.3 … +0.3 %, centred on the log's middle, so the log's mean friction is the
-    truth). The release style ``"zero"`` (the IM drive merely commanded to 0 N·m, its torque
-    error acting) is not drawn: it is a mistake ``identify-inertia`` detects, not a shape whose
-    inertia can be recovered.
-
-    Parameters
-    ----------
-    plan : ExperimentPlan
-        The plan to vary (its speeds and durations otherwise kept).
-    measurement : MeasurementModel
-        The acquisition to vary (the offset bound).
-    rng : numpy.random.Generator
-        The seed's random source of the shapes.
-
-    Returns
-    -------
-    plan : ExperimentPlan
-    measurement : MeasurementModel
-    drawn : dict
-        The drawn values (``truth.json["variation"]``).
-    """
-    from dataclasses import replace
-
-    def u(lo, hi):
-        return round(float(rng.uniform(lo, hi)), 6)
-
-    styles = tuple(tuple(str(rng.choice(("drop", "ramp"))) for _ in range(2)) for _ in range(3))
-    drawn = {
-        "coastdown_accel": u(10.0, 60.0), "max_accel": u(15.0, 60.0),
-        "coastdown_holds": tuple((u(0.0, 10.0), u(0.0, 10.0)) for _ in range(3)),
-        "release_styles": styles, "release_ramp": u(0.2, 2.0), "edge_hold": u(3.0, 5.0),
-        "stribeck": (u(0.0, 0.5), u(0.2, 0.6)), "friction_drift": u(-0.003, 0.003),
-        "edge_drive_off": True,
-    }
-    offset_max = u(0.05, 0.5)
-    return (replace(plan, **drawn), replace(measurement, torque_offset_max=offset_max),
-            _plain({**drawn, "torque_offset_max": offset_max}))
-
-
-def plant_text(rig: ReferenceRig, measured: dict, seed: int) -> str:
-    """``plant.toml``: the true emulator rig for ``rptcal emulate --plant`` (its drivetrains, the
-    drives' true torque response and lag, the encoder and the torque sensors of the DTC-map log)."""
-    from rptcal.runtime.plant_file import plant_dict, plant_toml
-
-    offsets = (measured.get("torque_offsets") or {}).get("emulator") or {}
-    d = plant_dict(rig, encoder_ppr=int(measured.get("encoder_ppr", 1024)),
-                   shaft_noise=float(measured.get("torque_noise_std", 0.0)),
-                   offsets=(float(offsets.get("runner1", 0.0)),
-                            float(offsets.get("runner2", 0.0))),
-                   seed=seed, description=f"synthetic reference rig of rptcal synth, seed {seed}")
-    return plant_toml(d)
+    def submit(self, fn, /, *args, **kwargs) -> futures.Future:
+        future: futures.Future = futures.Future()
+        future.set_result(fn(*args, **kwargs))
+        return future
 
 
 def _cfd():
@@ -278,15 +169,15 @@ def generate(outdir: str | os.PathLike, *, seed: int = 0, force: bool = False,
         "generator": __version__,
         "rig_model": rig.to_truth(),
         **ground_truth(rig, plan),
-        "cfd": _plain(cfd.cfd_truth(model=cfd_model, frame=cfd_frame)),
-        "measurement": _plain(measured),
+        "cfd": plain(cfd.cfd_truth(model=cfd_model, frame=cfd_frame)),
+        "measurement": plain(measured),
         "logs": {"cfd_runs.parquet": {"kind": "cfd", "rows": int(len(cfd_frame)),
                                       "channels": [str(c) for c in cfd_frame.columns]},
-                 **{log.name: _plain(log.info) for log in logs}},
+                 **{log.name: plain(log.info) for log in logs}},
         "plan": plan.to_dict(),
         "variation": variation,
     }
-    text = json.dumps(_plain(truth), indent=2, sort_keys=True, allow_nan=False) + "\n"
+    text = json.dumps(plain(truth), indent=2, sort_keys=True, allow_nan=False) + "\n"
 
     written: list[str] = []
 
@@ -297,15 +188,26 @@ def generate(outdir: str | os.PathLike, *, seed: int = 0, force: bool = False,
 
     if before_write is not None:
         before_write()
-    write_table(cfd_frame, out / "cfd_runs.parquet", force=force)
-    wrote(out / "cfd_runs.parquet")
-    for log in logs:
-        write_table(log.frame, out / log.name, force=force)
-        wrote(out / log.name)
+    # the tables are independent files: the worker threads write them (pyarrow compresses
+    # without the GIL) while this thread makes the plant file; they are reported in file order
+    tables = [("cfd_runs.parquet", cfd_frame), *((log.name, log.frame) for log in logs)]
+    pool = worker_pool() if may_use_workers() else _Inline()
+    jobs = [pool.submit(write_table, frame, out / name, force=force) for name, frame in tables]
+    try:
+        plant = plant_text(rig, measured, seed)
+        for (name, _), job in zip(tables, jobs, strict=True):
+            job.result()
+            wrote(out / name)
+    except BaseException:
+        for job in jobs:         # after an error no further file is started
+            job.cancel()
+        futures.wait(jobs)
+        raise
     atomic_write_text(out / "rig.toml", load_rig(None).to_toml(), force=force)
     wrote(out / "rig.toml")
-    atomic_write_text(out / "plant.toml", plant_text(rig, measured, seed), force=force)
+    atomic_write_text(out / "plant.toml", plant, force=force)
     wrote(out / "plant.toml")
     atomic_write_text(out / "truth.json", text, force=force)
     wrote(out / "truth.json")
     return {"files": written, "truth": json.loads(text)}
+

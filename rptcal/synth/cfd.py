@@ -70,14 +70,9 @@ def cfd_result_set(rng: np.random.Generator, *, model: MeanlineRPT | None = None
         unconverged runs; the same seed gives the same set.
     model : MeanlineRPT, optional
         The RPT; ``MeanlineRPT(R=R, A=A, rho=rho, g=g)`` with the tuned parameters when omitted.
-    R : float
-        Runner tip radius used to make the runs dimensional [m].
-    A : float
-        Runner area [m²].
-    rho : float
-        Water density [kg/m³].
-    g : float
-        Gravitational acceleration [m/s²].
+    R, A, rho, g : float
+        Runner tip radius [m] and area [m²] that make the runs dimensional, water density
+        [kg/m³], gravitational acceleration [m/s²].
 
     Returns
     -------

@@ -1,3 +1,4 @@
+# Over 600 lines: one model (velocity triangles, losses, closed-form stability limits); no clean cut.
 """Meanline model of a contra-rotating axial pump-turbine: the synthetic reference RPT.
 
 The synthetic reference rig needs a CR RPT whose characteristics (paper §3.1, Fig. 4) are known

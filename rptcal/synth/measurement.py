@@ -146,9 +146,9 @@ def sample_times(k: np.ndarray, model: MeasurementModel, rng: np.random.Generato
     k : array_like of int
         Sample indices [-].
     model : MeasurementModel
-        Acquisition parameters.
+        Acquisition parameters (period, jitter, timer resolution).
     rng : numpy.random.Generator
-        Random source.
+        Source of the jitter.
 
     Returns
     -------
@@ -181,9 +181,9 @@ def torque_sensor(tau: np.ndarray, offset: float, model: MeasurementModel,
     offset : float
         The sensor's zero offset [N·m].
     model : MeasurementModel
-        Acquisition parameters.
+        Acquisition parameters (noise, resolution).
     rng : numpy.random.Generator
-        Random source.
+        Source of the noise.
 
     Returns
     -------
@@ -206,9 +206,9 @@ def draw_outliers(n_rows: int, channels: list[str], model: MeasurementModel,
     channels : list of str
         Torque channels that may carry an outlier.
     model : MeasurementModel
-        Acquisition parameters.
+        Acquisition parameters (number and size of the outliers).
     rng : numpy.random.Generator
-        Random source.
+        Source of the rows, channels and spikes.
     exclude : numpy.ndarray of bool, optional
         Rows that must not carry one (e.g. rows dropped by a gap).
 
@@ -242,9 +242,9 @@ def draw_gap(t_nominal: np.ndarray, model: MeasurementModel, rng: np.random.Gene
     t_nominal : numpy.ndarray
         Nominal time of each row [s].
     model : MeasurementModel
-        Acquisition parameters.
+        Acquisition parameters (duration range of a gap).
     rng : numpy.random.Generator
-        Random source.
+        Source of the gap's length and place.
     keep_out : list of (float, float)
         Time windows the gap must not touch [s].
 

@@ -16,6 +16,10 @@ calibration stage can be checked against a known answer. The values of
   IM and the AF-PMSM) then reads ``τ = τ̂ + e(τ̂, ω) − τ_f,IM(ω)`` at steady speed, so the error of
   Fig. 8 is ``ε_τ = τ − τ̂ = e(τ̂, ω) − τ_f,IM(ω)``.
 
+The machine models live in :mod:`rptcal.synth.machines` (friction, cogging) and
+:mod:`rptcal.synth.dtc_drive` (the drive, its estimator error below); this module assembles them
+into the drivetrains and the rig and is where their names are imported from.
+
 Sign conventions are those of SPEC §1: friction is positive when it brakes, the drive torques and
 the sensor torque positive when they drive the runner.
 
@@ -39,7 +43,6 @@ hundredths at most, so the steady torque is strictly increasing in the setpoint
 
 from __future__ import annotations
 
-import dataclasses
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -47,8 +50,11 @@ import numpy as np
 
 from rptcal.conventions import SETUPS as _SETUPS
 from rptcal.errors import ConfigError, InputError
+from rptcal.synth.dtc_drive import DtcDrive
+from rptcal.synth.machines import LINEAR_FIT_RANGE, Cogging, MachineFriction
 
 __all__ = [
+    "LINEAR_FIT_RANGE",
     "MachineFriction",
     "Cogging",
     "DtcDrive",
@@ -60,9 +66,6 @@ __all__ = [
     "true_drive_torque",
     "true_dtc_error",
 ]
-
-#: Speed range of the "for information" linear fit of the emulator drivetrain friction [rad/s].
-LINEAR_FIT_RANGE = (10.0, 150.0)
 
 _COMPONENTS = ("drivetrain", "im", "pmsm")
 
@@ -86,336 +89,6 @@ def runner_index(runner: int | str) -> int:
     if text not in ("1", "2"):
         raise InputError(f"runner {runner!r}: expected 1, 2, 'runner1' or 'runner2'")
     return int(text) - 1
-
-
-def _smooth_sign(omega: np.ndarray, width: float | None) -> np.ndarray:
-    if width is None or width <= 0.0:
-        return np.sign(omega)
-    return np.tanh(omega / width)
-
-
-def _floats(obj: Any, where: str) -> dict[str, float]:
-    """The dataclass fields of ``obj`` as plain floats (for JSON)."""
-    out = {}
-    for f in dataclasses.fields(obj):
-        value = getattr(obj, f.name)
-        if isinstance(value, (int, float, np.floating, np.integer)) and not isinstance(value, bool):
-            out[f.name] = float(value)
-        else:  # pragma: no cover - only float fields are serialised this way
-            raise ConfigError(f"{where}: field '{f.name}' is not a number")
-    return out
-
-
-def _from_floats(cls, d: Any, where: str):
-    """Rebuild a float-only dataclass from a mapping, rejecting unknown or missing keys."""
-    if not isinstance(d, dict):
-        raise ConfigError(f"{where}: expected a table of numbers, got {type(d).__name__}")
-    names = [f.name for f in dataclasses.fields(cls)]
-    unknown = sorted(set(d) - set(names))
-    if unknown:
-        raise ConfigError(f"{where}: unknown key(s) {', '.join(unknown)}")
-    kwargs = {}
-    for f in dataclasses.fields(cls):
-        if f.name not in d:
-            if f.default is not dataclasses.MISSING:
-                continue
-            raise ConfigError(f"{where}: missing key '{f.name}'")
-        value = d[f.name]
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise ConfigError(f"{where}.{f.name}: expected a number, got {value!r}")
-        kwargs[f.name] = float(value)
-    return cls(**kwargs)
-
-
-# --------------------------------------------------------------------------------------------
-# friction and cogging of one machine
-# --------------------------------------------------------------------------------------------
-
-@dataclass(frozen=True)
-class MachineFriction:
-    """Friction torque of one machine or drivetrain, ``α·ω + β·sign(ω) + γ·ω·|ω|``.
-
-    With ``gamma = 0`` this is eq. (10) of the paper.
-
-    Parameters
-    ----------
-    alpha : float
-        Viscous coefficient α [N·m·s].
-    beta : float
-        Static (Coulomb) coefficient β [N·m].
-    gamma : float
-        Quadratic (windage) coefficient γ [N·m·s²].
-    """
-
-    alpha: float
-    beta: float
-    gamma: float = 0.0
-
-    def __post_init__(self) -> None:
-        for name in ("alpha", "beta", "gamma"):
-            value = float(getattr(self, name))
-            if not np.isfinite(value) or value < 0.0:
-                raise ConfigError(f"MachineFriction: '{name}' must be finite and >= 0, "
-                                  f"got {value!r}")
-
-    def torque(self, omega: np.ndarray | float, smooth_width: float | None = None) -> np.ndarray:
-        """Friction torque, positive when braking a positive speed (eq. 10 plus ``γ·ω·|ω|``).
-
-        Parameters
-        ----------
-        omega : array_like
-            Rotational speed [rad/s].
-        smooth_width : float or None
-            If given, ``sign(ω)`` is replaced by ``tanh(ω/smooth_width)`` (the simulation's
-            regularisation near standstill) [rad/s].
-
-        Returns
-        -------
-        numpy.ndarray
-            Friction torque [N·m].
-        """
-        w = np.asarray(omega, dtype=float)
-        return self.alpha * w + self.beta * _smooth_sign(w, smooth_width) + self.gamma * w * np.abs(w)
-
-    def __add__(self, other: MachineFriction) -> MachineFriction:
-        return MachineFriction(self.alpha + other.alpha, self.beta + other.beta,
-                               self.gamma + other.gamma)
-
-    def linear_fit(self, omega_min: float = LINEAR_FIT_RANGE[0],
-                   omega_max: float = LINEAR_FIT_RANGE[1]) -> tuple[float, float]:
-        """Least-squares ``α·ω + β`` over a uniform speed grid (the emulator's "for information" fit).
-
-        Parameters
-        ----------
-        omega_min, omega_max : float
-            Speed range, both > 0 [rad/s].
-
-        Returns
-        -------
-        tuple of float
-            ``(alpha, beta)`` [N·m·s], [N·m].
-        """
-        if not 0.0 < omega_min < omega_max:
-            raise InputError(f"linear_fit: need 0 < omega_min < omega_max, got "
-                             f"{omega_min}, {omega_max}")
-        w = np.linspace(omega_min, omega_max, 1401)
-        slope, intercept = np.polyfit(w, self.torque(w), 1)
-        return float(f"{slope:.12g}"), float(f"{intercept:.12g}")
-
-    def to_dict(self) -> dict[str, float]:
-        """``{"alpha", "beta", "gamma"}`` as floats."""
-        return _floats(self, "MachineFriction")
-
-    @classmethod
-    def from_dict(cls, d: dict, where: str = "friction") -> MachineFriction:
-        """Inverse of :meth:`to_dict`."""
-        return _from_floats(cls, d, where)
-
-
-@dataclass(frozen=True)
-class Cogging:
-    """Cogging torque of an AF-PMSM, ``A·sin(N·θ + φ)``, zero mean over a revolution.
-
-    Parameters
-    ----------
-    amplitude : float
-        A [N·m].
-    periods_per_rev : float
-        N, cogging periods per mechanical revolution [-].
-    phase : float
-        φ [rad].
-    """
-
-    amplitude: float = 0.0
-    periods_per_rev: float = 0.0
-    phase: float = 0.0
-
-    def __post_init__(self) -> None:
-        if self.amplitude < 0.0 or self.periods_per_rev < 0.0:
-            raise ConfigError("Cogging: 'amplitude' and 'periods_per_rev' must be >= 0")
-
-    def torque(self, theta: np.ndarray | float) -> np.ndarray:
-        """Cogging torque at shaft angle ``theta`` [rad] → [N·m] (positive braking)."""
-        th = np.asarray(theta, dtype=float)
-        return self.amplitude * np.sin(self.periods_per_rev * th + self.phase)
-
-    def to_dict(self) -> dict[str, float]:
-        """Fields as floats."""
-        return _floats(self, "Cogging")
-
-    @classmethod
-    def from_dict(cls, d: dict, where: str = "cogging") -> Cogging:
-        """Inverse of :meth:`to_dict`."""
-        return _from_floats(cls, d, where)
-
-
-# --------------------------------------------------------------------------------------------
-# the DTC drive
-# --------------------------------------------------------------------------------------------
-
-@dataclass(frozen=True)
-class DtcDrive:
-    """A variable-frequency drive under direct torque control feeding an induction machine (§4.2).
-
-    The air-gap torque follows ``τ̂ + e(τ̂, ω)`` with a first-order lag ``lag``; ``e`` is the
-    estimator error defined in the module docstring. The fields may also hold equal-length arrays
-    (one drive per element), which the experiment simulation uses to evaluate many drives at once.
-
-    Parameters
-    ----------
-    lag : float
-        Time constant of the first-order torque response [s].
-    torque_scale : float
-        τ_ref, the setpoint that maps to ``u = 1`` [N·m].
-    smooth : float
-        δ, the half-width of the smooth motoring/generating split, in units of ``u`` [-].
-    direction_width : float
-        ω_s of the smooth direction of rotation ``tanh(ω/ω_s)`` [rad/s].
-    offset : float
-        e0 [N·m].
-    gain_motoring, gain_generating : float
-        k_m, k_g: gain error at ``|u| = 1`` [N·m].
-    knee_speed : float
-        ω_k, above which the error grows linearly with speed [rad/s].
-    knee_width : float
-        w, the rounding of the knee [rad/s].
-    speed_span : float
-        Δω: the ramp ``r(ω)`` is 1 at ``ω_k + Δω`` [rad/s].
-    speed_offset, speed_motoring, speed_generating : float
-        c0, c_m, c_g: slope terms of the high-speed growth, per ``Δω`` [N·m].
-    low_speed_scale : float
-        ω_q of ``q(ω) = tanh(|ω|/ω_q)`` [rad/s].
-    low_offset, low_motoring, low_generating : float
-        p0, p_m, p_g of the low-speed shape [N·m].
-    """
-
-    lag: float = 4e-3
-    torque_scale: float = 200.0
-    smooth: float = 0.05
-    direction_width: float = 1.0
-    offset: float = -0.3
-    gain_motoring: float = 0.3
-    gain_generating: float = 0.35
-    knee_speed: float = 57.6
-    knee_width: float = 3.0
-    speed_span: float = 100.0
-    speed_offset: float = 0.5
-    speed_motoring: float = 0.5
-    speed_generating: float = 0.75
-    low_speed_scale: float = 25.0
-    low_offset: float = 0.8
-    low_motoring: float = 0.2
-    low_generating: float = 1.4
-
-    def estimator_error(self, tau_set: np.ndarray | float, omega: np.ndarray | float) -> np.ndarray:
-        """Steady air-gap torque minus setpoint, ``e(τ̂, ω)`` (module docstring).
-
-        Parameters
-        ----------
-        tau_set : array_like
-            Torque setpoint τ̂ sent to the drive [N·m].
-        omega : array_like
-            Rotational speed [rad/s].
-
-        Returns
-        -------
-        numpy.ndarray
-            e [N·m], broadcast over the inputs (and over array-valued fields).
-        """
-        tau = np.asarray(tau_set, dtype=float)
-        w = np.asarray(omega, dtype=float)
-        s = np.tanh(w / self.direction_width)
-        speed = np.abs(w)
-        u = tau * s / self.torque_scale
-        root = np.sqrt(u * u + self.smooth * self.smooth)
-        up = 0.5 * (u + root)
-        un = 0.5 * (root - u)
-        z = (speed - self.knee_speed) / self.knee_width
-        ramp = self.knee_width * np.logaddexp(0.0, z) / self.speed_span
-        low = np.tanh(speed / self.low_speed_scale)
-        inner = (self.offset - self.gain_motoring * up - self.gain_generating * un
-                 - ramp * (self.speed_offset + self.speed_motoring * up
-                           + self.speed_generating * un)
-                 + low * (self.low_offset - self.low_motoring * up - self.low_generating * un))
-        return s * inner
-
-    def airgap_torque(self, tau_set: np.ndarray | float, omega: np.ndarray | float) -> np.ndarray:
-        """Steady air-gap torque ``τ̂ + e(τ̂, ω)`` [N·m] for setpoint [N·m] and speed [rad/s]."""
-        return np.asarray(tau_set, dtype=float) + self.estimator_error(tau_set, omega)
-
-    def setpoint_for(self, tau_airgap: np.ndarray | float, omega: np.ndarray | float,
-                     iterations: int = 6) -> np.ndarray:
-        """The setpoint whose steady air-gap torque is ``tau_airgap`` (fixed-point inversion).
-
-        Converges because ``|∂e/∂τ̂|`` is small (see :meth:`check_invertible`).
-
-        Parameters
-        ----------
-        tau_airgap : array_like
-            Wanted air-gap torque [N·m].
-        omega : array_like
-            Speed [rad/s].
-        iterations : int
-            Fixed-point iterations.
-
-        Returns
-        -------
-        numpy.ndarray
-            Setpoint τ̂ [N·m].
-        """
-        target = np.asarray(tau_airgap, dtype=float)
-        tau = target.copy()
-        for _ in range(iterations):
-            tau = target - self.estimator_error(tau, omega)
-        return tau
-
-    def check_invertible(self, omega_max: float = 200.0, tau_max: float = 300.0,
-                         min_slope: float = 0.8) -> float:
-        """Check ``∂(τ̂ + e)/∂τ̂ ≥ min_slope`` on a grid over ``|ω| ≤ omega_max``, ``|τ̂| ≤ tau_max``.
-
-        Parameters
-        ----------
-        omega_max : float
-            Speed range [rad/s].
-        tau_max : float
-            Setpoint range [N·m].
-        min_slope : float
-            Required minimum slope [-].
-
-        Returns
-        -------
-        float
-            The smallest slope found [-].
-
-        Raises
-        ------
-        ConfigError
-            If the slope falls below ``min_slope`` (the map would not be invertible).
-        """
-        w = np.linspace(-omega_max, omega_max, 161)[None, :]
-        tau = np.linspace(-tau_max, tau_max, 241)[:, None]
-        h = 1e-3
-        slope = 1.0 + (self.estimator_error(tau + h, w) - self.estimator_error(tau - h, w)) / (2 * h)
-        smallest = float(np.min(slope))
-        if not smallest >= min_slope:
-            raise ConfigError(f"DtcDrive: steady torque slope dτ/dτ̂ falls to {smallest:.3f} "
-                              f"(< {min_slope}); the drive map would not be invertible")
-        return smallest
-
-    def to_dict(self) -> dict[str, float]:
-        """Fields as floats."""
-        return _floats(self, "DtcDrive")
-
-    @classmethod
-    def from_dict(cls, d: dict, where: str = "dtc") -> DtcDrive:
-        """Inverse of :meth:`to_dict`."""
-        return _from_floats(cls, d, where)
-
-    @classmethod
-    def stack(cls, drives: list[DtcDrive]) -> DtcDrive:
-        """One drive whose fields are arrays, element ``i`` being ``drives[i]`` (vectorised use)."""
-        names = [f.name for f in dataclasses.fields(cls)]
-        return cls(**{n: np.array([getattr(d, n) for d in drives], dtype=float) for n in names})
 
 
 # --------------------------------------------------------------------------------------------
@@ -630,12 +303,8 @@ class ReferenceRig:
 
         Parameters
         ----------
-        setup : {"hydraulic", "emulator"}
-            Test setup.
-        runner : int or str
-            Runner.
-        component : {"drivetrain", "im", "pmsm"}
-            Drivetrain or machine (emulator only for ``im``/``pmsm``).
+        setup, runner, component
+            The drivetrain or machine, as in :meth:`friction_model`.
         omega : array_like
             Speed [rad/s].
 
@@ -745,18 +414,7 @@ def true_friction(setup: str, runner: int | str, component: str, omega: np.ndarr
                   rig: ReferenceRig | None = None) -> np.ndarray:
     """True friction torque [N·m] of the reference rig (:meth:`ReferenceRig.true_friction`).
 
-    Parameters
-    ----------
-    setup : {"hydraulic", "emulator"}
-        Test setup.
-    runner : int or str
-        Runner.
-    component : {"drivetrain", "im", "pmsm"}
-        Drivetrain or machine.
-    omega : array_like
-        Speed [rad/s].
-    rig : ReferenceRig, optional
-        Defaults to :meth:`ReferenceRig.default`.
+    The arguments are those of the method; ``rig`` defaults to :meth:`ReferenceRig.default`.
     """
     return _rig(rig).true_friction(setup, runner, component, omega)
 
@@ -765,16 +423,7 @@ def true_drive_torque(runner: int | str, tau_set: np.ndarray | float, omega: np.
                       *, rig: ReferenceRig | None = None) -> np.ndarray:
     """Steady DTC sensor torque [N·m] (:meth:`ReferenceRig.true_drive_torque`).
 
-    Parameters
-    ----------
-    runner : int or str
-        Runner.
-    tau_set : array_like
-        Setpoint τ̂ [N·m].
-    omega : array_like
-        Speed [rad/s].
-    rig : ReferenceRig, optional
-        Defaults to :meth:`ReferenceRig.default`.
+    The arguments are those of the method; ``rig`` defaults to :meth:`ReferenceRig.default`.
     """
     return _rig(rig).true_drive_torque(runner, tau_set, omega)
 
