@@ -5,8 +5,11 @@ runtime needs: the rig, the C_h/η tables, friction, inertia and the DTC map, an
 every input. See docs/bundle-schema.md for the layout and the exact hash definition.
 
 >>> b = load("build/calib-v0003.h5")                  # doctest: +SKIP
->>> b.group("/inertia/emulator/runner1").attrs["J"]   # doctest: +SKIP
+>>> b.inertia["emulator"][1].attrs["J"]               # doctest: +SKIP
 1.46
+
+The group paths are those of :mod:`rptcal.bundle.layout`; the typed accessors ``.tables``,
+``.friction``, ``.inertia``, ``.dtc`` and ``.rig`` read them through its readers.
 """
 
 from __future__ import annotations
@@ -25,6 +28,18 @@ from rptcal.bundle.build import build as _build
 from rptcal.bundle.canonical import content_hash
 from rptcal.bundle.diff import diff_trees
 from rptcal.bundle.export import write_export
+from rptcal.bundle.layout import (
+    PROVENANCE,
+    ROOT,
+    DTCGroup,
+    FrictionGroup,
+    InertiaGroup,
+    is_stage_group,
+    read_dtc,
+    read_friction,
+    read_inertia,
+    read_tables,
+)
 from rptcal.bundle.schema import (
     SCHEMA,
     SCHEMA_VERSION,
@@ -33,6 +48,7 @@ from rptcal.bundle.schema import (
     problems_message,
     rig_from_bundle,
 )
+from rptcal.conventions import SETUPS
 from rptcal.errors import BundleError
 from rptcal.io.fragment import read_provenance
 from rptcal.io.hdf5tree import Node, Tree, norm_path, read_tree
@@ -78,7 +94,7 @@ class Bundle:
     @property
     def attrs(self) -> dict[str, Any]:
         """The root attributes (``name``, ``version``, ``created``, ``content_sha256``…)."""
-        return self.tree["/"].attrs
+        return self.tree[ROOT].attrs
 
     @property
     def name(self) -> str:
@@ -105,10 +121,31 @@ class Bundle:
         """The rig stored in ``/rig``."""
         return rig_from_bundle(self.tree, source=str(self.path))
 
+    @functools.cached_property
+    def tables(self):
+        """The C_h, η tables of both modes (:class:`~rptcal.tables.TableSet`; BundleError if
+        the bundle holds none or an invalid one)."""
+        return read_tables(self.tree, source=str(self.path))
+
+    @functools.cached_property
+    def friction(self) -> dict[str, dict[int, FrictionGroup]]:
+        """The friction groups: ``{setup: {runner number: FrictionGroup}}`` (the ones present)."""
+        return {s: read_friction(self.tree, s) for s in SETUPS}
+
+    @functools.cached_property
+    def inertia(self) -> dict[str, dict[int, InertiaGroup]]:
+        """The inertia groups: ``{setup: {runner number: InertiaGroup}}`` (the ones present)."""
+        return {s: read_inertia(self.tree, s) for s in SETUPS}
+
+    @functools.cached_property
+    def dtc(self) -> dict[int, DTCGroup]:
+        """The DTC groups: ``{runner number: DTCGroup}`` (the ones present)."""
+        return read_dtc(self.tree)
+
     @property
     def provenance(self) -> list[ProvenanceRow]:
         """The rows of ``/provenance``."""
-        return read_provenance(self.tree.get("/provenance"))
+        return read_provenance(self.tree.get(PROVENANCE))
 
     def has(self, path: str) -> bool:
         """True if the bundle holds the group ``path`` (e.g. ``/dtc/runner1``)."""
@@ -125,8 +162,8 @@ class Bundle:
 def _read(path: str | Path) -> tuple[Tree, list[str]]:
     """The tree of a bundle file and the problems of its root (schema name first)."""
     tree = read_tree(path)
-    tree.setdefault("/", Node())
-    return tree, check_root(tree["/"].attrs)
+    tree.setdefault(ROOT, Node())
+    return tree, check_root(tree[ROOT].attrs)
 
 
 def _foreign_objects(path: str | Path) -> list[str]:
@@ -172,7 +209,7 @@ def load(path: str | Path, *, check: bool = True) -> Bundle:
     if problems and (problems[0].startswith("not an rptcal bundle")
                      or "schema version" in problems[0]):
         raise BundleError(f"{path}: {problems[0]}")
-    stored = tree["/"].attrs.get("content_sha256")
+    stored = tree[ROOT].attrs.get("content_sha256")
     computed = content_hash(tree)
     if stored != computed:
         raise BundleError(f"{path}: content hash mismatch (stored {str(stored)[:16]}…, computed "
@@ -208,7 +245,7 @@ def validate(path: str | Path, *, require_complete: bool = False) -> dict[str, A
         The file is missing or not HDF5.
     """
     tree, root_problems = _read(path)
-    attrs = tree["/"].attrs
+    attrs = tree[ROOT].attrs
     stored = attrs.get("content_sha256")
     computed = content_hash(tree)
     errors: list[str] = []
@@ -246,7 +283,7 @@ def validate(path: str | Path, *, require_complete: bool = False) -> dict[str, A
 def _chain_attrs(path: Path) -> tuple[dict[str, Any], str]:
     """Root attributes of a bundle file and its recomputed content hash."""
     tree, _ = _read(path)
-    return dict(tree["/"].attrs), content_hash(tree)
+    return dict(tree[ROOT].attrs), content_hash(tree)
 
 
 def validate_chain(path: str | Path) -> dict[str, Any]:
@@ -388,17 +425,16 @@ def inspect(path: str | Path) -> dict[str, Any]:
     tree, problems = _read(path)
     if problems and problems[0].startswith("not an rptcal bundle"):
         raise BundleError(f"{path}: {problems[0]}")
-    attrs = tree["/"].attrs
+    attrs = tree[ROOT].attrs
     hash_ok = attrs.get("content_sha256") == content_hash(tree)
     rep = check_content(tree)
     try:
         rig: dict | None = rig_from_bundle(tree, source=str(path)).to_dict()
     except BundleError:
         rig = None
-    stage_roots = ("/tables/", "/friction/", "/inertia/", "/dtc/")
     groups = {gp: _group_summary(node) for gp, node in sorted(tree.items())
-              if gp.startswith(stage_roots) and (node.attrs or node.datasets)}
-    cols = tree.get("/provenance", Node()).datasets
+              if is_stage_group(gp) and (node.attrs or node.datasets)}
+    cols = tree.get(PROVENANCE, Node()).datasets
     n = max((np.asarray(c).size for c in cols.values()), default=0)
     prov = [{k: str(np.asarray(c).ravel()[i]) if i < np.asarray(c).size else ""
              for k, c in cols.items()} for i in range(n)]
@@ -429,7 +465,7 @@ def diff(a: str | Path, b: str | Path) -> dict[str, Any]:
         tree, problems = _read(p)
         if problems and problems[0].startswith("not an rptcal bundle"):
             raise BundleError(f"{p}: {problems[0]}")
-        ok[label] = tree["/"].attrs.get("content_sha256") == content_hash(tree)
+        ok[label] = tree[ROOT].attrs.get("content_sha256") == content_hash(tree)
         trees.append(tree)
     return {"a": str(a), "b": str(b), "hash_ok": ok, **diff_trees(*trees)}
 

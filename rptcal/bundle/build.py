@@ -8,11 +8,11 @@ Steps (SPEC §4, §5):
    different values conflict (an error naming both and the group) unless ``prefer`` names the one
    to keep; equal values are not a conflict;
 3. resolve the emulator friction (SPEC §4.2): with the IM and the AF-PMSM tables of a drivetrain
-   the drivetrain table ``omega``, ``tau`` is their sum (:func:`rptcal.friction.drivetrain_table`)
-   and ``alpha``, ``beta`` its least-squares eq. (10) fit; then eq. (9)'s friction term τ_fb
-   (SPEC §4.3, §6): with a DTC map of reference ``shaft`` only the AF-PMSM (``eq9_friction =
-   "pmsm"``), else the whole drivetrain (``"drivetrain"``); the table the runtime uses is stored
-   as ``omega_fb``, ``tau_fb``;
+   the drivetrain table ``omega``, ``tau`` is their sum and ``alpha``, ``beta`` its eq. (10) fit
+   with α, β ≥ 0 (:func:`rptcal.friction.drivetrain_friction`, as ``fit-friction``); then
+   eq. (9)'s friction term τ_fb (SPEC §4.3, §6): with a DTC map of reference ``shaft`` only the
+   AF-PMSM (``eq9_friction = "pmsm"``), else the whole drivetrain (``"drivetrain"``); the table
+   the runtime uses is stored as ``omega_fb``, ``tau_fb``;
 4. add the rig (``/rig``) and the provenance, check layout and physics (nothing is written if a
    check fails);
 5. write ``DIR/NAME-vNNNN.h5`` with N the next free version: the file is written under a temporary
@@ -35,9 +35,9 @@ from pathlib import Path
 import numpy as np
 
 from rptcal.bundle.canonical import content_hash, values_equal
+from rptcal.bundle.layout import PROVENANCE, ROOT, read_friction, runner_name, split_group, stage_root
 from rptcal.bundle.schema import (
     EXPECTED_GROUPS,
-    RUNNERS,
     SCHEMA,
     SCHEMA_VERSION,
     CheckReport,
@@ -48,7 +48,7 @@ from rptcal.bundle.schema import (
     rig_tree,
 )
 from rptcal.console import warn
-from rptcal.errors import BundleError, ComputationError, InputError, OutputExistsError
+from rptcal.errors import BundleError, InputError, OutputExistsError
 from rptcal.io.fragment import Fragment, provenance_node, read_fragment
 from rptcal.io.hdf5tree import Node, Tree, norm_path, read_tree, write_tree
 from rptcal.provenance import (
@@ -67,7 +67,6 @@ __all__ = [
     "bundle_file",
     "existing_versions",
     "merge_fragments",
-    "drivetrain_coefficients",
     "resolve_emulator_friction",
     "build",
 ]
@@ -157,7 +156,7 @@ def existing_versions(out_dir: str | Path, name: str) -> dict[int, Path]:
 def _parent_hash(path: Path, name: str, version: int) -> str:
     """The content hash of the previous version, checked to be an intact bundle."""
     tree = read_tree(path)
-    attrs = tree.get("/", Node()).attrs
+    attrs = tree.get(ROOT, Node()).attrs
     problems = check_root(attrs)
     if problems and problems[0].startswith("not an rptcal bundle"):
         raise BundleError(f"{path}: previous version is {problems[0]}; cannot chain to it")
@@ -179,10 +178,10 @@ def _parent_hash(path: Path, name: str, version: int) -> str:
 
 def _check_fragment_groups(frag: Fragment) -> None:
     for gp in frag.groups:
-        parts = [p for p in norm_path(gp).split("/") if p]
+        parts = split_group(gp)
         if not parts or parts[0] != frag.kind:
             raise BundleError(f"{frag.path}: a '{frag.kind}' fragment may only hold groups under "
-                              f"/{frag.kind}, but holds {norm_path(gp)}")
+                              f"{stage_root(frag.kind)}, but holds {norm_path(gp)}")
 
 
 def _same_file(a: str | Path, b: str | Path) -> bool:
@@ -270,83 +269,15 @@ def merge_fragments(fragments: Sequence[Fragment], prefer: Sequence[int] = ()) -
 # --------------------------------------------------------------------------------------------------
 
 
-def drivetrain_coefficients(omega_im: np.ndarray, tau_im: np.ndarray, omega_pmsm: np.ndarray,
-                            tau_pmsm: np.ndarray, omega: np.ndarray, tau: np.ndarray, *,
-                            omega_min: float = 1.0, where: str = "drivetrain") -> dict[str, float]:
-    """Eq. (10) fitted by least squares to a drivetrain friction table, for information.
-
-    As ``fit-friction`` does for a fragment holding both machines: the fit uses the breakpoints
-    where both machine tables are measured (the overlap of their speed ranges, ``|ω| ≥
-    omega_min``), with a constant sensor offset when there are breakpoints in both directions.
-    Should the least-squares coefficients come out negative, the fit constrained to α, β ≥ 0
-    (SPEC §5) is used instead, with a warning.
-
-    Parameters
-    ----------
-    omega_im, tau_im, omega_pmsm, tau_pmsm : numpy.ndarray
-        The machine tables [rad/s], [N·m].
-    omega, tau : numpy.ndarray
-        Their sum, the drivetrain table [rad/s], [N·m].
-    omega_min : float
-        Breakpoints slower than this are left out [rad/s].
-    where : str
-        Group name for messages.
-
-    Returns
-    -------
-    dict
-        ``alpha`` [N·m·s], ``beta`` [N·m], ``alpha_std``, ``beta_std``, ``rmse`` [N·m],
-        ``fit_offset`` [N·m].
-
-    Raises
-    ------
-    BundleError
-        Too few breakpoints in the overlap to fit.
-    """
-    from scipy.optimize import nnls
-
-    from rptcal.friction import fit_linear_friction
-
-    lo = max(float(omega_im[0]), float(omega_pmsm[0]))
-    hi = min(float(omega_im[-1]), float(omega_pmsm[-1]))
-    sel = (omega >= lo) & (omega <= hi) & (np.abs(omega) >= omega_min)
-    w, t = omega[sel], tau[sel]
-    both = min(np.count_nonzero(w > 0), np.count_nonzero(w < 0)) >= 2
-    try:
-        fit = fit_linear_friction(w, t, offset=both)
-    except (ComputationError, InputError) as exc:
-        raise BundleError(f"{where}: cannot fit eq. (10) to the drivetrain table over the "
-                          f"speeds both machines were measured at ({lo:.4g}..{hi:.4g} rad/s): "
-                          f"{exc}") from None
-    out = {"alpha": fit.alpha, "beta": fit.beta, "alpha_std": fit.alpha_std,
-           "beta_std": fit.beta_std, "rmse": fit.rmse, "fit_offset": fit.offset}
-    if fit.alpha < 0.0 or fit.beta < 0.0:
-        cols = [w, np.sign(w)] + ([np.ones_like(w)] if both else [])
-        X = np.column_stack(cols)
-        if both:  # the offset may take either sign: split it into two non-negative columns
-            X = np.column_stack([X, -np.ones_like(w)])
-        q, _ = nnls(X, t)
-        offset = float(q[2] - q[3]) if both else 0.0
-        r = t - (q[0] * w + q[1] * np.sign(w) + offset)
-        out = {"alpha": float(q[0]), "beta": float(q[1]), "alpha_std": float("nan"),
-               "beta_std": float("nan"), "rmse": float(np.sqrt(np.mean(r * r))),
-               "fit_offset": offset}
-        warn(f"{where}: the least-squares eq. (10) fit of the drivetrain table gave a negative "
-             f"coefficient (alpha {fit.alpha:.4g}, beta {fit.beta:.4g}); used the fit "
-             f"constrained to alpha, beta >= 0 (alpha {out['alpha']:.4g} N·m·s, beta "
-             f"{out['beta']:.4g} N·m)")
-    return {k: float(v) for k, v in out.items()}
-
-
 def resolve_emulator_friction(tree: Tree, origin: dict[tuple[str, str, str], list[int]],
                               fragments: Sequence[Fragment] = ()) -> list[str]:
     """Form the drivetrain friction table and eq. (9)'s τ_fb table of each emulator drivetrain.
 
     Modifies ``tree`` in place. In ``/friction/emulator/runner{i}`` with both machine tables it
     sets the drivetrain table ``omega``, ``tau`` = IM + AF-PMSM
-    (:func:`rptcal.friction.drivetrain_table`) and its eq. (10) fit (``alpha``, ``beta``,
-    ``alpha_std``, ``beta_std``, ``rmse``, ``fit_offset``, ``n_plateaus``;
-    :func:`drivetrain_coefficients`), unless one fragment supplied the two machine tables and the
+    and its eq. (10) fit (``alpha``, ``beta``, ``alpha_std``, ``beta_std``, ``rmse``,
+    ``fit_offset``, ``n_plateaus``; :func:`rptcal.friction.drivetrain_friction`, with α, β ≥ 0 as
+    ``fit-friction``), unless one fragment supplied the two machine tables and the
     drivetrain table together (then its own drivetrain values are kept). Then it records eq. (9)'s
     friction term: ``eq9_friction`` (``"drivetrain"`` or ``"pmsm"``,
     :func:`rptcal.bundle.schema.expected_eq9`), ``eq9_dtc_reference`` and the table ``omega_fb``,
@@ -366,14 +297,11 @@ def resolve_emulator_friction(tree: Tree, origin: dict[tuple[str, str, str], lis
     list of str
         Notes on what was resolved (warnings are issued through :func:`rptcal.console.warn`).
     """
-    from rptcal.friction import drivetrain_table
+    from rptcal.friction import DrivetrainFitError, drivetrain_friction
 
     notes: list[str] = []
-    for runner in RUNNERS:
-        gp = f"/friction/emulator/{runner}"
-        node = tree.get(gp)
-        if node is None:
-            continue
+    for group in read_friction(tree, "emulator").values():
+        gp, node, runner = group.path, group.node, runner_name(group.runner)
         ds = node.datasets
         has_im = {"omega_im", "tau_im"} <= ds.keys()
         has_pm = {"omega_pmsm", "tau_pmsm"} <= ds.keys()
@@ -387,21 +315,24 @@ def resolve_emulator_friction(tree: Tree, origin: dict[tuple[str, str, str], lis
                 who = fragments[min(own)].path if fragments else "a fragment"
                 notes.append(f"{gp}: drivetrain friction table as given by {who}")
             else:
-                try:
-                    omega, tau = drivetrain_table(ds["omega_im"], ds["tau_im"],
-                                                  ds["omega_pmsm"], ds["tau_pmsm"])
-                except InputError as exc:
-                    raise BundleError(f"{gp}: cannot form the drivetrain friction table ({exc})"
-                                      ) from None
                 used = sorted(machines | {i for k in ("omega_im", "omega_pmsm")
                                           for i in sources(k)})
                 omega_min = max((float(fragments[i].options.get("omega_min", 1.0) or 1.0)
                                  for i in used if i < len(fragments)), default=1.0)
-                coeffs = drivetrain_coefficients(
-                    np.asarray(ds["omega_im"], dtype=float), np.asarray(ds["tau_im"], dtype=float),
-                    np.asarray(ds["omega_pmsm"], dtype=float),
-                    np.asarray(ds["tau_pmsm"], dtype=float), omega, tau, omega_min=omega_min,
-                    where=gp)
+                try:   # the table and its eq. (10) fit with alpha, beta >= 0, as fit-friction
+                    dtf = drivetrain_friction(ds["omega_im"], ds["tau_im"], ds["omega_pmsm"],
+                                              ds["tau_pmsm"], omega_min=omega_min)
+                except InputError as exc:
+                    raise BundleError(f"{gp}: cannot form the drivetrain friction table ({exc})"
+                                      ) from None
+                except DrivetrainFitError as exc:
+                    raise BundleError(f"{gp}: cannot fit eq. (10) to the drivetrain table over "
+                                      f"the speeds both machines were measured at "
+                                      f"({exc.lo:.4g}..{exc.hi:.4g} rad/s): {exc.reason}"
+                                      ) from None
+                if dtf.fit.constrained:
+                    warn(dtf.fit.constraint_note(gp))
+                omega, tau, coeffs = dtf.omega, dtf.tau, dtf.fit.attrs()
                 for key in _DERIVED_DATASETS:
                     if key in ds:
                         warn(f"{gp}: dataset '{key}' of a fragment replaced by the sum of the "
@@ -564,7 +495,7 @@ def build(fragments: Sequence[str | Path], rig: str | Path, name: str, out_dir: 
     command = command_line(default=default_cmd)
     cversion = creator_version()
     content: Tree = {**rig_tree(rig_obj), **merged.tree,
-                     "/provenance": _provenance(frags, rig_path, command, cversion)}
+                     PROVENANCE: _provenance(frags, rig_path, command, cversion)}
 
     report = check_content(content)
     if report.errors:
@@ -595,7 +526,7 @@ def build(fragments: Sequence[str | Path], rig: str | Path, name: str, out_dir: 
             "git_revision": rev,
             "parent_sha256": parent,
         })
-        tree: Tree = {"/": root, **content}
+        tree: Tree = {ROOT: root, **content}
         digest = content_hash(tree)
         root.attrs["content_sha256"] = digest
         path = bundle_file(out_dir, name, version)

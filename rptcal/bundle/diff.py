@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 
 from rptcal.bundle.canonical import content_hash, values_equal
+from rptcal.bundle.layout import PROVENANCE, ROOT
 from rptcal.io.fragment import read_provenance
 from rptcal.io.hdf5tree import Node, norm_path
 
@@ -113,7 +114,7 @@ def diff_trees(a: Mapping[str, Node], b: Mapping[str, Node]) -> dict[str, Any]:
     """
     ta = {norm_path(k): v for k, v in a.items()}
     tb = {norm_path(k): v for k, v in b.items()}
-    ra, rb = ta.get("/", Node()).attrs, tb.get("/", Node()).attrs
+    ra, rb = ta.get(ROOT, Node()).attrs, tb.get(ROOT, Node()).attrs
     bundle = {k: {"old": _plain(ra.get(k)), "new": _plain(rb.get(k))}
               for k in sorted(set(ra) | set(rb))
               if not (k in ra and k in rb and values_equal(ra[k], rb[k], attribute=True))}
@@ -122,7 +123,7 @@ def diff_trees(a: Mapping[str, Node], b: Mapping[str, Node]) -> dict[str, Any]:
     added: list[str] = []
     removed: list[str] = []
     for gp in sorted(set(ta) | set(tb)):
-        if gp in ("/", "/provenance"):
+        if gp in (ROOT, PROVENANCE):
             continue
         if gp not in ta:
             added.append(gp)
@@ -155,7 +156,7 @@ def diff_trees(a: Mapping[str, Node], b: Mapping[str, Node]) -> dict[str, Any]:
         return (not e["shape_changed"], m is None, -(m or 0.0), e["group"], e["name"])
 
     tables.sort(key=order)
-    pa, pb = _provenance_keys(ta.get("/provenance")), _provenance_keys(tb.get("/provenance"))
+    pa, pb = _provenance_keys(ta.get(PROVENANCE)), _provenance_keys(tb.get(PROVENANCE))
     return {
         "identical": content_hash(ta) == content_hash(tb),
         "same_content": content_hash(ta, exclude=SAME_CONTENT_EXCLUDE)

@@ -1,6 +1,7 @@
-"""The bundle layout (SPEC §5, schema 1) and its checks: structure, shapes and physics.
+"""The checks of a bundle (SPEC §5, schema 1): structure, shapes and physics.
 
-Layout of a bundle (see docs/bundle-schema.md for the full description)::
+The group paths live in :mod:`rptcal.bundle.layout`; a bundle holds (see docs/bundle-schema.md
+for the full description)::
 
     /                                   attrs schema, schema_version, name, version, created,
                                         creator, creator_version, git_revision, parent_sha256,
@@ -35,11 +36,24 @@ from typing import Any
 import numpy as np
 
 from rptcal.bundle.canonical import values_equal
+from rptcal.bundle.layout import (
+    BUNDLE_SCHEMA,
+    EXPECTED_GROUPS,
+    FRICTION_TABLES,
+    PROVENANCE,
+    ROOT,
+    STAGE_GROUPS,
+    TOP_GROUPS,
+    dtc_group,
+    split_group,
+)
+from rptcal.bundle.layout import read_rig as rig_from_bundle
+from rptcal.bundle.layout import write_rig as rig_tree
 from rptcal.conventions import MODES, RUNNERS, SETUPS
-from rptcal.errors import BundleError, ConfigError
-from rptcal.io.hdf5tree import Node, Tree, norm_path
+from rptcal.errors import BundleError
+from rptcal.io.hdf5tree import Node, norm_path
 from rptcal.provenance import PROVENANCE_COLUMNS
-from rptcal.rig import Rig
+from rptcal.tables.tableset import TABLE_DATASETS
 
 __all__ = [
     "SCHEMA",
@@ -61,106 +75,17 @@ __all__ = [
     "problems_message",
 ]
 
-SCHEMA = "rptcal.bundle"
+SCHEMA = BUNDLE_SCHEMA
 SCHEMA_VERSION = "1.0"
-#: The groups each stage contributes to a complete bundle.
-STAGE_GROUPS: dict[str, tuple[str, ...]] = {
-    "tables": tuple(f"/tables/{m}/{r}" for m in MODES for r in RUNNERS),
-    "friction": tuple(f"/friction/{s}/{r}" for s in SETUPS for r in RUNNERS),
-    "inertia": tuple(f"/inertia/{s}/{r}" for s in SETUPS for r in RUNNERS),
-    "dtc": tuple(f"/dtc/{r}" for r in RUNNERS),
-}
-EXPECTED_GROUPS: tuple[str, ...] = tuple(g for gs in STAGE_GROUPS.values() for g in gs)
 ROOT_ATTRS = ("schema", "schema_version", "name", "version", "created", "creator",
               "creator_version", "git_revision", "parent_sha256", "content_sha256")
-RIG_SECTIONS = ("machine", "conduit", "limits")
-TOP_GROUPS = ("rig", *STAGE_GROUPS, "provenance")
-TABLE_DATASETS = ("lambda", "zeta", "Ch", "eta", "lambda_min", "lambda_max")
 DTC_REFERENCES = ("shaft", "airgap")
 #: eq. (9) friction term τ_fb: the whole drivetrain (IM + AF-PMSM) or only the AF-PMSM.
 EQ9_CHOICES = ("drivetrain", "pmsm")
 #: (omega, tau) dataset names of the 1-D friction tables of an emulator drivetrain.
-EMULATOR_TABLES = {"": ("omega", "tau"), "im": ("omega_im", "tau_im"),
-                   "pmsm": ("omega_pmsm", "tau_pmsm"), "fb": ("omega_fb", "tau_fb")}
-# Rig-file lists stored as datasets (the rest are attributes).
-_RIG_DATASETS = {("conduit", "length"): "segment_length", ("conduit", "diameter"): "segment_diameter"}
-_RIG_KEYS = {(s, d): k for (s, k), d in _RIG_DATASETS.items()}
+EMULATOR_TABLES = FRICTION_TABLES
 _HEX64 = re.compile(r"[0-9a-f]{64}")
 _COEFF = re.compile(r"(alpha|beta)(_im|_pmsm|_fb)?")
-
-
-# --------------------------------------------------------------------------------------------------
-# the rig
-# --------------------------------------------------------------------------------------------------
-
-
-def rig_tree(rig: Rig) -> Tree:
-    """The ``/rig`` groups of a bundle from a rig (SPEC §5).
-
-    Parameters
-    ----------
-    rig : Rig
-        The rig (every value in SI units).
-
-    Returns
-    -------
-    dict
-        ``{"/rig/machine": Node, "/rig/conduit": Node, "/rig/conduit/minor_losses": Node,
-        "/rig/limits": Node}``: every rig-file value as an attribute, the conduit segments as the
-        datasets ``segment_length`` and ``segment_diameter`` [m], the minor losses as attributes
-        name → k [-].
-    """
-    tree: Tree = {}
-    for section, values in rig.to_dict(segment_arrays=True).items():
-        node = Node()
-        for key, value in values.items():
-            if isinstance(value, Mapping):
-                tree[f"/rig/{section}/{key}"] = Node(attrs={str(k): v for k, v in value.items()})
-            elif isinstance(value, list | tuple | np.ndarray):
-                node.datasets[_RIG_DATASETS.get((section, key), key)] = np.asarray(value)
-            else:
-                node.attrs[key] = value
-        tree[f"/rig/{section}"] = node
-    return tree
-
-
-def rig_from_bundle(tree: Mapping[str, Node], source: str = "bundle") -> Rig:
-    """The rig stored in a bundle tree (the inverse of :func:`rig_tree`).
-
-    Parameters
-    ----------
-    tree : dict
-        A bundle tree (``{group path: Node}``).
-    source : str
-        The bundle's name for error messages.
-
-    Returns
-    -------
-    Rig
-
-    Raises
-    ------
-    BundleError
-        If a ``/rig`` group is missing or a value is invalid (the rig file's own checks apply).
-    """
-    data: dict[str, dict[str, Any]] = {}
-    for section in RIG_SECTIONS:
-        gp = f"/rig/{section}"
-        node = tree.get(gp)
-        if node is None:
-            raise BundleError(f"{source}: no group {gp} (the rig is required)")
-        values: dict[str, Any] = dict(node.attrs)
-        for name, arr in node.datasets.items():
-            values[_RIG_KEYS.get((section, name), name)] = np.asarray(arr)
-        for path, sub in tree.items():
-            p = norm_path(path)
-            if p.rpartition("/")[0] == gp:
-                values[p.rpartition("/")[2]] = dict(sub.attrs)
-        data[section] = values
-    try:
-        return Rig.from_dict(data, source=f"{source}: /rig")
-    except ConfigError as exc:
-        raise BundleError(str(exc)) from None
 
 
 # --------------------------------------------------------------------------------------------------
@@ -404,7 +329,7 @@ def expected_eq9(tree: Mapping[str, Node], runner: str) -> tuple[str, str]:
         The choice (``"drivetrain"`` or ``"pmsm"``) and the DTC reference (``"shaft"``,
         ``"airgap"`` or ``"none"``).
     """
-    node = tree.get(f"/dtc/{runner}")
+    node = tree.get(dtc_group(runner))
     ref = str(node.attrs.get("reference", "")) if node is not None else "none"
     return ("pmsm" if ref == "shaft" else "drivetrain"), ref
 
@@ -498,28 +423,28 @@ def _check_dtc(rep: CheckReport, where: str, node: Node) -> None:
 
 
 def _check_provenance(rep: CheckReport, tree: Mapping[str, Node]) -> None:
-    node = tree.get("/provenance")
+    node = tree.get(PROVENANCE)
     if node is None:
-        rep.errors.append("no group /provenance")
+        rep.errors.append(f"no group {PROVENANCE}")
         return
     lengths = {}
     for col in PROVENANCE_COLUMNS:
         if col not in node.datasets:
-            rep.errors.append(f"/provenance: missing column '{col}'")
+            rep.errors.append(f"{PROVENANCE}: missing column '{col}'")
             continue
         a = np.asarray(node.datasets[col])
         if a.ndim != 1:
-            rep.errors.append(f"/provenance: column '{col}' must be 1-D, has shape {a.shape}")
+            rep.errors.append(f"{PROVENANCE}: column '{col}' must be 1-D, has shape {a.shape}")
             continue
         lengths[col] = a.size
     if len(set(lengths.values())) > 1:
-        rep.errors.append("/provenance: columns of different lengths ("
+        rep.errors.append(f"{PROVENANCE}: columns of different lengths ("
                           + ", ".join(f"{k} {v}" for k, v in lengths.items()) + ")")
         return
     if "sha256" in lengths:
         for i, s in enumerate(np.asarray(node.datasets["sha256"]).tolist()):
             if not _HEX64.fullmatch(str(s)):
-                rep.errors.append(f"/provenance: row {i + 1}: sha256 {str(s)!r} is not 64 hex "
+                rep.errors.append(f"{PROVENANCE}: row {i + 1}: sha256 {str(s)!r} is not 64 hex "
                                   "digits")
                 break
 
@@ -579,22 +504,23 @@ def check_content(tree: Mapping[str, Node]) -> CheckReport:
             rep.missing.append(gp)
             continue
         rep.present.append(gp)
-        if gp.startswith("/tables/"):
+        stage, sub = split_group(gp)[:2]
+        if stage == "tables":
             _check_tables(rep, gp, node)
-        elif gp.startswith("/friction/hydraulic/"):
+        elif (stage, sub) == ("friction", "hydraulic"):
             _check_friction_hydraulic(rep, gp, node)
-        elif gp.startswith("/friction/emulator/"):
+        elif (stage, sub) == ("friction", "emulator"):
             _check_friction_emulator(rep, gp, node, tree)
-        elif gp.startswith("/inertia/"):
+        elif stage == "inertia":
             _check_inertia(rep, gp, node)
         else:
             _check_dtc(rep, gp, node)
     _check_provenance(rep, tree)
-    known_levels = {"/" + "/".join(g.split("/")[1:i]) for g in EXPECTED_GROUPS
-                    for i in range(2, g.count("/") + 1)}
+    known_levels = {ROOT + "/".join(split_group(g)[:i]) for g in EXPECTED_GROUPS
+                    for i in range(1, len(split_group(g)))}
     for gp in sorted(tree):
         parts = gp.split("/")[1:]
-        if gp == "/" or not parts:
+        if gp == ROOT or not parts:
             continue
         if parts[0] not in TOP_GROUPS:
             rep.warnings.append(f"{gp}: unknown group (not part of schema {SCHEMA_VERSION})")
@@ -608,7 +534,7 @@ def check_content(tree: Mapping[str, Node]) -> CheckReport:
 
 def check_tree(tree: Mapping[str, Node]) -> CheckReport:
     """Check a whole bundle tree: root attributes and content (the hash is not recomputed)."""
-    root = tree.get("/", Node())
+    root = tree.get(ROOT, Node())
     rep = check_content(tree)
     rep.errors[:0] = check_root(root.attrs)
     return rep

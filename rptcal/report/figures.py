@@ -11,19 +11,17 @@ from __future__ import annotations
 import numpy as np
 from matplotlib.figure import Figure
 
-from rptcal.friction import FrictionTable, LinearFriction
+from rptcal.bundle.layout import FRICTION_TABLES, has_tables
+from rptcal.friction import FrictionTable
 
 
 def tables_figure(bundle) -> Figure | None:
     """Fig. 4 analogue: C_h and η against λ, one line per ζ, both modes."""
     from rptcal.report.tables_plot import plot_tables
-    from rptcal.tables import TableSet
 
-    if not any(k.startswith("/tables/") for k in bundle.tree):
+    if not has_tables(bundle.tree):
         return None
-    tables = TableSet.from_fragment_tree(
-        {k: v for k, v in bundle.tree.items() if k.startswith("/tables/")}, source=str(bundle.path))
-    return plot_tables(tables, title="C_h and η tables (Fig. 4 analogue)", points=True,
+    return plot_tables(bundle.tables, title="C_h and η tables (Fig. 4 analogue)", points=True,
                        limits=True)
 
 
@@ -34,15 +32,14 @@ def friction_figure(bundle) -> Figure | None:
 
     series = []
     for r in (1, 2):
-        g = bundle.tree.get(f"/friction/hydraulic/runner{r}")
+        g = bundle.friction["hydraulic"].get(r)
         if g is not None and "alpha" in g.attrs:
             d = g.datasets
             series.append(FrictionSeries(
                 f"hydraulic (α={g.attrs['alpha']:.3g}, β={g.attrs['beta']:.3g})",
                 d.get("plateau_omega"), d.get("plateau_tau"), d.get("plateau_std"),
-                LinearFriction(float(g.attrs["alpha"]), float(g.attrs["beta"])),
-                setup="hydraulic", panel=f"runner{r}"))
-        g = bundle.tree.get(f"/friction/emulator/runner{r}")
+                g.linear, setup="hydraulic", panel=f"runner{r}"))
+        g = bundle.friction["emulator"].get(r)
         if g is not None:
             d = g.datasets
             for c in ("im", "pmsm"):
@@ -50,7 +47,7 @@ def friction_figure(bundle) -> Figure | None:
                     series.append(FrictionSeries(
                         f"emulator {c.upper()}", d.get(f"plateau_omega_{c}"),
                         d.get(f"plateau_tau_{c}"), d.get(f"plateau_std_{c}"),
-                        FrictionTable(d[f"omega_{c}"], d[f"tau_{c}"]), setup="emulator",
+                        g.table(c), setup="emulator",
                         panel=f"runner{r}"))
             if "omega" in d:
                 w = np.asarray(d["omega"], dtype=float)
@@ -74,7 +71,7 @@ def coastdown_figures(bundle) -> dict[str, Figure]:
     for setup in ("hydraulic", "emulator"):
         tests = []
         for r in (1, 2):
-            g = bundle.tree.get(f"/inertia/{setup}/runner{r}")
+            g = bundle.inertia[setup].get(r)
             if g is None or "trace_t" not in g.datasets:
                 continue
             d = g.datasets
@@ -95,7 +92,7 @@ def dtc_figure(bundle) -> Figure | None:
     """Fig. 8 analogue: the measured torque error ε = τ − τ̂ of each drive."""
     from rptcal.report.dtc_plot import plot_torque_error
 
-    groups = [(r, bundle.tree.get(f"/dtc/runner{r}")) for r in (1, 2)]
+    groups = [(r, bundle.dtc.get(r)) for r in (1, 2)]
     groups = [(r, g) for r, g in groups if g is not None and "error" in g.datasets]
     if not groups:
         return None
@@ -103,10 +100,8 @@ def dtc_figure(bundle) -> Figure | None:
     axes = fig.subplots(len(groups), 2, sharey="row", squeeze=False)
     for (r, g), ax in zip(groups, axes, strict=True):
         d = g.datasets
-        fe = bundle.tree.get(f"/friction/emulator/runner{r}")
-        im = None
-        if fe is not None and "omega_im" in fe.datasets and "tau_im" in fe.datasets:
-            im = (fe.datasets["omega_im"], fe.datasets["tau_im"])
+        fe = bundle.friction["emulator"].get(r)
+        im = fe.table_arrays("im") if fe is not None and fe.has_table("im") else None
         plot_torque_error(d["omega_meas"], d["tau_set_meas"], d["error"], axes=list(ax),
                           im_friction=im, runner=f"runner{r}")
     fig.suptitle("DTC torque error ε = τ − τ̂ (Fig. 8 analogue): turbine mode (IM motoring) and "
@@ -127,17 +122,16 @@ def eq9_friction_offset(bundle, run) -> dict[str, np.ndarray] | None:
     """
     out = {}
     for r in (1, 2):
-        ga = bundle.tree.get(f"/friction/hydraulic/runner{r}")
-        gb = bundle.tree.get(f"/friction/emulator/runner{r}")
+        ga = bundle.friction["hydraulic"].get(r)
+        gb = bundle.friction["emulator"].get(r)
         if ga is None or gb is None or "alpha" not in ga.attrs:
             return None
-        d = gb.datasets
-        key = ("omega_fb", "tau_fb") if "omega_fb" in d else ("omega", "tau")
-        if key[0] not in d:
+        component = "fb" if "omega_fb" in gb.datasets else ""
+        if FRICTION_TABLES[component][0] not in gb.datasets:
             return None
         w = np.asarray(run[f"omega{r}"], dtype=float)
-        fb = FrictionTable(d[key[0]], d[key[1]])(w)
-        fa = LinearFriction(float(ga.attrs["alpha"]), float(ga.attrs["beta"]))(w)
+        fb = gb.table(component)(w)
+        fa = ga.linear(w)
         out[f"runner{r}"] = np.asarray(fb, dtype=float) - np.asarray(fa, dtype=float)
     return out
 
@@ -155,7 +149,7 @@ def run_figures(bundle, run, name: str) -> dict[str, Figure]:
     figs = {"fig9": plot_emulation_run(run, title=f"{name}: emulated vs hydraulic setup "
                                                   "(Fig. 9 analogue)",
                                        friction_offset=eq9_friction_offset(bundle, run))}
-    delivered = delivered_torque(bundle, run) if bundle.has("/dtc/runner1") else None
+    delivered = delivered_torque(bundle, run) if 1 in bundle.dtc else None
     plant = run.meta.get("plant", "bundle")
     check = ("the drive's true response (independent plant)" if plant != "bundle" else
              "the bundle's own error map — circular, it cannot show a calibration error")

@@ -10,6 +10,12 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from rptcal.bundle.layout import (
+    StageGroup,
+    friction_group,
+    inertia_group,
+    tables_mode_group,
+)
 from rptcal.conventions import MODES
 from rptcal.dtc import DTCCalibration
 from rptcal.errors import BundleError, InputError
@@ -96,7 +102,8 @@ class EmulatorParams:
         Parameters
         ----------
         bundle : rptcal.bundle.Bundle
-            A loaded bundle (``.tree``, ``.rig``, ``.path``).
+            A loaded bundle (its typed accessors ``.tables``, ``.inertia``, ``.friction``,
+            ``.dtc``, ``.rig`` and ``.path``).
         mode : {"pump", "turbine"}
             Operating mode.
         fallhead : float
@@ -111,42 +118,44 @@ class EmulatorParams:
         BundleError
             A group or item the emulator needs is missing or invalid (the message names it).
         """
-        from rptcal.tables import TableSet
-
         if mode not in MODES:
             raise InputError(f"mode {mode!r}: unknown mode, expected 'pump' or 'turbine'")
         where = str(bundle.path)
-        tables = TableSet.from_fragment_tree(bundle.tree, source=where)
+        tables = bundle.tables
         if mode not in tables:
-            raise BundleError(f"{where}: no /tables/{mode} groups (the emulator needs the "
-                              f"{mode}-mode C_h, η tables)")
+            raise BundleError(f"{where}: no {tables_mode_group(mode)} groups (the emulator needs "
+                              f"the {mode}-mode C_h, η tables)")
+        inertia, friction, dtc_groups = bundle.inertia, bundle.friction, bundle.dtc
         J_a, J_b, fa, fb, dtc = [], [], [], [], []
         airgap, J_im, f_im, lags = [], [], [], []
-        for r in ("runner1", "runner2"):
-            J_a.append(_attr(bundle, f"/inertia/hydraulic/{r}", "J", "J_a"))
-            J_b.append(_attr(bundle, f"/inertia/emulator/{r}", "J", "J_b"))
-            fa.append(LinearFriction(_attr(bundle, f"/friction/hydraulic/{r}", "alpha", "τ_fa"),
-                                     _attr(bundle, f"/friction/hydraulic/{r}", "beta", "τ_fa")))
-            node = _group(bundle, f"/friction/emulator/{r}", "τ_fb")
-            if "omega_fb" not in node.datasets or "tau_fb" not in node.datasets:
-                raise BundleError(f"{where}: /friction/emulator/{r} has no 'omega_fb', 'tau_fb' "
+        for i in (1, 2):
+            J_a.append(_attr(where, inertia["hydraulic"].get(i), inertia_group("hydraulic", i),
+                             "J", "J_a"))
+            J_b.append(_attr(where, inertia["emulator"].get(i), inertia_group("emulator", i),
+                             "J", "J_b"))
+            ga = friction["hydraulic"].get(i)
+            fa.append(LinearFriction(
+                _attr(where, ga, friction_group("hydraulic", i), "alpha", "τ_fa"),
+                _attr(where, ga, friction_group("hydraulic", i), "beta", "τ_fa")))
+            gb = _group(where, friction["emulator"].get(i), friction_group("emulator", i), "τ_fb")
+            if not gb.has_table("fb"):
+                raise BundleError(f"{where}: {gb.path} has no 'omega_fb', 'tau_fb' "
                                   "(eq. 9's friction term τ_fb is not resolved; rebuild the "
                                   "bundle with the AF-PMSM and IM friction fragments)")
             try:
-                fb.append(FrictionTable(node.datasets["omega_fb"], node.datasets["tau_fb"]))
+                fb.append(gb.table("fb"))
             except InputError as exc:
-                raise BundleError(f"{where}: /friction/emulator/{r}: {exc}") from None
-            airgap.append(node.attrs.get("eq9_friction", "drivetrain") != "pmsm")
-            f_im.append(FrictionTable(node.datasets["omega_im"], node.datasets["tau_im"])
-                        if "omega_im" in node.datasets and "tau_im" in node.datasets else None)
-            J_im.append(_inertia_split(bundle, f"/friction/emulator/{r}", J_b[-1]))
-            gp = f"/dtc/{r}"
-            if bundle.has(gp):
+                raise BundleError(f"{where}: {gb.path}: {exc}") from None
+            airgap.append(gb.eq9 != "pmsm")
+            f_im.append(gb.table("im") if gb.has_table("im") else None)
+            J_im.append(_inertia_split(gb, J_b[-1]))
+            gd = dtc_groups.get(i)
+            if gd is not None:
                 try:
-                    dtc.append(DTCCalibration.from_node(bundle.group(gp)))
+                    dtc.append(gd.calibration())
                 except InputError as exc:
-                    raise BundleError(f"{where}: {gp}: {exc}") from None
-                lags.append(_optional_attr(bundle, gp, "drive_lag"))
+                    raise BundleError(f"{where}: {gd.path}: {exc}") from None
+                lags.append(gd.optional_number("drive_lag"))
             else:
                 dtc.append(None)
                 lags.append(None)
@@ -158,18 +167,19 @@ class EmulatorParams:
                    friction_im=tuple(f_im), drive_lag=tuple(lags))
 
 
-def _group(bundle, path: str, what: str):
-    if not bundle.has(path):
-        raise BundleError(f"{bundle.path}: no group {path} (the emulator needs {what})")
-    return bundle.group(path)
+def _group(where: str, group: StageGroup | None, path: str, what: str) -> StageGroup:
+    """The group, or BundleError naming its ``path`` (from the layout) if absent."""
+    if group is None:
+        raise BundleError(f"{where}: no group {path} (the emulator needs {what})")
+    return group
 
 
-def _inertia_split(bundle, path: str, J_b: float) -> float | None:
+def _inertia_split(group: StageGroup, J_b: float) -> float | None:
     """The IM side of the drivetrain inertia, J_im, from the machines' step inertias that
     ``fit-friction`` stores (``J_im``, ``J_pmsm``): with both, J_b·J_im/(J_im + J_pmsm) (their
     ratio, so that a common error of the method cancels); with one, J_im or J_b − J_pmsm."""
-    j_im = _optional_attr(bundle, path, "J_im")
-    j_pm = _optional_attr(bundle, path, "J_pmsm")
+    j_im = group.optional_number("J_im")
+    j_pm = group.optional_number("J_pmsm")
     if j_im is not None and j_pm is not None and j_im > 0.0 and j_pm > 0.0:
         return J_b * j_im / (j_im + j_pm)
     if j_im is not None and 0.0 < j_im < J_b:
@@ -179,27 +189,15 @@ def _inertia_split(bundle, path: str, J_b: float) -> float | None:
     return None
 
 
-def _optional_attr(bundle, path: str, name: str) -> float | None:
-    """A finite numeric attribute if the group has it, else None."""
-    if not bundle.has(path):
-        return None
-    value = bundle.group(path).attrs.get(name)
-    try:
-        value = float(value)
-    except (TypeError, ValueError):
-        return None
-    return value if math.isfinite(value) else None
-
-
-def _attr(bundle, path: str, name: str, what: str) -> float:
-    node = _group(bundle, path, what)
+def _attr(where: str, group: StageGroup | None, path: str, name: str, what: str) -> float:
+    node = _group(where, group, path, what)
     if name not in node.attrs:
-        raise BundleError(f"{bundle.path}: {path} has no attribute '{name}' (the emulator needs "
+        raise BundleError(f"{where}: {path} has no attribute '{name}' (the emulator needs "
                           f"{what})")
     try:
         value = float(node.attrs[name])
     except (TypeError, ValueError):
-        raise BundleError(f"{bundle.path}: {path} attribute '{name}' is not a number") from None
+        raise BundleError(f"{where}: {path} attribute '{name}' is not a number") from None
     if not math.isfinite(value):
-        raise BundleError(f"{bundle.path}: {path} attribute '{name}' is not finite")
+        raise BundleError(f"{where}: {path} attribute '{name}' is not finite")
     return value

@@ -44,10 +44,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from rptcal.dtc import DTCErrorMap, interp_linear
+from rptcal.dtc import DTCErrorMap
 from rptcal.errors import BundleError, InputError
 from rptcal.friction import FrictionTable, LinearFriction
 from rptcal.integrator import kernel, rk4_kernel
+from rptcal.interp import interp_linear
 from rptcal.runtime.conduit import C_INERTANCE, C_WATER_INERTIA, CON_BASE, head_loss, quasi_static_flow
 from rptcal.runtime.correction import friction_table_torque, linear_friction
 from rptcal.runtime.lookup import Pack, lookup2d, pack_table2d
@@ -349,34 +350,35 @@ class EmulatorRig:
         BundleError
             A group the plant needs is missing (named in the message).
         """
+        from rptcal.bundle.layout import friction_group, inertia_group
+
         where = str(bundle.path)
         J, fp, em, fi, lags, jim = [], [], [], [], [], []
-        for r in ("runner1", "runner2"):
-            gp = f"/inertia/emulator/{r}"
-            if not bundle.has(gp) or "J" not in bundle.group(gp).attrs:
-                raise BundleError(f"{where}: no {gp} attribute 'J' (the plant needs J_b)")
-            J.append(float(bundle.group(gp).attrs["J"]))
-            gp = f"/friction/emulator/{r}"
-            if not bundle.has(gp):
-                raise BundleError(f"{where}: no group {gp} (the plant needs the AF-PMSM friction)")
-            ds = bundle.group(gp).datasets
-            attrs = bundle.group(gp).attrs
-            if "omega_pmsm" in ds and "tau_pmsm" in ds:
-                fp.append(FrictionTable(ds["omega_pmsm"], ds["tau_pmsm"]))
-            elif attrs.get("eq9_friction") == "pmsm" and "omega_fb" in ds:
-                fp.append(FrictionTable(ds["omega_fb"], ds["tau_fb"]))
+        for i in (1, 2):
+            gj = bundle.inertia["emulator"].get(i)
+            if gj is None or "J" not in gj.attrs:
+                raise BundleError(f"{where}: no {inertia_group('emulator', i)} attribute 'J' (the "
+                                  "plant needs J_b)")
+            J.append(float(gj.attrs["J"]))
+            gf = bundle.friction["emulator"].get(i)
+            if gf is None:
+                raise BundleError(f"{where}: no group {friction_group('emulator', i)} (the plant "
+                                  "needs the AF-PMSM friction)")
+            if gf.has_table("pmsm"):
+                fp.append(gf.table("pmsm"))
+            elif gf.eq9 == "pmsm" and "omega_fb" in gf.datasets:
+                fp.append(gf.table("fb"))
             else:
-                raise BundleError(f"{where}: {gp} has no 'omega_pmsm', 'tau_pmsm' (the plant needs "
-                                  "the AF-PMSM friction table)")
-            fi.append(FrictionTable(ds["omega_im"], ds["tau_im"])
-                      if "omega_im" in ds and "tau_im" in ds else None)
-            j_im = attrs.get("J_im")
+                raise BundleError(f"{where}: {gf.path} has no 'omega_pmsm', 'tau_pmsm' (the plant "
+                                  "needs the AF-PMSM friction table)")
+            fi.append(gf.table("im") if gf.has_table("im") else None)
+            j_im = gf.attrs.get("J_im")
             jim.append(float(j_im) if j_im is not None and 0.0 < float(j_im) < J[-1] else None)
-            gp = f"/dtc/{r}"
+            gd = bundle.dtc.get(i)
             lag = None
-            if bundle.has(gp) and "error" in bundle.group(gp).datasets:
-                em.append(_filled_error_map(bundle.group(gp), f"{where}: {gp}"))
-                value = bundle.group(gp).attrs.get("drive_lag")
+            if gd is not None and "error" in gd.datasets:
+                em.append(_filled_error_map(gd.node, f"{where}: {gd.path}"))
+                value = gd.attrs.get("drive_lag")
                 lag = float(value) if value is not None and math.isfinite(float(value)) else None
             else:
                 em.append(None)
@@ -722,22 +724,29 @@ def _control(P, S, so, ref1, ref2, wm1, wm2):
 
 
 @kernel
-def plant_control(P, S, ref1, ref2, extra):
-    """AF-PMSM torques τ_m of the emulator rig for this sample (0 after the release) [N·m].
-
-    ``extra`` is a torque added to both (a test excitation) [N·m]. After a trip or the release
-    the AF-PMSM torques are zero."""
-    if S[PS_BASE + PS_RELEASED] > 0.5 or S[PS_BASE + PS_TRIPPED] > 0.5:
+def _pmsm_torques(P, S, stopped, so, wm, tm, ref1, ref2, extra):
+    """The AF-PMSM torques τ_m of one setup for this sample: its PI controllers (integrators at
+    ``S[so]``) on its measured speeds ``S[wm:wm+2]`` plus the test excitation ``extra``, zero when
+    ``stopped`` (after a trip or the release); stored at ``S[tm:tm+2]`` [N·m]."""
+    if stopped:
         tm1 = 0.0
         tm2 = 0.0
     else:
-        tm1, tm2 = _control(P, S, PS_BASE + PS_I1, ref1, ref2, S[PS_BASE + PS_WM1],
-                            S[PS_BASE + PS_WM2])
+        tm1, tm2 = _control(P, S, so, ref1, ref2, S[wm], S[wm + 1])
         tm1 = tm1 + extra
         tm2 = tm2 + extra
-    S[PS_BASE + PS_TM1] = tm1
-    S[PS_BASE + PS_TM2] = tm2
+    S[tm] = tm1
+    S[tm + 1] = tm2
     return tm1, tm2
+
+
+@kernel
+def plant_control(P, S, ref1, ref2, extra):
+    """AF-PMSM torques τ_m of the emulator rig for this sample, with the excitation ``extra``
+    added; zero after a trip or the release [N·m]."""
+    b = PS_BASE
+    return _pmsm_torques(P, S, S[b + PS_RELEASED] > 0.5 or S[b + PS_TRIPPED] > 0.5, b + PS_I1,
+                         b + PS_WM1, b + PS_TM1, ref1, ref2, extra)
 
 
 @kernel
@@ -767,19 +776,11 @@ def reference_measure(P, S):
 
 @kernel
 def reference_control(P, S, ref1, ref2, extra):
-    """AF-PMSM torques τ_m of the hydraulic setup for this sample (0 after the release), with
-    the test excitation ``extra`` added [N·m]; zero after a trip or the release."""
-    if S[RS_BASE + RS_RELEASED] > 0.5 or S[RS_BASE + RS_TRIPPED] > 0.5:
-        tm1 = 0.0
-        tm2 = 0.0
-    else:
-        tm1, tm2 = _control(P, S, RS_BASE + RS_I1, ref1, ref2, S[RS_BASE + RS_WM1],
-                            S[RS_BASE + RS_WM2])
-        tm1 = tm1 + extra
-        tm2 = tm2 + extra
-    S[RS_BASE + RS_TM1] = tm1
-    S[RS_BASE + RS_TM2] = tm2
-    return tm1, tm2
+    """AF-PMSM torques τ_m of the hydraulic setup for this sample, with the excitation ``extra``
+    added; zero after a trip or the release [N·m]."""
+    b = RS_BASE
+    return _pmsm_torques(P, S, S[b + RS_RELEASED] > 0.5 or S[b + RS_TRIPPED] > 0.5, b + RS_I1,
+                         b + RS_WM1, b + RS_TM1, ref1, ref2, extra)
 
 
 @kernel
