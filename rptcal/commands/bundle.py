@@ -12,7 +12,7 @@ from pathlib import Path
 from typing import Any
 
 from rptcal import bundle as _bundle
-from rptcal.commands.outputs import check_output
+from rptcal.commands.outputs import check_outputs
 from rptcal.console import info, warn
 from rptcal.units import unit_of
 
@@ -34,20 +34,8 @@ def bundle_build(fragments: Sequence[str | Path], *, rig: str | Path, name: str,
                  require_complete: bool = False) -> dict[str, Any]:
     """Merge fragments and the rig into ``OUT_DIR/NAME-vNNNN.h5`` (``rptcal bundle build``).
 
-    Parameters
-    ----------
-    fragments : sequence of path
-        Stage fragments.
-    rig : path
-        The rig file.
-    name : str
-        Bundle name.
-    out_dir : path
-        Folder of the bundle versions.
-    prefer : sequence of path
-        Fragments whose values win conflicts.
-    require_complete : bool
-        Fail unless every stage group is present and resolved.
+    The parameters are those of :func:`rptcal.bundle.build` (``out_dir``: its ``out_dir``); the
+    notes of the merge and the written version are told on stderr.
 
     Returns
     -------
@@ -254,7 +242,7 @@ def bundle_export(path: str | Path, out: str | Path, fmt: str | None = None, *,
                   force: bool = False) -> dict[str, Any]:
     """Export a bundle as ``.mat`` or JSON (``rptcal bundle export``).
 
-    The output is checked first (:func:`rptcal.commands.outputs.check_output`): never the bundle
+    The output is checked first (:func:`rptcal.commands.outputs.check_outputs`): never the bundle
     itself nor another bundle version, and a suffix that matches the format.
 
     Returns
@@ -264,10 +252,10 @@ def bundle_export(path: str | Path, out: str | Path, fmt: str | None = None, *,
     """
     suffixes = {"mat": (".mat",), "json": (".json",)}
     if fmt in suffixes:
-        check_output(out, force, "output", [path], suffixes=suffixes[fmt],
-                     written=f"a {'MATLAB .mat' if fmt == 'mat' else 'JSON'} export")
+        check_outputs(out, None, force, [path], suffixes=suffixes[fmt],
+                      written=f"a {'MATLAB .mat' if fmt == 'mat' else 'JSON'} export")
     else:  # the format comes from the suffix (bundle.export says when it cannot)
-        check_output(out, force, "output", [path])
+        check_outputs(out, None, force, [path])
     s = _bundle.export(path, out, fmt, force=force)
     info(f"wrote {s['path']} ({s['format']}) from {s['bundle']}")
     return s

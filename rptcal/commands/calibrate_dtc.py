@@ -8,7 +8,6 @@ and optionally a figure (paper Fig. 8 and Fig. 10 analogues).
 
 from __future__ import annotations
 
-import io
 import math
 import os
 from collections.abc import Sequence
@@ -16,13 +15,13 @@ from pathlib import Path
 
 import numpy as np
 
-from rptcal.commands.outputs import check_fragment_output, check_output, plot_format
+from rptcal.bundle.layout import dtc_group, friction_pattern, read_friction, read_stage_file, write_dtc
+from rptcal.commands.outputs import check_outputs
 from rptcal.console import info, warn
 from rptcal.dtc import (
     DEFAULT_OMEGA_TOL,
     DEFAULT_SETTLE,
     DEFAULT_TAU_TOL,
-    REFERENCES,
     DTCFit,
     SteadySegments,
     concat_segments,
@@ -32,16 +31,12 @@ from rptcal.dtc import (
 )
 from rptcal.errors import BundleError, InputError
 from rptcal.friction import FrictionTable
-from rptcal.io.atomic import atomic_write_bytes
-from rptcal.io.fragment import make_fragment, read_fragment, write_fragment
-from rptcal.io.hdf5tree import read_tree
+from rptcal.io.fragment import make_fragment, write_fragment
 from rptcal.io.logs import RigLog, read_log
+from rptcal.options import CalibrateDtc as CalibrateDtcOptions
+from rptcal.report.figure_file import write_figure
 
 __all__ = ["calibrate_dtc", "read_im_friction", "read_im_frictions"]
-
-_BUNDLE_SCHEMA = "rptcal.bundle"
-_FRAGMENT_SCHEMA = "rptcal.fragment"
-
 
 def read_im_friction(path: str | os.PathLike) -> dict[int, FrictionTable]:
     """The IM friction tables τ_f,IM(ω) per drivetrain from a friction fragment or a bundle.
@@ -65,26 +60,20 @@ def read_im_friction(path: str | os.PathLike) -> dict[int, FrictionTable]:
         no IM friction table.
     """
     path = Path(path)
-    tree = read_tree(path)
-    schema = tree.get("/").attrs.get("schema") if "/" in tree else None
-    if schema == _FRAGMENT_SCHEMA:
-        groups = read_fragment(path, kind="friction").groups
-    elif schema == _BUNDLE_SCHEMA:
-        groups = tree
-    else:
+    groups, schema = read_stage_file(path, "friction")
+    if groups is None:
         raise BundleError(f"{path}: not a friction fragment or bundle (schema "
                           f"{schema!r}); --friction needs the IM friction of the emulator setup")
     tables: dict[int, FrictionTable] = {}
-    for r in (1, 2):
-        node = groups.get(f"/friction/emulator/runner{r}")
-        if node is None or not {"omega_im", "tau_im"} <= node.datasets.keys():
+    for r, group in read_friction(groups, "emulator").items():
+        if not group.has_table("im"):
             continue
         try:
-            tables[r] = FrictionTable(node.datasets["omega_im"], node.datasets["tau_im"])
+            tables[r] = group.table("im")
         except InputError as exc:
-            raise InputError(f"{path}: /friction/emulator/runner{r}: {exc}") from None
+            raise InputError(f"{path}: {group.path}: {exc}") from None
     if not tables:
-        raise InputError(f"{path}: no IM friction table (/friction/emulator/runnerN with "
+        raise InputError(f"{path}: no IM friction table ({friction_pattern('emulator')} with "
                          f"datasets omega_im, tau_im); make one with rptcal fit-friction LOG "
                          f"--setup emulator --component im")
     return tables
@@ -220,11 +209,8 @@ def calibrate_dtc(logs: list[str | os.PathLike], *, output: str | os.PathLike,
     """
     if not logs:
         raise InputError("calibrate-dtc: no log given")
-    if reference not in REFERENCES:
-        raise InputError(f"--reference {reference!r}: expected shaft or airgap")
-    if not (math.isfinite(settle) and settle >= 0.0):
-        raise InputError(f"--settle {settle!r}: must be a finite time >= 0 s")
-    output = Path(output)
+    CalibrateDtcOptions(reference=reference, settle=settle, omega_tol=omega_tol, tau_tol=tau_tol,
+                        channels=channels, rate=rate)     # checks the options
     if friction is None:
         fric_files: list[Path] = []
     elif isinstance(friction, (str, os.PathLike)):
@@ -232,14 +218,7 @@ def calibrate_dtc(logs: list[str | os.PathLike], *, output: str | os.PathLike,
     else:
         fric_files = [Path(f) for f in friction]
     inputs = [*logs, *fric_files, *([channels] if channels is not None else [])]
-    check_fragment_output(output, force, inputs)
-    plot_path = Path(plot) if plot is not None else None
-    plot_fmt = None
-    if plot_path is not None:
-        if plot_path.resolve() == output.resolve():
-            raise InputError(f"{plot_path}: --plot and -o name the same file")
-        check_output(plot_path, force, "--plot", inputs)
-        plot_fmt = plot_format(plot_path)
+    output, plot_path, plot_fmt = check_outputs(output, plot, force, inputs, fragment=True)
 
     fric_tables: dict[int, FrictionTable] = {}
     fric_sources: dict[int, Path] = {}
@@ -287,9 +266,7 @@ def calibrate_dtc(logs: list[str | os.PathLike], *, output: str | os.PathLike,
         from rptcal.report.dtc_plot import plot_dtc_summary
 
         fig = plot_dtc_summary({f"runner{r}": f for r, f in fits.items()})
-        buf = io.BytesIO()
-        fig.savefig(buf, format=plot_fmt)
-        figure_bytes = buf.getvalue()
+        figure_bytes = write_figure(fig, fmt=plot_fmt)
 
     inputs: list[str | os.PathLike] = list(logs)
     used = list(dict.fromkeys(fric_sources.values()))   # the files whose IM tables were used
@@ -303,7 +280,7 @@ def calibrate_dtc(logs: list[str | os.PathLike], *, output: str | os.PathLike,
                             else [str(f) for f in used]),
                "channels": str(channels) if channels is not None else None,
                **({"rate": rate} if rate is not None else {})}
-    groups = {f"/dtc/runner{r}": f.to_node() for r, f in fits.items()}
+    groups = write_dtc(fits)
     lag_found: dict[int, tuple[float, float, float, int]] = {}
     for r in fits:
         found = [g for g in lags.get(r, []) if math.isfinite(g.lag)]
@@ -317,7 +294,7 @@ def calibrate_dtc(logs: list[str | os.PathLike], *, output: str | os.PathLike,
         j_ims = [g.J_im for g in found if math.isfinite(g.J_im)]
         j_im = float(np.median(j_ims)) if j_ims else math.nan
         lag_found[r] = (lag, std, j_im, n)
-        node = groups[f"/dtc/runner{r}"]
+        node = groups[dtc_group(r)]
         node.attrs["drive_lag"] = lag
         node.attrs["drive_lag_std"] = std
         node.attrs["drive_lag_n_steps"] = n
@@ -327,7 +304,7 @@ def calibrate_dtc(logs: list[str | os.PathLike], *, output: str | os.PathLike,
                              command="rptcal.calibrate_dtc")
     write_fragment(output, fragment, force=force)
     if figure_bytes is not None:
-        atomic_write_bytes(plot_path, figure_bytes, force=force)
+        write_figure(figure_bytes, plot_path, force=force)
 
     summary = {}
     for r, f in fits.items():

@@ -10,17 +10,16 @@ written, so a failed run leaves no file.
 
 from __future__ import annotations
 
-import io
 import os
 from pathlib import Path
 
 import numpy as np
 
-from rptcal.commands.outputs import check_output, plot_format
+from rptcal.commands.outputs import check_outputs
 from rptcal.console import info, warn
 from rptcal.errors import InputError
-from rptcal.io.atomic import atomic_write_bytes
 from rptcal.io.tables import HDF5_SUFFIXES, PARQUET_SUFFIXES
+from rptcal.report.figure_file import write_figure
 
 __all__ = ["emulate", "delivered_torque", "RUN_SUFFIXES"]
 
@@ -35,15 +34,17 @@ def _measured_offsets(bundle, run) -> dict[str, np.ndarray]:
     which the sensor reads minus the IM friction; with τ_fb = the AF-PMSM (``shaft``) τ_r is the
     sensor torque itself.
     """
-    from rptcal.friction import FrictionTable
+    from rptcal.bundle.layout import friction_group
+    from rptcal.errors import BundleError
 
     out = {}
     for i in (1, 2):
-        node = bundle.group(f"/friction/emulator/runner{i}")
-        ds = node.datasets
+        fb = bundle.friction["emulator"].get(i)
+        if fb is None:
+            raise BundleError(f"{bundle.path}: no group {friction_group('emulator', i)}")
         w = run[f"omega{i}"]
-        if node.attrs.get("eq9_friction") == "drivetrain" and "omega_im" in ds:
-            out[f"runner{i}"] = FrictionTable(ds["omega_im"], ds["tau_im"])(w)
+        if fb.eq9 == "drivetrain" and "omega_im" in fb.datasets:
+            out[f"runner{i}"] = fb.table("im")(w)
         else:
             out[f"runner{i}"] = np.zeros_like(w)
     return out
@@ -137,14 +138,7 @@ def emulate(bundle: str | os.PathLike, *, scenario: str | os.PathLike,
         raise InputError(f"{out_path}: unknown run format '{out_path.suffix}' (use .csv, "
                          ".parquet or .h5)")
     inputs = [bundle, scenario] + ([plant] if plant is not None else [])
-    check_output(out_path, force, "output", inputs)
-    plot_path = Path(plot) if plot is not None else None
-    plot_fmt = None
-    if plot_path is not None:
-        plot_fmt = plot_format(plot_path)
-        check_output(plot_path, force, "--plot", inputs)
-        if plot_path.resolve() == out_path.resolve():
-            raise InputError(f"{plot_path}: --plot and -o name the same file")
+    out_path, plot_path, plot_fmt = check_outputs(out_path, plot, force, inputs)
 
     sc = load_scenario(scenario)
     b = load(bundle)
@@ -178,13 +172,11 @@ def emulate(bundle: str | os.PathLike, *, scenario: str | os.PathLike,
         fig = plot_emulation(run, delivered=delivered_torque(b, run),
                              title=f"{sc.mode} mode, fallhead {sc.fallhead:g} m "
                                    f"({Path(sc.source).name})")
-        buf = io.BytesIO()
-        fig.savefig(buf, format=plot_fmt)
-        figure_bytes = buf.getvalue()
+        figure_bytes = write_figure(fig, fmt=plot_fmt)
 
     run.save(out_path, force=force, extras=True)
     if figure_bytes is not None:
-        atomic_write_bytes(plot_path, figure_bytes, force=force)
+        write_figure(figure_bytes, plot_path, force=force)
 
     summary = run.summary()
     summary["output"] = str(out_path)

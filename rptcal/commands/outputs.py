@@ -1,7 +1,8 @@
-"""Checks and rendering shared by the commands' outputs (fragments, runs, figures, folders).
+"""The checks of the commands' outputs (fragments, runs, tables, figures, folders).
 
 Every command checks its outputs before any work, so that a refused output costs nothing and a
-failed run leaves no file. The rules (SPEC §4, issue #14):
+failed run leaves no file: an output file (and its figure) with :func:`check_outputs`, an
+output folder with :func:`check_output_folder`. The rules (SPEC §4, issue #14):
 
 * no command writes over any of its inputs, not even with ``--force``: an output that is an input
   (the same path, or the same file through a symbolic or hard link) is refused;
@@ -14,18 +15,20 @@ failed run leaves no file. The rules (SPEC §4, issue #14):
 
 from __future__ import annotations
 
-import io
 import json
 import os
 import re
 from collections.abc import Callable, Iterable, Sequence
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 from rptcal.errors import InputError, OutputExistsError
 
 __all__ = ["MARKER", "BUNDLE_VERSION_NAME", "same_file", "check_not_input", "check_suffix",
-           "is_bundle_version", "check_output", "check_fragment_output", "check_output_folder", "read_marker",
-           "write_marker", "plot_format", "render_figure", "write_fragment_and_figure"]
+           "is_bundle_version", "FigureRule", "PLOT", "FRICTION_PLOT", "TABLES_PLOT",
+           "figure_format", "check_outputs", "check_output_folder", "read_marker", "write_marker",
+           "write_fragment_and_figure"]
 
 #: The marker file a command writes into an output folder: ``{"command": …, "files": […]}``.
 MARKER = ".rptcal-output.json"
@@ -114,55 +117,147 @@ def _check_parents(path: Path) -> None:
             return
 
 
-def check_fragment_output(path: str | os.PathLike, force: bool,
-                          inputs: Iterable[str | os.PathLike] = ()) -> None:
-    """:func:`check_output` for a stage's HDF5 fragment (``-o`` of the stage commands)."""
-    from rptcal.io.tables import HDF5_SUFFIXES
+@dataclass(frozen=True)
+class FigureRule:
+    """How a command checks its figure output (``--plot``) and words a refusal.
 
-    check_output(path, force, "output", inputs, suffixes=HDF5_SUFFIXES,
-                 written="an HDF5 fragment")
+    The checks are the same for every command; the wording is each command's own (kept as it
+    was, since users and scripts match on it).
 
-
-def check_output(path: str | os.PathLike, force: bool, what: str = "output",
-                 inputs: Iterable[str | os.PathLike] = (), *,
-                 suffixes: Sequence[str] | None = None, written: str = "") -> None:
-    """Check an output file before any work.
-
-    Parameters
+    Attributes
     ----------
-    path : path
-        The output file.
-    force : bool
-        ``--force``: an existing output (not an input, not a bundle) may be replaced.
+    formats : tuple of str or None
+        The suffixes accepted (lower case, with the dot); None: every format matplotlib writes.
     what : str
-        How the message names the output (``output``, ``--plot``…).
-    inputs : iterable of path
-        Every input of the command; the output must be none of them.
-    suffixes : sequence of str, optional
-        The suffixes that match what is written (checked when given).
-    written : str
-        What is written, for the suffix message ("an HDF5 fragment").
+        How the "is a folder" message names the output.
+    unknown : str
+        The message for a format not accepted; ``{path}``, ``{suffix}`` (as given), ``{fmt}``
+        (lower case, no dot) and ``{choices}`` are filled in.
+    same : str
+        The message for a figure that names the main output; ``{path}`` is filled in.
+    """
+
+    formats: tuple[str, ...] | None = None
+    what: str = "--plot"
+    unknown: str = "{path}: unsupported figure format '{suffix}' (use one of {choices})"
+    same: str = "{path}: --plot and -o name the same file"
+
+
+#: ``--plot`` of emulate, sweep and calibrate-dtc: any format matplotlib writes.
+PLOT = FigureRule()
+
+#: ``--plot`` of fit-friction and identify-inertia.
+FRICTION_PLOT = FigureRule(unknown="{path}: unknown figure format '.{fmt}' (use one of {choices})",
+                           same="{path}: the figure and the fragment cannot be the same file")
+
+#: ``--plot`` of build-tables: PNG, PDF or SVG.
+TABLES_PLOT = FigureRule(formats=(".png", ".pdf", ".svg"), what="figure",
+                         unknown="{path}: unknown figure format '{suffix}' (use {choices})")
+
+
+def figure_format(path: str | os.PathLike, rule: FigureRule = PLOT) -> str:
+    """The figure format of ``path`` by its suffix (``png``, ``pdf``, ``svg``…).
 
     Raises
     ------
     InputError
-        The output is a folder, lies below a file, is an input, has the wrong suffix or is a
-        bundle version.
-    OutputExistsError
-        The output exists and ``force`` is false.
+        The suffix is not a format of ``rule`` (worded by ``rule.unknown``).
     """
     path = Path(path)
+    fmt = path.suffix.lower().lstrip(".")
+    if rule.formats is not None:
+        ok, choices = path.suffix.lower() in rule.formats, ", ".join(rule.formats)
+    else:
+        from matplotlib.figure import Figure
+
+        supported = Figure().canvas.get_supported_filetypes()
+        ok, choices = fmt in supported, ", ".join("." + k for k in sorted(supported))
+    if not ok:
+        raise InputError(rule.unknown.format(path=path, suffix=path.suffix, fmt=fmt,
+                                             choices=choices))
+    return fmt
+
+
+def check_outputs(output: str | os.PathLike, plot: str | os.PathLike | None = None,
+                  force: bool = False, inputs: Iterable[str | os.PathLike] = (), *,
+                  suffixes: Sequence[str] | None = None, written: str = "",
+                  fragment: bool = False, figure: FigureRule = PLOT
+                  ) -> tuple[Path, Path | None, str | None]:
+    """Check a command's output file, and its figure, before any work.
+
+    The one check of every output file (folders: :func:`check_output_folder`). In order: the
+    figure is not the output itself; then for the output and then the figure: not a folder,
+    its folder can be made, not an input, the right suffix (for the figure: a format of
+    ``figure``), not a bundle version, and not existing unless ``force``.
+
+    Parameters
+    ----------
+    output : path
+        The output file.
+    plot : path, optional
+        The figure (``--plot``).
+    force : bool
+        ``--force``: an existing output (not an input, not a bundle) may be replaced.
+    inputs : iterable of path
+        Every input of the command; no output may be one of them.
+    suffixes : sequence of str, optional
+        The suffixes that match what is written into ``output`` (checked when given).
+    written : str
+        What ``output`` holds, for the suffix message ("a table (.parquet or .csv)").
+    fragment : bool
+        ``output`` is a stage's HDF5 fragment: the HDF5 suffixes, "an HDF5 fragment".
+    figure : FigureRule
+        The formats of the figure and the wording of its refusals.
+
+    Returns
+    -------
+    tuple
+        ``(output, plot or None, figure format or None)``.
+
+    Raises
+    ------
+    InputError
+        An output is a folder, lies below a file, is an input, has the wrong suffix or is a
+        bundle version; or the figure is the output.
+    OutputExistsError
+        An output exists and ``force`` is false.
+    """
+    out = Path(output)
+    plot_path = Path(plot) if plot is not None else None
+    if plot_path is not None and plot_path.resolve() == out.resolve():
+        raise InputError(figure.same.format(path=plot_path))
+    if fragment:
+        from rptcal.io.tables import HDF5_SUFFIXES
+
+        suffixes, written = HDF5_SUFFIXES, "an HDF5 fragment"
+    inputs = list(inputs)
+
+    def output_suffix(path: Path) -> None:
+        if suffixes is not None:
+            check_suffix(path, suffixes, written or "a file of another format")
+
+    _check_file(out, force, "output", inputs, output_suffix)
+    if plot_path is None:
+        return out, None, None
+    fmt = _check_file(plot_path, force, figure.what, inputs, lambda p: figure_format(p, figure))
+    return out, plot_path, fmt
+
+
+def _check_file(path: Path, force: bool, what: str, inputs: list,
+                check_kind: Callable[[Path], Any]) -> Any:
+    """The checks of :func:`check_outputs` on one file; ``check_kind(path)`` checks its suffix
+    (and returns what it returns)."""
     if path.is_dir():
         raise InputError(f"{path}: {what} is a folder, expected a file name")
     _check_parents(path)
     check_not_input(path, inputs)
-    if suffixes is not None:
-        check_suffix(path, suffixes, written or "a file of another format")
+    kind = check_kind(path)
     if is_bundle_version(path):
         raise InputError(f"{path}: is a bundle version, and bundles are never replaced; "
                          "choose another output")
     if (path.exists() or path.is_symlink()) and not force:
         raise OutputExistsError(f"{path}: output exists (use --force to overwrite)")
+    return kind
 
 
 # --- output folders ---------------------------------------------------------------------------
@@ -283,39 +378,18 @@ def check_output_folder(folder: str | os.PathLike, command: str, *, force: bool,
                          "--force replaces only an earlier output: choose another output")
 
 
-# --- figures and fragments ------------------------------------------------------------------
-
-def plot_format(path: Path) -> str:
-    """The figure format of ``path`` by its suffix (png, pdf, svg…); InputError when unknown."""
-    from matplotlib.figure import Figure
-
-    fmt = path.suffix.lower().lstrip(".")
-    supported = Figure().canvas.get_supported_filetypes()
-    if fmt not in supported:
-        raise InputError(f"{path}: unsupported figure format '{path.suffix}' (use one of "
-                         f"{', '.join('.' + k for k in sorted(supported))})")
-    return fmt
-
-
-def render_figure(fig, fmt: str, dpi: int = 120) -> bytes:
-    """A matplotlib figure as file content in format ``fmt`` (rendered with Agg, no pyplot)."""
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-
-    FigureCanvasAgg(fig)
-    buf = io.BytesIO()
-    fig.savefig(buf, format=fmt, dpi=dpi)
-    return buf.getvalue()
-
+# --- fragments and their figures -----------------------------------------------------------
 
 def write_fragment_and_figure(out_path: Path, fragment, plot_path: Path | None,
                               figure_bytes: bytes | None, *, force: bool) -> None:
-    """Write a stage's fragment, then its figure (both atomic), and say so on stderr."""
+    """Write a stage's fragment, then its figure (rendered beforehand by
+    :func:`rptcal.report.figure_file.write_figure`), both atomic, and say so on stderr."""
     from rptcal.console import info
-    from rptcal.io.atomic import atomic_write_bytes
     from rptcal.io.fragment import write_fragment
+    from rptcal.report.figure_file import write_figure
 
     write_fragment(out_path, fragment, force=force)
     info(f"wrote {out_path}")
     if figure_bytes is not None and plot_path is not None:
-        atomic_write_bytes(plot_path, figure_bytes, force=force)
+        write_figure(figure_bytes, plot_path, force=force)
         info(f"wrote {plot_path}")

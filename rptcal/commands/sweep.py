@@ -14,10 +14,11 @@ import os
 import time
 from pathlib import Path
 
-from rptcal.commands.outputs import check_output, plot_format, render_figure
+from rptcal.commands.outputs import check_outputs
 from rptcal.console import info, warn
 from rptcal.errors import InputError
-from rptcal.io.atomic import atomic_write, atomic_write_bytes
+from rptcal.io.atomic import atomic_write
+from rptcal.report.figure_file import write_figure
 
 __all__ = ["sweep", "TABLE_SUFFIXES"]
 
@@ -76,17 +77,10 @@ def sweep(sweep_file: str | os.PathLike, *, output: str | os.PathLike, jobs: int
     """
     from rptcal.sweep import check_bundle, load_sweep, rows_frame, run_sweep
 
-    out_path = Path(output)
     sw = load_sweep(sweep_file)
-    check_output(out_path, force, "output", sw.inputs, suffixes=TABLE_SUFFIXES,
-                 written="a table (.parquet or .csv)")
-    plot_path = Path(plot) if plot is not None else None
-    plot_fmt = None
-    if plot_path is not None:
-        plot_fmt = plot_format(plot_path)
-        check_output(plot_path, force, "--plot", sw.inputs)
-        if plot_path.resolve() == out_path.resolve():
-            raise InputError(f"{plot_path}: --plot and -o name the same file")
+    out_path, plot_path, plot_fmt = check_outputs(output, plot, force, sw.inputs,
+                                                  suffixes=TABLE_SUFFIXES,
+                                                  written="a table (.parquet or .csv)")
     if jobs is not None and jobs < 1:
         raise InputError(f"--jobs {jobs}: must be ≥ 1")
     check_bundle(sw)
@@ -115,7 +109,7 @@ def sweep(sweep_file: str | os.PathLike, *, output: str | os.PathLike, jobs: int
         from rptcal.report.sweep_plot import plot_sweep
 
         keys = (["scenario"] if len(sw.scenarios) > 1 else []) + list(sw.grid)
-        figure_bytes = render_figure(plot_sweep(frame, keys, bool(sw.mc_n)), plot_fmt)
+        figure_bytes = write_figure(plot_sweep(frame, keys, bool(sw.mc_n)), fmt=plot_fmt, dpi=120)
 
     meta = {"sweep": str(sw.source), "bundle": sw.bundle, "scenarios": list(sw.scenarios),
             "plant": sw.plant, "grid": sw.grid, "monte_carlo": {
@@ -124,7 +118,7 @@ def sweep(sweep_file: str | os.PathLike, *, output: str | os.PathLike, jobs: int
             "description": sw.description}
     _write_table(frame, out_path, meta, force)
     if figure_bytes is not None:
-        atomic_write_bytes(plot_path, figure_bytes, force=force)
+        write_figure(figure_bytes, plot_path, force=force)
     info(f"wrote {out_path} ({len(frame)} rows, {failed} failed)"
          + (f" and {plot_path}" if plot_path else "") + f" in {seconds:.1f} s")
     if failed:

@@ -17,6 +17,8 @@ from matplotlib.colors import Normalize
 from matplotlib.figure import Figure
 from matplotlib.ticker import MaxNLocator
 
+from rptcal.report.axes import figure_and_axes
+
 __all__ = ["plot_torque_error", "plot_calibration_check", "plot_dtc_summary"]
 
 _CMAP = "viridis"
@@ -63,11 +65,7 @@ def plot_torque_error(omega, tau_set, error, *, filled=None, points=None,
     s = np.asarray(tau_set, dtype=float)
     e = np.asarray(error, dtype=float)
     fill = np.zeros(e.shape, dtype=bool) if filled is None else np.asarray(filled, dtype=bool)
-    if axes is None:
-        fig = Figure(figsize=(11, 4.2), layout="constrained")
-        axes = fig.subplots(1, 2, sharey=True)
-    else:
-        fig = axes[0].figure
+    fig, axes = figure_and_axes(axes, (11, 4.2), 1, 2, sharey=True)
     norm = Normalize(vmin=float(s.min()), vmax=float(s.max()) if s.max() > s.min() else
                      float(s.min()) + 1.0)
     cmap = colormaps[_CMAP]
@@ -158,15 +156,8 @@ def plot_calibration_check(desired, calibrated, measured, *, omega=None,
     order = np.lexsort((d, w))
     d, c, m, w = d[order], c[order], m[order], w[order]
     x = np.arange(d.size)
-    if axes is None:
-        fig = Figure(figsize=(9, 5.5), layout="constrained")
-        axes = fig.subplots(2, 1, sharex=True, height_ratios=(3, 2))
-        if title:
-            fig.suptitle(title)
-    else:
-        fig = axes[0].figure
-        if title:
-            axes[0].set_title(title, loc="left", fontsize="medium")
+    fig, axes = figure_and_axes(axes, (9, 5.5), 2, 1, title=title, sharex=True,
+                                height_ratios=(3, 2))
     top, bottom = axes
     top.plot(x, d, "o", ms=4, mfc="none", label="setpoint τ̂_r (desired)")
     top.plot(x, c, "x", ms=4, label="calibrated setpoint τ̂*_r")

@@ -23,6 +23,8 @@ import numpy as np
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
+from rptcal.report.axes import figure_and_axes
+
 __all__ = ["plot_emulation_run", "plot_dtc_check", "plot_emulation", "plot_frequency_response",
            "moving_mean", "flow_floor_note", "FILTER_WINDOW"]
 
@@ -142,15 +144,8 @@ def plot_emulation_run(run, *, axes: Sequence[Axes] | None = None,
     -------
     Figure
     """
-    if axes is None:
-        fig = Figure(figsize=(10, 10.5), layout="constrained")
-        axes = fig.subplots(4, 1, sharex=True, height_ratios=(3, 3, 2, 2))
-        if title:
-            fig.suptitle(title)
-    else:
-        fig = axes[0].figure
-        if title:
-            axes[0].set_title(title, loc="left", fontsize="medium")
+    fig, axes = figure_and_axes(axes, (10, 10.5), 4, 1, title=title, sharex=True,
+                                height_ratios=(3, 3, 2, 2))
     ax_w, ax_t, ax_d, ax_q = axes
     t = run["t"]
     ms = f"{window * 1e3:g} ms"
@@ -254,13 +249,8 @@ def plot_dtc_check(run, *, measured_offset: Mapping[str, np.ndarray] | None = No
     -------
     Figure
     """
-    if axes is None:
-        fig = Figure(figsize=(10, 8.5), layout="constrained")
-        axes = fig.subplots(4, 1, height_ratios=(3, 2, 3, 2))
-        if title:
-            fig.suptitle(title)
-    else:
-        fig = axes[0].figure
+    fig, axes = figure_and_axes(axes, (10, 8.5), 4, 1, title=title, title_on_axes=False,
+                                height_ratios=(3, 2, 3, 2))
     t = run["t"]
 
     def sensor_of(i: int) -> np.ndarray:

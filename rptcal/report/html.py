@@ -2,13 +2,14 @@
 
 The page is one self-contained HTML file: inline CSS, and every figure embedded as a base64 PNG
 (``data:`` URI), so the file can be mailed or archived alone and opens offline in any browser.
+These are the page's building blocks; the page itself is assembled in :mod:`rptcal.report.page`,
+its figures rendered by :mod:`rptcal.report.embed`.
 """
 
 from __future__ import annotations
 
 import base64
 import html
-import io
 import math
 from collections.abc import Mapping, Sequence
 from typing import Any
@@ -71,13 +72,6 @@ def figure(src: str, caption: str) -> str:
     """A figure whose image is at ``src`` (a URL or path)."""
     return (f'<figure><img src="{esc(src)}" alt="{esc(caption)}">'
             f"<figcaption>{esc(caption)}</figcaption></figure>")
-
-
-def png_bytes(fig, dpi: int = 110) -> bytes:
-    """Render a matplotlib figure to PNG bytes (no file)."""
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=dpi)
-    return buf.getvalue()
 
 
 def embedded_figure(png: bytes, caption: str, name: str, note: str = "") -> str:

@@ -18,6 +18,8 @@ from collections.abc import Sequence
 import numpy as np
 from matplotlib.figure import Figure
 
+from rptcal.report.axes import figure_and_axes
+
 __all__ = ["plot_sweep", "plot_gap_map", "plot_gap_line", "plot_inertia_distribution",
            "GAP_COLUMN"]
 
@@ -57,10 +59,7 @@ def plot_gap_map(frame, x_key: str, y_key: str, ax=None, *, column: str = GAP_CO
     -------
     matplotlib.figure.Figure
     """
-    if ax is None:
-        fig = Figure(figsize=(6.4, 4.8), layout="constrained")
-        ax = fig.add_subplot()
-    fig = ax.figure
+    fig, ax = figure_and_axes(ax, (6.4, 4.8))
     xs = list(dict.fromkeys(frame[x_key].tolist()))
     ys = list(dict.fromkeys(frame[y_key].tolist()))
     vals = _values(frame, column)
@@ -116,10 +115,7 @@ def plot_gap_line(frame, key: str, ax=None, *, column: str = GAP_COLUMN):
     -------
     matplotlib.figure.Figure
     """
-    if ax is None:
-        fig = Figure(figsize=(6.4, 4.0), layout="constrained")
-        ax = fig.add_subplot()
-    fig = ax.figure
+    fig, ax = figure_and_axes(ax, (6.4, 4.0))
     xs = list(dict.fromkeys(frame[key].tolist()))
     vals = _values(frame, column)
     worst = np.full(len(xs), np.nan)
@@ -158,10 +154,7 @@ def plot_inertia_distribution(frame, axes: Sequence | None = None):
     -------
     matplotlib.figure.Figure
     """
-    if axes is None:
-        fig = Figure(figsize=(9.0, 3.8), layout="constrained")
-        axes = fig.subplots(1, 2)
-    fig = axes[0].figure
+    fig, axes = figure_and_axes(axes, (9.0, 3.8), 1, 2)
     n_failed = int((frame["status"] != "ok").sum()) if "status" in frame else 0
     for r, ax in zip((1, 2), axes, strict=True):
         j = _values(frame, f"inertia.runner{r}.J_seen")
