@@ -20,7 +20,8 @@ Input rules
 * For the runs used: every value finite, ω1, ω2, Q > 0, heads and torques > 0 (C_h > 0 for
   dimensionless input), λ, ζ > 0, 0 < η ≤ 1 (1 + 1e-12 is accepted as round-off and stored as 1),
   and for dimensionless input λ2 = ζ·λ1 within 0.1 %.
-* Grouping into ζ lines, duplicates, resampling of scattered sets: see :mod:`rptcal.tables`.
+* Grouping into ζ lines and duplicates: see :mod:`rptcal.tables.lines`; resampling of scattered
+  sets: :mod:`rptcal.tables.resample`.
 """
 
 from __future__ import annotations
@@ -36,13 +37,15 @@ from typing import Any
 import numpy as np
 
 from rptcal import hydraulics
-from rptcal.commands.outputs import check_fragment_output, check_output
+from rptcal.bundle.layout import write_tables
+from rptcal.commands.outputs import TABLES_PLOT, check_outputs
 from rptcal.console import info, warn
 from rptcal.errors import InputError
-from rptcal.io.atomic import atomic_write
 from rptcal.io.channels import load_channel_map
 from rptcal.io.fragment import make_fragment, write_fragment
 from rptcal.io.tables import numeric_column, read_table
+from rptcal.options import BuildTables as BuildTablesOptions
+from rptcal.report.figure_file import write_figure
 from rptcal.rig import Rig, load_rig
 from rptcal.tables import (
     DEFAULT_ZETA_TOL,
@@ -61,7 +64,7 @@ DIMENSIONAL = ("omega1", "omega2", "Q", "h1", "h2", "tau1", "tau2")
 #: Columns of a dimensionless CFD result set (SPEC §3.2)
 DIMENSIONLESS = ("lambda1", "lambda2", "zeta", "Ch1", "Ch2", "eta1", "eta2")
 #: Figure formats of ``--plot``, by suffix
-PLOT_SUFFIXES = (".png", ".pdf", ".svg")
+PLOT_SUFFIXES = TABLES_PLOT.formats
 
 _UNITS = {"omega1": "rad/s", "omega2": "rad/s", "Q": "m³/s", "h1": "m", "h2": "m",
           "tau1": "N·m", "tau2": "N·m"}
@@ -136,33 +139,38 @@ def _converged(df) -> np.ndarray:
     return values.astype(bool)
 
 
+def _first_bad(bad: np.ndarray) -> tuple[int, str] | None:
+    """The first run flagged in the mask ``bad`` and the suffix ``" (N such runs)"``, or None."""
+    idx = np.flatnonzero(bad)
+    if not idx.size:
+        return None
+    return int(idx[0]), (f" ({idx.size} such runs)" if idx.size > 1 else "")
+
+
 def _column(df, name: str, use: np.ndarray, labels: list[str]) -> np.ndarray:
     values = numeric_column(df, name, allow_nan=True)
-    bad = np.flatnonzero(use & ~np.isfinite(values))
-    if bad.size:
-        i = int(bad[0])
+    hit = _first_bad(use & ~np.isfinite(values))
+    if hit:
+        i, more = hit
         what = "missing value" if np.isnan(values[i]) else f"not finite ({values[i]})"
-        more = f" ({bad.size} such runs)" if bad.size > 1 else ""
         raise InputError(f"{labels[i]}: column '{name}': {what}{more}")
     return values
 
 
 def _require_positive(name: str, values: np.ndarray, use: np.ndarray, labels: list[str],
                       what: str, unit: str = "") -> None:
-    bad = np.flatnonzero(use & ~(values > 0.0))
-    if bad.size:
-        i = int(bad[0])
-        more = f" ({bad.size} such runs)" if bad.size > 1 else ""
+    hit = _first_bad(use & ~(values > 0.0))
+    if hit:
+        i, more = hit
         u = f" {unit}" if unit else ""
         raise InputError(f"{labels[i]}: {what} {name} = {values[i]:.6g}{u}, must be > 0{more}")
 
 
 def _check_eta(name: str, eta: np.ndarray, use: np.ndarray, labels: list[str],
                source: str) -> np.ndarray:
-    bad = np.flatnonzero(use & ~((eta > 0.0) & (eta <= 1.0 + _ETA_SLACK)))
-    if bad.size:
-        i = int(bad[0])
-        more = f" ({bad.size} such runs)" if bad.size > 1 else ""
+    hit = _first_bad(use & ~((eta > 0.0) & (eta <= 1.0 + _ETA_SLACK)))
+    if hit:
+        i, more = hit
         raise InputError(f"{labels[i]}: efficiency {name} = {eta[i]:.6g} outside (0, 1]"
                          f"{source}{more}")
     return np.minimum(eta, 1.0)
@@ -213,10 +221,9 @@ def _dimensionless(df, use: np.ndarray, labels: list[str]) -> dict[str, np.ndarr
     for n in ("eta1", "eta2"):
         col[n] = _check_eta(n, col[n], use, labels, "")
     expect = col["zeta"] * col["lambda1"]
-    bad = np.flatnonzero(use & ~(np.abs(col["lambda2"] - expect)
-                                 <= _CONSISTENCY_RTOL * np.abs(expect)))
-    if bad.size:
-        i = int(bad[0])
+    hit = _first_bad(use & ~(np.abs(col["lambda2"] - expect) <= _CONSISTENCY_RTOL * np.abs(expect)))
+    if hit:
+        i = hit[0]
         raise InputError(f"{labels[i]}: lambda2 = {col['lambda2'][i]:.6g} is not zeta·lambda1 = "
                          f"{expect[i]:.6g} (both runners have the radius R, eq. 2)")
     return col
@@ -301,12 +308,6 @@ def _naming_files(message: str, files: Sequence[Path]) -> str:
     if any(str(f) in message or f.name in message for f in files):
         return message
     return f"{', '.join(map(str, files))}: {message}"
-
-
-def _concat(parts: Sequence[OperatingPoints]) -> OperatingPoints:
-    names = ("lambda1", "lambda2", "zeta", "Ch1", "Ch2", "eta1", "eta2")
-    return OperatingPoints(**{n: np.concatenate([getattr(p, n) for p in parts]) for n in names},
-                           labels=tuple(lab for p in parts for lab in p.labels))
 
 
 def _equivalent_command(files, rig, output, zeta_tol, zeta_step, channels, strict, plot) -> str:
@@ -396,7 +397,7 @@ def build_tables(cfd: Sequence[str | os.PathLike], *, rig: str | os.PathLike | R
         ζ tolerance of a line [-].
     zeta_step : float, optional
         ζ step of the lines when a scattered set is resampled (default: the data's spacing,
-        see :func:`rptcal.tables.auto_zeta_step`) [-].
+        see :func:`rptcal.tables.resample.auto_zeta_step`) [-].
     channels : path, optional
         Channel map TOML (canonical → raw column names).
     strict : bool
@@ -410,7 +411,7 @@ def build_tables(cfd: Sequence[str | os.PathLike], *, rig: str | os.PathLike | R
     -------
     dict
         ``{mode: {runner: {lambda_range, zeta_values, n_runs, fit_rmse_Ch, fit_rmse_eta}}}``
-        (SPEC §4), for the modes present; see :func:`rptcal.tables.build_mode_tables` for the
+        (SPEC §4), for the modes present; see :func:`rptcal.tables.build.build_mode_tables` for the
         definition of ``fit_rmse_*``.
 
     Raises
@@ -424,18 +425,8 @@ def build_tables(cfd: Sequence[str | os.PathLike], *, rig: str | os.PathLike | R
     files = [Path(p) for p in cfd]
     if not files:
         raise InputError("build-tables: no CFD result file given")
-    if not (isinstance(zeta_tol, (int, float)) and zeta_tol > 0.0 and math.isfinite(zeta_tol)):
-        raise InputError(f"--zeta-tol must be a positive number, got {zeta_tol!r}")
-    if zeta_step is not None and not (zeta_step > 0.0 and math.isfinite(zeta_step)):
-        raise InputError(f"--zeta-step must be a positive number, got {zeta_step!r}")
-    out_path = Path(output)
-    plot_path = Path(plot) if plot is not None else None
-    if plot_path is not None:
-        if plot_path.suffix.lower() not in PLOT_SUFFIXES:
-            raise InputError(f"{plot_path}: unknown figure format '{plot_path.suffix}' "
-                             f"(use {', '.join(PLOT_SUFFIXES)})")
-        if plot_path.resolve() == out_path.resolve():
-            raise InputError(f"{plot_path}: --plot and -o name the same file")
+    BuildTablesOptions(zeta_tol=zeta_tol, zeta_step=zeta_step, channels=channels,
+                       strict=strict)      # checks the options (one line naming the option)
     inputs: list[Path] = list(files)
     if isinstance(rig, Rig):
         rig_obj = rig
@@ -447,9 +438,8 @@ def build_tables(cfd: Sequence[str | os.PathLike], *, rig: str | os.PathLike | R
     if channels is not None:
         cmap = load_channel_map(channels)
         inputs.append(Path(channels))
-    check_fragment_output(out_path, force, inputs)
-    if plot_path is not None:
-        check_output(plot_path, force, "figure", inputs=inputs)
+    out_path, plot_path, plot_fmt = check_outputs(output, plot, force, inputs, fragment=True,
+                                                  figure=TABLES_PLOT)
 
     per_mode: dict[str, _ModeRuns] = {}
     for path in files:
@@ -465,7 +455,7 @@ def build_tables(cfd: Sequence[str | os.PathLike], *, rig: str | os.PathLike | R
         if mode not in per_mode:
             continue
         entry = per_mode[mode]
-        points = _concat(entry.points)
+        points = OperatingPoints.concat(entry.points)
         excluded[mode] = entry.n_excluded
         if len(points) == 0:
             warn(f"{mode}: all {entry.n_excluded} runs are not converged; no {mode} tables")
@@ -503,18 +493,18 @@ def build_tables(cfd: Sequence[str | os.PathLike], *, rig: str | os.PathLike | R
         "machine": {"runner_radius": m.runner_radius, "runner_area": m.runner_area,
                     "rho": m.rho, "g": m.g},
     }
-    fragment = make_fragment("tables", tables.to_tree(), inputs, options=options,
+    fragment = make_fragment("tables", write_tables(tables), inputs, options=options,
                              command=_equivalent_command(files, rig, out_path, zeta_tol,
                                                          zeta_step, channels, strict, plot_path))
-    if plot_path is None:
-        write_fragment(out_path, fragment, force=force)
-    else:
+    figure_bytes = None
+    if plot_path is not None:
         from rptcal.report.tables_plot import plot_tables
 
         fig = plot_tables(tables, measured={b.mode: b.points for b in builds})
-        with atomic_write(plot_path, force=force) as tmp:
-            fig.savefig(tmp, format=plot_path.suffix.lower().lstrip("."))
-            write_fragment(out_path, fragment, force=force)
+        figure_bytes = write_figure(fig, fmt=plot_fmt)
+    write_fragment(out_path, fragment, force=force)
+    if figure_bytes is not None:
+        write_figure(figure_bytes, plot_path, force=force)
     for b in builds:
         _report(b, excluded[b.mode])
     info(f"wrote {out_path}" + (f" and {plot_path}" if plot_path is not None else ""))

@@ -4,7 +4,7 @@ Reads the logs, finds the steady part of every speed plateau of each drivetrain 
 (:func:`rptcal.friction.friction_plateaus`), fits eq. (10) to the plateau means
 (:func:`rptcal.friction.fit_linear_friction`) and, for the emulator setup, makes the friction
 table of each machine (:func:`rptcal.friction.table_from_plateaus`) and, when both machines are
-given, the drivetrain table (:func:`rptcal.friction.drivetrain_table`). Writes a ``friction``
+given, the drivetrain table (:func:`rptcal.friction.drivetrain_friction`). Writes a ``friction``
 fragment (SPEC §5) and optionally a Fig. 6 analogue.
 
 Which machine a log of the emulator setup characterises (``component``) is given
@@ -40,7 +40,6 @@ with one component per call, ``bundle build`` combines the fragments.
 
 from __future__ import annotations
 
-import io
 import math
 import os
 import re
@@ -51,22 +50,18 @@ from typing import Any
 
 import numpy as np
 
-from rptcal.commands.outputs import (
-    check_fragment_output,
-    check_not_input,
-    check_output,
-    write_fragment_and_figure,
-)
+from rptcal.bundle.layout import friction_group
+from rptcal.commands.outputs import FRICTION_PLOT, check_outputs, write_fragment_and_figure
 from rptcal.console import info, warn
 from rptcal.conventions import COMPONENTS, SETUPS
 from rptcal.cores import usable_cores, worker_pool
 from rptcal.errors import ComputationError, InputError
 from rptcal.friction import (
-    ROBUST_LOSSES,
+    DrivetrainFitError,
     FrictionFit,
     FrictionPlateaus,
     FrictionTable,
-    drivetrain_table,
+    drivetrain_friction,
     fit_linear_friction,
     friction_plateaus,
     table_from_plateaus,
@@ -75,10 +70,11 @@ from rptcal.io.channels import load_channel_map
 from rptcal.io.fragment import make_fragment
 from rptcal.io.hdf5tree import Node
 from rptcal.io.logs import RigLog, read_log
+from rptcal.options import FitFriction as FitFrictionOptions
+from rptcal.options import parse_offset
 from rptcal.provenance import file_sha256_later
 
-__all__ = ["fit_friction", "SETUPS", "COMPONENTS", "component_from_name", "render_figure",
-           "check_outputs"]
+__all__ = ["fit_friction", "SETUPS", "COMPONENTS", "component_from_name", "parse_offset"]
 
 
 
@@ -195,47 +191,6 @@ def _each_in_threads(fn, items: list) -> list:
     return [first, *(f.result() for f in rest)]  # re-raises a worker's error
 
 
-def check_outputs(output: str | os.PathLike, plot: str | os.PathLike | None, force: bool,
-                  inputs: Sequence[str | os.PathLike] = ()
-                  ) -> tuple[Path, Path | None, str | None]:
-    """Check the fragment and figure outputs before any work (see
-    :func:`rptcal.commands.outputs.check_output`: not an input, suffix, exists without --force).
-
-    Returns
-    -------
-    tuple
-        ``(output, plot or None, plot format or None)``.
-    """
-    out = Path(output)
-    check_fragment_output(out, force, inputs)
-    if plot is None:
-        return out, None, None
-    plot_path = Path(plot)
-    if plot_path.resolve() == out.resolve():
-        raise InputError(f"{plot_path}: the figure and the fragment cannot be the same file")
-    check_not_input(plot_path, inputs)
-    fmt = plot_path.suffix.lower().lstrip(".")
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-
-    supported = FigureCanvasAgg(Figure()).get_supported_filetypes()
-    if fmt not in supported:
-        raise InputError(f"{plot_path}: unknown figure format '.{fmt}' "
-                         f"(use one of {', '.join('.' + k for k in sorted(supported))})")
-    check_output(plot_path, force, "--plot", inputs)
-    return out, plot_path, fmt
-
-
-def render_figure(fig, fmt: str) -> bytes:
-    """A matplotlib figure as file content in format ``fmt`` (png, svg, pdf…)."""
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-
-    FigureCanvasAgg(fig)
-    buf = io.BytesIO()
-    fig.savefig(buf, format=fmt, dpi=120)
-    return buf.getvalue()
-
-
 def _runner_channels(log: RigLog) -> list[int]:
     """Drivetrains of a friction log; each needs both ``omegaN`` and ``tauN``."""
     runners = log.runners()
@@ -273,26 +228,6 @@ REL_STD_LIMITS = (0.02, 0.1)
 #: Fewest plateaus, and least relative speed coverage (max|ω| − min|ω|)/max|ω|, of a good fit.
 MIN_GOOD_PLATEAUS = 6
 MIN_COVERAGE = 0.5
-
-
-def parse_offset(value) -> str | float:
-    """``--offset``: ``"auto"``, ``"none"`` or a torque [N·m] (InputError otherwise)."""
-    if value is None:
-        return "auto"
-    if isinstance(value, (int, float)) and not isinstance(value, bool):
-        v = float(value)
-    else:
-        text = str(value).strip().lower()
-        if text in ("auto", "none"):
-            return text
-        try:
-            v = float(text)
-        except ValueError:
-            raise InputError(f"--offset '{value}': expected auto, none or a torque [N·m]"
-                             ) from None
-    if not math.isfinite(v):
-        raise InputError(f"--offset '{value}': expected a finite torque [N·m]")
-    return v
 
 
 def standstill_zero(t, omega, tau) -> tuple[float, float, float] | None:
@@ -394,8 +329,11 @@ def _machine_inertia(parts: list, friction):
 def fit_friction(logs: Sequence[str | os.PathLike], *, setup: str, output: str | os.PathLike,
                  component: str | Sequence[str] | None = None,
                  plot: str | os.PathLike | None = None, channels: str | os.PathLike | None = None,
-                 robust: str | None = None, f_scale: float | None = None, settle: float = 0.5,
-                 min_duration: float = 1.0, omega_min: float = 1.0, merge_tol: float = 0.5,
+                 robust: str | None = None, f_scale: float | None = None,
+                 settle: float = FitFrictionOptions.settle,
+                 min_duration: float = FitFrictionOptions.min_duration,
+                 omega_min: float = FitFrictionOptions.omega_min,
+                 merge_tol: float = FitFrictionOptions.merge_tol,
                  force: bool = False, rate: float | None = None, offset="auto",
                  offset_from: Sequence[str | os.PathLike] = (),
                  accept_poor_fit: bool = False) -> dict[str, Any]:
@@ -461,34 +399,21 @@ def fit_friction(logs: Sequence[str | os.PathLike], *, setup: str, output: str |
     OutputExistsError
         An output exists and ``force`` is false.
     """
-    if setup not in SETUPS:
-        raise InputError(f"--setup '{setup}': expected 'hydraulic' or 'emulator'")
-    loss = "linear" if robust in (None, "", "linear") else str(robust)
-    if loss not in ROBUST_LOSSES:
-        raise InputError(f"--robust '{robust}': expected one of "
-                         f"{', '.join(x for x in ROBUST_LOSSES if x != 'linear')}")
-    if f_scale is not None and not (math.isfinite(f_scale) and f_scale > 0.0):
-        raise InputError(f"--f-scale {f_scale}: expected a positive number [N·m]")
-    for name, value in (("settle", settle), ("min-duration", min_duration),
-                        ("omega-min", omega_min), ("merge-tol", merge_tol)):
-        if not (math.isfinite(value) and value >= 0.0):
-            raise InputError(f"--{name} {value}: expected a number >= 0")
-    offset_mode = parse_offset(offset)
-    if isinstance(offset_mode, float) and setup != "hydraulic":
-        raise InputError("--offset VALUE applies to --setup hydraulic only (in the emulator "
-                         "setup the sensor's offset cancels in the drivetrain sum; use auto or "
-                         "none)")
+    opts = FitFrictionOptions(setup=setup, robust=robust, f_scale=f_scale, settle=settle,
+                              min_duration=min_duration, omega_min=omega_min,
+                              merge_tol=merge_tol, offset=offset, component=component,
+                              offset_from=offset_from, accept_poor_fit=accept_poor_fit,
+                              channels=channels, rate=rate)   # checks the options
+    loss, offset_mode = opts.loss, opts.offset_mode
     paths = [Path(p) for p in logs]
     if not paths:
         raise InputError("no log given")
-    zero_paths = [Path(p) for p in offset_from]
-    if zero_paths and (setup != "hydraulic" or offset_mode != "auto"):
-        raise InputError("--offset-from applies to --setup hydraulic with --offset auto (in the "
-                         "emulator setup the sensor's offset cancels in the drivetrain sum)")
+    zero_paths = [Path(p) for p in opts.offset_from]
     comps = _components(paths, setup, component)
     _check_distinct_machines(paths, comps)
     out_path, plot_path, plot_fmt = check_outputs(
-        output, plot, force, [*paths, *zero_paths, *([channels] if channels is not None else [])])
+        output, plot, force, [*paths, *zero_paths, *([channels] if channels is not None else [])],
+        fragment=True, figure=FRICTION_PLOT)
     cmap = load_channel_map(channels) if channels is not None else None
 
     # -- plateaus of every log, pooled per (runner, component) --------------------------------
@@ -642,7 +567,7 @@ def fit_friction(logs: Sequence[str | os.PathLike], *, setup: str, output: str |
                 attrs["offset_std"] = zero_u
             if gate_warnings.get(r):
                 attrs["warnings"] = list(gate_warnings[r])
-            groups[f"/friction/hydraulic/{name}"] = Node(
+            groups[friction_group("hydraulic", name)] = Node(
                 attrs=attrs, datasets=_plateau_datasets(p, ""))
             summary[name] = {**_summary(fit, tables[(r, None)]), "offset": zero,
                              "offset_std": zero_u, "offset_source": zero_src,
@@ -680,19 +605,20 @@ def fit_friction(logs: Sequence[str | os.PathLike], *, setup: str, output: str |
                                              FrictionTable(*lut), "emulator", panel=name))
         if len(present) == 2:
             fi, fp = fits[(r, "im")], fits[(r, "pmsm")]
-            omega_dt, tau_dt = drivetrain_table(*tables[(r, "im")], *tables[(r, "pmsm")])
-            node.datasets["omega"], node.datasets["tau"] = omega_dt, tau_dt
-            lo = max(tables[(r, c)][0][0] for c in COMPONENTS)
-            hi = min(tables[(r, c)][0][-1] for c in COMPONENTS)
-            sel = (omega_dt >= lo) & (omega_dt <= hi) & (np.abs(omega_dt) >= omega_min)
-            w_sel = omega_dt[sel]
-            both = min(np.count_nonzero(w_sel > 0), np.count_nonzero(w_sel < 0)) >= 2
-            try:
-                fd = fit_linear_friction(w_sel, tau_dt[sel], offset=both)
-            except ComputationError as exc:
+            try:   # the table and its eq. (10) fit with alpha, beta >= 0, as bundle build does
+                dtf = drivetrain_friction(*tables[(r, "im")], *tables[(r, "pmsm")],
+                                          omega_min=omega_min)
+            except DrivetrainFitError as exc:
                 raise ComputationError(f"runner{r}: the im and pmsm plateaus overlap too little "
-                                       f"for the drivetrain ({lo:.4g}..{hi:.4g} rad/s): {exc}"
-                                       ) from None
+                                       f"for the drivetrain ({exc.lo:.4g}..{exc.hi:.4g} rad/s): "
+                                       f"{exc.reason}") from None
+            omega_dt, tau_dt, fd = dtf.omega, dtf.tau, dtf.fit
+            node.datasets["omega"], node.datasets["tau"] = omega_dt, tau_dt
+            lo, hi = fd.lo, fd.hi
+            if fd.constrained:
+                text = fd.constraint_note(name)
+                warn(text)
+                gate_warnings.setdefault(r, []).append(text)
             drive = {"alpha": fd.alpha, "beta": fd.beta, "alpha_std": fd.alpha_std,
                      "beta_std": fd.beta_std, "n_plateaus": int(fi.n + fp.n), "rmse": fd.rmse}
             node.attrs.update(drive)
@@ -717,15 +643,16 @@ def fit_friction(logs: Sequence[str | os.PathLike], *, setup: str, output: str |
             node.attrs["warnings"] = list(gate_warnings[r])
         if isinstance(summary.get(name), dict):
             summary[name]["warnings"] = list(gate_warnings.get(r, []))
-        groups[f"/friction/emulator/{name}"] = node
+        groups[friction_group("emulator", name)] = node
 
     # Everything is computed: render the figure, then write the fragment and the figure.
     figure_bytes = None
     if plot_path is not None:
+        from rptcal.report.figure_file import write_figure
         from rptcal.report.friction_plot import friction_figure
 
         fig = friction_figure(series, title=f"Friction characterisation, {setup} setup")
-        figure_bytes = render_figure(fig, plot_fmt)
+        figure_bytes = write_figure(fig, fmt=plot_fmt, dpi=120)
 
     used = sorted({c for c in comps if c})
     options = {"setup": setup,

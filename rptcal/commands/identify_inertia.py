@@ -9,7 +9,7 @@ Friction used (``--friction``, once or twice):
 
 * hydraulic setup: ``/friction/hydraulic/runnerN`` attrs ``alpha``, ``beta`` (eq. 10);
 * emulator setup: the drivetrain table ``/friction/emulator/runnerN`` datasets ``omega``, ``tau``
-  when a file holds it, else the sum (:func:`rptcal.friction.drivetrain_table`) of the machine
+  when a file holds it, else the sum (:func:`rptcal.friction.drivetrain_friction`) of the machine
   tables ``omega_im``/``tau_im`` and ``omega_pmsm``/``tau_pmsm``, from one file or two (e.g. the
   ``--component im`` and ``--component pmsm`` fragments).
 
@@ -59,11 +59,17 @@ from typing import Any
 
 import numpy as np
 
-from rptcal.commands.fit_friction import SETUPS, check_outputs, render_figure
-from rptcal.commands.outputs import write_fragment_and_figure
+from rptcal.bundle.layout import (
+    friction_pattern,
+    friction_setups,
+    inertia_group,
+    read_friction,
+    read_stage_file,
+)
+from rptcal.commands.outputs import FRICTION_PLOT, check_outputs, write_fragment_and_figure
 from rptcal.console import info, warn
 from rptcal.errors import BundleError, ComputationError, InputError
-from rptcal.friction import FrictionTable, LinearFriction, drivetrain_table
+from rptcal.friction import FrictionTable, LinearFriction, drivetrain_friction
 from rptcal.inertia import (
     Coastdown,
     analyse_coastdowns,
@@ -74,27 +80,20 @@ from rptcal.inertia import (
     torque_step_inertia,
 )
 from rptcal.io.channels import load_channel_map
-from rptcal.io.fragment import make_fragment, read_fragment
-from rptcal.io.hdf5tree import Node, read_tree
+from rptcal.io.fragment import make_fragment
+from rptcal.io.hdf5tree import Node
 from rptcal.io.logs import read_log
+from rptcal.options import DEFAULT_OMEGA_END
+from rptcal.options import IdentifyInertia as IdentifyInertiaOptions
 
 __all__ = ["identify_inertia", "load_friction", "DEFAULT_OMEGA_END"]
 
-#: End speed of the coast-down per setup: standstill, or 35 rad/s above the AF-PMSM cogging [rad/s].
-DEFAULT_OMEGA_END = {"hydraulic": 0.0, "emulator": 35.0}
-
-_BUNDLE_SCHEMA = "rptcal.bundle"
-_FRAGMENT_SCHEMA = "rptcal.fragment"
-
 
 def _friction_groups(path: Path) -> dict[str, Node]:
-    tree = read_tree(path)
-    schema = tree["/"].attrs.get("schema") if "/" in tree else None
-    if schema == _FRAGMENT_SCHEMA:
-        return read_fragment(path, kind="friction").groups
-    if schema == _BUNDLE_SCHEMA:
-        return tree
-    raise BundleError(f"{path}: not a friction fragment or a bundle (schema {schema!r})")
+    groups, schema = read_stage_file(path, "friction")
+    if groups is None:
+        raise BundleError(f"{path}: not a friction fragment or a bundle (schema {schema!r})")
+    return groups
 
 
 def load_friction(paths: Sequence[str | os.PathLike], setup: str,
@@ -131,17 +130,13 @@ def load_friction(paths: Sequence[str | os.PathLike], setup: str,
     for raw in paths:
         path = Path(raw)
         groups = _friction_groups(path)
-        mine = {k: v for k, v in groups.items() if k.startswith(f"/friction/{setup}/runner")}
+        mine = read_friction(groups, setup, source=str(path), strict=True)
         if not mine:
-            other = sorted({k.split("/")[2] for k in groups
-                            if k.startswith("/friction/") and k.count("/") >= 3})
+            other = friction_setups(groups)
             held = f"it holds {' and '.join(other)} friction" if other else "it holds no friction"
-            raise BundleError(f"{path}: no {setup} friction (/friction/{setup}/runnerN; {held})")
-        for key, node in sorted(mine.items()):
-            try:
-                r = int(key.rsplit("runner", 1)[1])
-            except ValueError:
-                raise BundleError(f"{path}: unexpected group {key}") from None
+            raise BundleError(f"{path}: no {setup} friction ({friction_pattern(setup)}; {held})")
+        for r, group in mine.items():
+            key, node = group.path, group.node
             if setup == "hydraulic":
                 missing = [a for a in ("alpha", "beta") if a not in node.attrs]
                 if missing:
@@ -161,16 +156,14 @@ def load_friction(paths: Sequence[str | os.PathLike], setup: str,
                 if k in node.attrs and math.isfinite(float(node.attrs[k])):
                     u_parts.setdefault(r, {})[k] = float(node.attrs[k])
             found = False
-            for what, (wk, tk) in (("drivetrain", ("omega", "tau")),
-                                   ("im", ("omega_im", "tau_im")),
-                                   ("pmsm", ("omega_pmsm", "tau_pmsm"))):
-                if wk in node.datasets and tk in node.datasets:
+            for what, component in (("drivetrain", ""), ("im", "im"), ("pmsm", "pmsm")):
+                if group.has_table(component):
                     have = parts.setdefault(r, {})
                     if what in have:
                         raise BundleError(f"{path}: {key}: the {what} friction table is also in "
                                           f"{have[what][0]}; give it once")
-                    have[what] = (path, (np.asarray(node.datasets[wk], dtype=float),
-                                         np.asarray(node.datasets[tk], dtype=float)))
+                    w, t = group.table_arrays(component)
+                    have[what] = (path, (np.asarray(w, dtype=float), np.asarray(t, dtype=float)))
                     found = True
             if not found:
                 raise BundleError(f"{path}: {key}: no friction table (datasets omega/tau, "
@@ -188,7 +181,7 @@ def load_friction(paths: Sequence[str | os.PathLike], setup: str,
             if "drivetrain" in have:
                 models[r] = FrictionTable(*have["drivetrain"][1])
             elif "im" in have and "pmsm" in have:
-                models[r] = FrictionTable(*drivetrain_table(*have["im"][1], *have["pmsm"][1]))
+                models[r] = drivetrain_friction(*have["im"][1], *have["pmsm"][1], fit=False).table
             else:
                 given = "im" if "im" in have else "pmsm"
                 lacking = "pmsm" if given == "im" else "im"
@@ -254,19 +247,17 @@ def _im_side(paths: Sequence[Path]) -> dict[int, tuple[Any, float, float, float]
     that hold the IM table and ``J_im`` (``fit-friction --component im``)."""
     out: dict[int, tuple[Any, float, float, float]] = {}
     for path in paths:
-        for key, node in _friction_groups(path).items():
-            if not key.startswith("/friction/emulator/runner"):
-                continue
-            if not ({"omega_im", "tau_im"} <= set(node.datasets) and "J_im" in node.attrs):
+        for r, group in read_friction(_friction_groups(path), "emulator").items():
+            node = group.node
+            if not (group.has_table("im") and "J_im" in node.attrs):
                 continue
             J = float(node.attrs["J_im"])
             if not (math.isfinite(J) and J > 0.0):
                 continue
             try:
-                table = FrictionTable(np.asarray(node.datasets["omega_im"], dtype=float),
-                                      np.asarray(node.datasets["tau_im"], dtype=float))
-                r = int(key.rsplit("runner", 1)[1])
-            except (InputError, ValueError):
+                table = FrictionTable(*(np.asarray(a, dtype=float)
+                                        for a in group.table_arrays("im")))
+            except InputError:
                 continue
             uj = float(node.attrs.get("J_im_std", 0.0))
             ut = float(node.attrs.get("tau_u_im", 0.0))
@@ -351,11 +342,9 @@ def identify_inertia(logs: Sequence[str | os.PathLike], *,
     OutputExistsError
         An output exists and ``force`` is false.
     """
-    if setup not in SETUPS:
-        raise InputError(f"--setup '{setup}': expected 'hydraulic' or 'emulator'")
-    w_end = DEFAULT_OMEGA_END[setup] if omega_end is None else float(omega_end)
-    if not (math.isfinite(w_end) and w_end >= 0.0):
-        raise InputError(f"--omega-end {omega_end}: expected a speed >= 0 [rad/s]")
+    w_end = IdentifyInertiaOptions(setup=setup, omega_end=omega_end, t0=t0,
+                                   accept_poor_fit=accept_poor_fit, channels=channels,
+                                   rate=rate).end_speed    # checks the options
     paths = [Path(p) for p in logs]
     step_paths = [Path(p) for p in torque_steps]
     if not paths and not step_paths:
@@ -365,7 +354,8 @@ def identify_inertia(logs: Sequence[str | os.PathLike], *,
     t0s = _t0_per_log(t0, len(paths))
     out_path, plot_path, plot_fmt = check_outputs(
         output, plot, force, [*paths, *step_paths, *fpaths,
-                              *([channels] if channels is not None else [])])
+                              *([channels] if channels is not None else [])],
+        fragment=True, figure=FRICTION_PLOT)
     f_unc: dict[int, Any] = {}
     models = load_friction(fpaths, setup, uncertainty=f_unc) if fpaths else {}
     im_side = _im_side(fpaths) if setup == "emulator" and fpaths else {}
@@ -491,7 +481,7 @@ def identify_inertia(logs: Sequence[str | os.PathLike], *,
                      **step_attrs}
             if warnings.get(r):
                 attrs["warnings"] = list(warnings[r])
-            groups[f"/inertia/{setup}/runner{r}"] = Node(attrs=attrs, datasets=step_sets)
+            groups[inertia_group(setup, r)] = Node(attrs=attrs, datasets=step_sets)
             summary[f"runner{r}"] = {"J": J_st, "J_u": J_st_u, "n_tests": len(found),
                                      "method": "torque_steps", **step_summary,
                                      "warnings": list(warnings.get(r, []))}
@@ -532,7 +522,7 @@ def identify_inertia(logs: Sequence[str | os.PathLike], *,
                  "omega_end": w_end, "method": "eq11", **step_attrs}
         if warnings.get(r):
             attrs["warnings"] = list(warnings[r])
-        groups[f"/inertia/{setup}/runner{r}"] = Node(
+        groups[inertia_group(setup, r)] = Node(
             attrs=attrs,
             datasets={"J_tests": J, "J_fit_tests": Jf, "J_u_tests": Ju, "T0": T0, "T": T,
                       "omega_T0": np.array([cd.omega_T0 for _, cd in tests]),
@@ -566,10 +556,11 @@ def identify_inertia(logs: Sequence[str | os.PathLike], *,
 
     figure_bytes = None
     if plot_path is not None and plots:
+        from rptcal.report.figure_file import write_figure
         from rptcal.report.friction_plot import coastdown_figure
 
         fig = coastdown_figure(plots, title=f"Coast-downs, {setup} setup")
-        figure_bytes = render_figure(fig, plot_fmt)
+        figure_bytes = write_figure(fig, fmt=plot_fmt, dpi=120)
 
     options = {"setup": setup, "omega_end": w_end,
                "t0": [v for v in t0s] if t0 is not None else None,

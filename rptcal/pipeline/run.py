@@ -26,8 +26,12 @@ from rptcal.commands.outputs import check_output_folder, write_marker
 from rptcal.console import info
 from rptcal.errors import ConfigError
 from rptcal.io.atomic import atomic_write_text
+from rptcal.options.spec import values
 from rptcal.pipeline.cache import key_path, remember, stage_key, stage_state
-from rptcal.pipeline.project import Project, load_project
+from rptcal.pipeline.project import SECTIONS, Project, load_project
+
+#: The keys naming input files of every stage section (``cfd``, ``logs``, ``im``…).
+INPUT_KEYS = tuple(dict.fromkeys(k for sec in SECTIONS.values() for k in sec.inputs))
 
 
 @dataclass
@@ -126,8 +130,7 @@ def _named_files(project: Project) -> Iterator[tuple[str, Path]]:
     for sec, opts in project.stages.items():
         for key, value in opts.items():
             for p in value if isinstance(value, list) else [value]:
-                if isinstance(p, Path) and key in ("cfd", "logs", "im", "pmsm", "scenarios",
-                                                   "channels", "plant"):
+                if isinstance(p, Path) and key in (*INPUT_KEYS, "channels", "plant"):
                     yield f"{sec}.{key}", p
 
 
@@ -267,6 +270,7 @@ def run_pipeline(project_file: str | Path, *, rerun: bool = False,
     check_inputs(project)   # before anything is written or computed
     _check_folders(project)
     r = _Runner(project, force=rerun)
+    options = project.options      # the checked options of each stage (rptcal.options)
     work = project.work
     rig = project.rig
     fragments: list[Path] = []
@@ -276,8 +280,7 @@ def run_pipeline(project_file: str | Path, *, rerun: bool = False,
         ins = [*opt["cfd"], *_rig_inputs(project), *([opt["channels"]] if "channels" in opt else [])]
         o = {k: v for k, v in opt.items() if k != "cfd"}
         fragments.append(r.stage("build-tables", out, ins, o, lambda: build_tables(
-            opt["cfd"], rig=rig, output=out, zeta_tol=opt.get("zeta_tol", 0.005),
-            channels=opt.get("channels"), strict=opt.get("strict", False), force=True)))
+            opt["cfd"], rig=rig, output=out, force=True, **values(options["tables"]))))
 
     fric: dict[str, Path] = {}
     if (opt := project.stage("friction.hydraulic")) is not None:
@@ -285,39 +288,37 @@ def run_pipeline(project_file: str | Path, *, rerun: bool = False,
         o = {k: v for k, v in opt.items() if k not in ("logs", "offset_from")}
         zero_logs = [*opt.get("offset_from", [])]
         fric["hydraulic"] = r.stage("fit-friction hydraulic", out, [*opt["logs"], *zero_logs], o,
-                                    lambda: fit_friction(opt["logs"], setup="hydraulic", output=out,
-                                                         channels=opt.get("channels"),
-                                                         robust="soft_l1" if opt.get("robust") else None,
-                                                         offset_from=zero_logs, force=True))
+                                    lambda: fit_friction(opt["logs"], output=out, force=True,
+                                                         **values(options["friction.hydraulic"])))
         fragments.append(fric["hydraulic"])
     if (opt := project.stage("friction.emulator")) is not None:
         logs = [*opt.get("im", []), *opt.get("pmsm", [])]
-        comps = ["im"] * len(opt.get("im", [])) + ["pmsm"] * len(opt.get("pmsm", []))
+        comps = list(options["friction.emulator"].component)
         out = work / "friction_emulator.h5"
         o = {k: v for k, v in opt.items() if k not in ("im", "pmsm")} | {"components": comps}
         fric["emulator"] = r.stage("fit-friction emulator", out, logs, o,
-                                   lambda: fit_friction(logs, setup="emulator", component=comps,
-                                                        output=out, channels=opt.get("channels"),
-                                                        robust="soft_l1" if opt.get("robust") else None,
-                                                        force=True))
+                                   lambda: fit_friction(logs, output=out, force=True,
+                                                        **values(options["friction.emulator"])))
         fragments.append(fric["emulator"])
 
     for setup in ("hydraulic", "emulator"):
         if (opt := project.stage(f"inertia.{setup}")) is None:
             continue
-        if setup not in fric:
+        if setup not in fric and "logs" in opt:
             raise ConfigError(f"{project.path}: [inertia.{setup}] needs [friction.{setup}] "
                               "(eq. 11 uses the friction of the same setup)")
         out = work / f"inertia_{setup}.h5"
         o = {k: v for k, v in opt.items() if k != "logs"}
+        steps = opt.get("torque_steps", [])
         fragments.append(r.stage(
-            f"identify-inertia {setup}", out, [*opt["logs"], fric[setup]], o,
-            lambda setup=setup, opt=opt, out=out: identify_inertia(
-                opt["logs"], friction=fric[setup], setup=setup, output=out,
-                omega_end=opt.get("omega_end"), channels=opt.get("channels"), force=True)))
+            f"identify-inertia {setup}", out, [*opt.get("logs", []), *steps,
+                                               *([fric[setup]] if setup in fric else [])], o,
+            lambda setup=setup, opt=opt, out=out, steps=steps: identify_inertia(
+                opt.get("logs", []), friction=fric.get(setup, []), output=out,
+                torque_steps=steps, force=True, **values(options[f"inertia.{setup}"]))))
 
     if (opt := project.stage("dtc")) is not None:
-        reference = opt.get("reference", "shaft")
+        reference = options["dtc"].reference
         friction = fric.get("emulator") if reference == "airgap" else None
         if reference == "airgap" and friction is None:
             raise ConfigError(f"{project.path}: dtc.reference = 'airgap' needs [friction.emulator] "
@@ -325,9 +326,8 @@ def run_pipeline(project_file: str | Path, *, rerun: bool = False,
         out = work / "dtc.h5"
         o = {k: v for k, v in opt.items() if k != "logs"}
         fragments.append(r.stage("calibrate-dtc", out, [*opt["logs"], *([friction] if friction else [])],
-                                 o, lambda: calibrate_dtc(opt["logs"], output=out, reference=reference,
-                                                          friction=friction,
-                                                          channels=opt.get("channels"), force=True)))
+                                 o, lambda: calibrate_dtc(opt["logs"], output=out, friction=friction,
+                                                          force=True, **values(options["dtc"]))))
 
     # the bundle: a new version only when a fragment or the rig changed
     pointer = work / "bundle.json"
@@ -359,11 +359,11 @@ def run_pipeline(project_file: str | Path, *, rerun: bool = False,
             out = work / "runs" / f"{scen.stem}.parquet"
             summary_path = out.with_suffix(".json")
 
-            plant = opt.get("plant")
+            plant = options["emulate"].plant
 
-            def _emulate(scen=scen, out=out, summary_path=summary_path, plant=plant) -> None:
-                summary = emulate(bundle_path, scenario=scen, output=out, plant=plant, force=True,
-                                  progress=True)
+            def _emulate(scen=scen, out=out, summary_path=summary_path) -> None:
+                summary = emulate(bundle_path, scenario=scen, output=out, force=True,
+                                  progress=True, **values(options["emulate"]))
                 atomic_write_text(summary_path, json.dumps(summary, default=str, indent=1) + "\n",
                                   force=True)
 

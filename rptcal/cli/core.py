@@ -1,0 +1,250 @@
+"""The root of the ``rptcal`` command line: the Typer app, the error handling and JSON output.
+
+No computation happens here. Each command parses its options, calls the library function of the
+same name with the same arguments and prints the result: ``--json`` prints one JSON object on
+stdout, human output goes to stderr. Errors derived from :class:`rptcal.errors.RptcalError`
+become one line ``error: …`` on stderr and exit code 1 (a traceback only with ``--debug``);
+a malformed command line exits 2. The commands live in :mod:`rptcal.cli.stages`,
+:mod:`rptcal.cli.bundle` and :mod:`rptcal.cli.runs`.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import functools
+import json
+import math
+import re
+import signal
+import sys
+import traceback
+from pathlib import Path
+from typing import Annotated, Any
+
+import numpy as np
+import typer
+from typer.core import TyperGroup
+
+from rptcal import __version__
+from rptcal.console import clear_warnings, recorded_warnings, set_quiet
+from rptcal.errors import RptcalError
+
+# commands in the order of the workflow in `rptcal --help`
+_WORKFLOW = ("synth", "build-tables", "fit-friction", "identify-inertia", "calibrate-dtc", "bundle",
+             "emulate", "report", "pipeline")
+
+
+#: Options of the root command that may also be given after the subcommand (``rptcal report … -q``).
+_ROOT_FLAGS = ("-q", "--quiet", "--debug")
+
+
+class _WorkflowGroup(TyperGroup):
+    def list_commands(self, ctx) -> list[str]:
+        names = super().list_commands(ctx)
+        rank = {n: i for i, n in enumerate(_WORKFLOW)}
+        return sorted(names, key=lambda n: (rank.get(n, len(rank)), n))
+
+    def parse_args(self, ctx, args: list[str]) -> list[str]:
+        """Accept ``-q``/``--quiet`` and ``--debug`` anywhere before ``--``, not only first."""
+        stop = args.index("--") if "--" in args else len(args)
+        moved = [a for a in args[:stop] if a in _ROOT_FLAGS]
+        if moved:
+            rest = [a for a in args[:stop] if a not in _ROOT_FLAGS] + args[stop:]
+            args = moved + rest
+        return super().parse_args(ctx, args)
+
+
+def _uniform_help() -> None:
+    """One format for arguments and types in every help text.
+
+    Arguments are shown by their upper-case metavar, ``LOG...`` when they take several values,
+    in the usage line and in the list alike; types as ``<path>``, ``<float>``…, never as Python
+    types (``<list[Path]>``).
+    """
+    import typer.core as tc
+
+    def plain_type(original):
+        def display_type(self, ctx) -> str:
+            text = original(self, ctx)
+            m = re.fullmatch(r"<list\[(.*)\]>", text)
+            if m:
+                inner = m.group(1)
+                text = f"<{'path' if inner == 'Path' else inner.lower()}>"
+            return text
+        return display_type
+
+    def rich_name(self) -> str:
+        name = self.display_name_raw.upper()
+        return f"{name}..." if self.nargs != 1 else name
+
+    def usage_name(self) -> str:
+        name = self.display_name_raw.upper()
+        name = name if self.required else f"[{name}]"
+        return f"{name}..." if self.nargs != 1 else name
+
+    tc.TyperArgument.display_type = plain_type(tc.TyperArgument.display_type)
+    tc.TyperArgument._rich_display_name = rich_name
+    tc.TyperArgument._usage_display_name = usage_name
+    tc.TyperOption.display_type = plain_type(tc.TyperOption.display_type)
+
+
+_uniform_help()
+
+
+app = typer.Typer(
+    name="rptcal",
+    cls=_WorkflowGroup,
+    help="Calibrate and run HIL emulators of contra-rotating reversible pump-turbines.",
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+    rich_markup_mode=None,
+    context_settings={"help_option_names": ["-h", "--help"]},
+)
+
+_state = {"debug": False, "process": False, "in_command": False}
+
+
+def _version(value: bool) -> None:
+    if value:
+        print(f"rptcal {__version__}")
+        raise typer.Exit(0)
+
+
+@app.callback()
+def _root(
+    version: Annotated[bool, typer.Option("--version", callback=_version, is_eager=True,
+                                          help="Print the version and exit.")] = False,
+    debug: Annotated[bool, typer.Option("--debug", help="Show tracebacks on errors.")] = False,
+    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="Less output on stderr.")] = False,
+) -> None:
+    """Calibrate and run HIL emulators of contra-rotating reversible pump-turbines."""
+    _state["debug"] = debug
+    set_quiet(quiet)
+
+
+def _jsonable(obj: Any) -> Any:
+    if isinstance(obj, dict):
+        return {str(k): _jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_jsonable(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return [_jsonable(v) for v in obj.tolist()]
+    if isinstance(obj, (np.bool_, bool)):
+        return bool(obj)
+    if isinstance(obj, (np.integer,)):
+        return int(obj)
+    if isinstance(obj, (np.floating, float)):
+        v = float(obj)
+        return v if math.isfinite(v) else None
+    if isinstance(obj, Path):
+        return str(obj)
+    return obj
+
+
+def _paths(*paths: Any) -> str | list[str] | None:
+    """The ``output`` of a summary: one path, a list of them, or None (nothing written)."""
+    out = [str(p) for p in paths if p is not None]
+    return None if not out else out[0] if len(out) == 1 else out
+
+
+def emit_json(obj: Any, *, output: Any = None) -> None:
+    """Print ``obj`` as one JSON object on stdout (NaN/inf become null).
+
+    Every summary gets ``output`` (the path or paths written, null when nothing is), ``warnings``
+    (the ``warning:`` lines the command printed, without the prefix) and ``units`` (the unit of
+    every numeric key, :func:`rptcal.units.summary_units`), unless it has them already.
+
+    Called once the command's work is done: inside a command, SIGINT is ignored from here on
+    (see :func:`guarded`).
+    """
+    from rptcal.units import summary_units
+
+    if _state["in_command"]:
+        _ignore_sigint()
+    if isinstance(obj, dict):
+        obj = dict(obj)
+        if "output" not in obj:
+            obj["output"] = output
+        seen = list(obj.get("warnings") or [])
+        obj["warnings"] = seen + [w for w in recorded_warnings() if w not in seen]
+        obj["units"] = summary_units(obj)
+    sys.stdout.write(json.dumps(_jsonable(obj), sort_keys=False) + "\n")
+    sys.stdout.flush()
+
+
+def _ignore_sigint() -> None:
+    """Ignore SIGINT from now on (where signals can be set: the main thread).
+
+    Once a command's outputs are complete, an interrupt can only lose its summary or turn a
+    success into a kill by signal (exit -2); so the rest of the run (printing the summary, the
+    interpreter's shutdown) is not interruptible. The same holds once an interrupted run is
+    ending with 130: its cleanup must finish.
+    """
+    with contextlib.suppress(ValueError, OSError):  # not the main thread, or no signals here
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def guarded(fn):
+    """Turn library errors into one ``error: …`` line and exit code 1.
+
+    An interrupt (SIGINT) during the work exits 130 with ``error: interrupted`` (the atomic
+    writes leave no partial output); once the work is done, SIGINT is ignored, so a complete
+    output exits 0. Called in-process (not through :func:`main`), the SIGINT handler is
+    restored on return.
+    """
+
+    @functools.wraps(fn)
+    def wrapper(*args, **kwargs):
+        original = signal.getsignal(signal.SIGINT)
+        _state["in_command"] = True
+        clear_warnings()
+        try:
+            fn(*args, **kwargs)
+            _ignore_sigint()
+            return None
+        except (typer.Exit, typer.Abort, SystemExit):
+            _ignore_sigint()
+            raise
+        except RptcalError as exc:
+            if _state["debug"]:
+                traceback.print_exc()
+            msg = str(exc).replace("\n", " ")
+            print(f"error: {msg}", file=sys.stderr)
+            raise typer.Exit(1) from None
+        except KeyboardInterrupt:
+            _ignore_sigint()
+            print("error: interrupted", file=sys.stderr)
+            raise typer.Exit(130) from None
+        except Exception as exc:  # a bug: say so in one line, traceback with --debug
+            if _state["debug"]:
+                traceback.print_exc()
+            print(f"error: internal error ({type(exc).__name__}: {exc}); "
+                  "rerun with --debug for the traceback", file=sys.stderr)
+            raise typer.Exit(1) from None
+        finally:
+            _state["in_command"] = False
+            if not _state["process"] and original is not None:
+                with contextlib.suppress(ValueError, OSError):
+                    signal.signal(signal.SIGINT, original)
+
+    return wrapper
+
+
+JsonOpt = Annotated[bool, typer.Option("--json", help="Print the result summary as JSON on stdout.")]
+ForceOpt = Annotated[bool, typer.Option("--force", help="Overwrite an existing output.")]
+
+def main() -> None:
+    """Console-script entry point.
+
+    Here the process ends with the command, so SIGINT stays ignored after the work (see
+    :func:`guarded`); an interrupt outside any command's work exits 130, never by the signal.
+    """
+    _state["process"] = True
+    try:
+        app()
+    except KeyboardInterrupt:
+        _ignore_sigint()
+        print("error: interrupted", file=sys.stderr)
+        sys.exit(130)
+
