@@ -109,7 +109,11 @@ def _kernel_cache_dir() -> str | None:
 
     root = Path(__file__).resolve().parent
     digest = hashlib.sha256(numba.__version__.encode())
-    for path in sorted(root.rglob("*.py")):
+    sources = []
+    for folder, dirs, files in os.walk(root):
+        dirs[:] = [d for d in dirs if d != "__pycache__"]      # other processes prune it
+        sources += [Path(folder) / f for f in files if f.endswith(".py")]
+    for path in sorted(sources):
         text = path.read_bytes()
         if b"kernel" in text:
             digest.update(str(path.relative_to(root)).encode() + b"\0" + text)
@@ -122,7 +126,7 @@ def _kernel_cache_dir() -> str | None:
     for parent in parents:
         try:
             (parent / name).mkdir(parents=True, exist_ok=True)
-            probe = parent / name / ".probe"
+            probe = parent / name / f".probe-{os.getpid()}"
             probe.write_bytes(b"")
             probe.unlink()
         except OSError:
