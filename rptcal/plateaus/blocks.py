@@ -43,7 +43,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import ndimage
 
 from rptcal.errors import InputError
 from rptcal.plateaus.filters import (
@@ -187,6 +186,7 @@ class _Detection:
 
 def _detect(t, signal, *, tol, min_tol, tol_factor, window, block, min_duration, settle, trim,
             max_gap, squares=False) -> _Detection | None:
+    from scipy import ndimage
     t = np.asarray(t, dtype=float)
     if t.ndim != 1:
         raise InputError(f"find_plateaus: t must be 1-D, got shape {t.shape}")

@@ -10,7 +10,6 @@ the one rule for a usable window.
 from __future__ import annotations
 
 import numpy as np
-from scipy import ndimage
 
 __all__ = ["GAP_DEFAULT", "as_samples", "resolution", "running_median5", "running_range", "despike",
            "window_ok", "runs"]
@@ -92,6 +91,7 @@ def running_median5(x: np.ndarray) -> np.ndarray:
     of the other four, ``max(min(a, b), min(d, e))`` and ``min(max(a, b), max(d, e))``: ten
     vectorised min/max passes instead of a selection per sample. Other input goes to ndimage.
     """
+    from scipy import ndimage
     if x.ndim != 1 or x.size == 0 or not np.isfinite(x).all():
         return ndimage.median_filter(x, size=5, mode="nearest")
     n = x.size
@@ -113,6 +113,7 @@ def running_range(x: np.ndarray, w: int) -> np.ndarray:
     Short windows of finite values by ``w − 1`` vectorised max/min passes over shifted views;
     otherwise ``ndimage.maximum_filter1d − ndimage.minimum_filter1d``.
     """
+    from scipy import ndimage
     if w > 9 or x.size == 0 or not np.isfinite(x).all():
         return (ndimage.maximum_filter1d(x, size=w, mode="nearest")
                 - ndimage.minimum_filter1d(x, size=w, mode="nearest"))
@@ -126,6 +127,7 @@ def running_range(x: np.ndarray, w: int) -> np.ndarray:
 
 
 def _spikes(x: np.ndarray, floor: float, factor: float, valid) -> tuple[np.ndarray, np.ndarray]:
+    from scipy import ndimage
     med = (running_median5(x) if _MEDIAN_BLOCKS == 5
            else ndimage.median_filter(x, size=_MEDIAN_BLOCKS, mode="nearest"))
     dev = np.abs(x - med)
