@@ -135,6 +135,16 @@ def test_run_round_trips_through_each_format(case, tmp_path, suffix):
     assert set(EXTRA_COLUMNS) <= set(Run.read(path).data)
 
 
+def test_run_is_a_result_object(case):
+    """The Python API's result: a frame, a figure and a file (issue #15, item 8)."""
+    sc, params, run = case
+    frame = run.to_frame()
+    assert len(frame) == sc.n_steps and frame["t"].iloc[0] == 0.0
+    fig = run.plot(title="a run")
+    names = {a.get_ylabel() for a in fig.axes}
+    assert len(fig.axes) >= 3 and any("rad/s" in n for n in names)
+
+
 def test_quasi_static_conduit_gives_the_same_steady_state(truth):
     """water_inertia = false: Q solved every step; the same steady flows, no water-column lag."""
     rig = Rig(conduit=Conduit(water_inertia=False))

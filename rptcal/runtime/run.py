@@ -163,6 +163,22 @@ class Run:
         text = json.dumps(meta, default=_plain_json, allow_nan=True)
         return write_table(self.to_frame(extras=extras), path, force=force, metadata=text)
 
+    def plot(self, **kwargs):
+        """The run's figure (Fig. 10 analogue, :func:`rptcal.report.emulate_plot.plot_emulation`).
+
+        Parameters
+        ----------
+        **kwargs
+            Passed on (``measured_offset``, ``delivered``, ``friction_offset``, ``title``).
+
+        Returns
+        -------
+        matplotlib.figure.Figure
+        """
+        from rptcal.report.emulate_plot import plot_emulation
+
+        return plot_emulation(self, **kwargs)
+
     @classmethod
     def read(cls, path: str | os.PathLike, **kwargs) -> Run:
         """Read a run written by :meth:`save` (any format :func:`rptcal.io.tables.read_table`
