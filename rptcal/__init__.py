@@ -19,7 +19,9 @@ from rptcal.errors import (  # noqa: E402
 )
 
 # The Python API: every command is a function with the command's arguments (lazy imports keep
-# ``import rptcal`` and ``rptcal --help`` fast).
+# ``import rptcal`` and ``rptcal --help`` fast). The stage functions take logs as paths or
+# DataFrames, ``output`` is optional, and they return result objects (rptcal.commands.results):
+# mappings over the ``--json`` summary with ``.to_frame()``, ``.plot()`` and ``.save()``.
 _API = {
     "synth": "rptcal.commands.synth",
     "build_tables": "rptcal.commands.build_tables",
@@ -39,6 +41,12 @@ _API = {
     "read_table": "rptcal.io.tables",
     "read_log": "rptcal.io.logs",
     "load_rig": "rptcal.rig",
+    "FrictionResult": "rptcal.commands.results",
+    "InertiaResult": "rptcal.commands.results",
+    "DtcResult": "rptcal.commands.results",
+    "InspectResult": "rptcal.commands.bundle_results",
+    "ValidationResult": "rptcal.commands.bundle_results",
+    "DiffResult": "rptcal.commands.bundle_results",
 }
 
 

@@ -136,6 +136,12 @@ def _is_array(value: Any) -> bool:
     return isinstance(value, list | tuple | np.ndarray)
 
 
+def _bounded(where: str, section: str, v: Mapping[str, Any], ranges: Mapping[str, Range]
+             ) -> dict[str, float]:
+    """``{key: bounded(where, "section.key", v[key], range)}`` for each key of ``ranges``."""
+    return {key: bounded(where, f"{section}.{key}", v[key], rng) for key, rng in ranges.items()}
+
+
 def _set_validated(obj: Any, validate) -> None:
     """Check a frozen dataclass's fields with ``validate(where, values)`` and store what it gives
     (floats for numbers, a read-only map …); ``where`` is the class name."""
@@ -162,13 +168,8 @@ def _validate_machine(where: str, v: Mapping[str, Any]) -> dict[str, float]:
                 f"{where}: 'machine.runner_area' = {show(v['runner_area'])} is out of range "
                 f"(allowed: 0 < runner_area ≤ π·runner_radius² = {disc:.6g} m²)"
             )
-    return {
-        "runner_radius": radius,
-        "runner_area": area,
-        "rho": bounded(where, "machine.rho", v["rho"], _RHO),
-        "g": bounded(where, "machine.g", v["g"], _G),
-        "nu": bounded(where, "machine.nu", v["nu"], _NU),
-    }
+    return {"runner_radius": radius, "runner_area": area,
+            **_bounded(where, "machine", v, {"rho": _RHO, "g": _G, "nu": _NU})}
 
 
 @dataclass(frozen=True)
@@ -207,10 +208,9 @@ class Machine:
 
 
 def _validate_segment(where: str, key: str, length: Any, diameter: Any) -> tuple[float, float]:
-    return (
-        bounded(where, f"{key}.length", length, _LENGTH),
-        bounded(where, f"{key}.diameter", diameter, _DIAMETER),
-    )
+    v = _bounded(where, key, {"length": length, "diameter": diameter},
+                 {"length": _LENGTH, "diameter": _DIAMETER})
+    return v["length"], v["diameter"]
 
 
 @dataclass(frozen=True)
@@ -363,13 +363,8 @@ class Conduit:
 
 
 def _validate_limits(where: str, v: Mapping[str, Any]) -> dict[str, float]:
-    return {
-        "torque_max": bounded(where, "limits.torque_max", v["torque_max"], _TORQUE),
-        "torque_rate_max": bounded(
-            where, "limits.torque_rate_max", v["torque_rate_max"], _TORQUE_RATE
-        ),
-        "omega_max": bounded(where, "limits.omega_max", v["omega_max"], _OMEGA),
-    }
+    return _bounded(where, "limits", v, {"torque_max": _TORQUE, "torque_rate_max": _TORQUE_RATE,
+                                         "omega_max": _OMEGA})
 
 
 @dataclass(frozen=True)

@@ -17,8 +17,11 @@ from typing import Annotated, Any
 
 import typer
 
-from rptcal.cli.core import app, guarded
+from rptcal.cli.core import ForceOpt, JsonOpt, app, emit_summary, guarded
 from rptcal.options.spec import Spec, specs
+
+#: The parameters every stage command has, given by :func:`stage_command` (annotation, default).
+_COMMON = {"json_out": (JsonOpt, False), "force": (ForceOpt, False)}
 
 
 def _parameter(name: str, default: Any, s: Spec) -> inspect.Parameter:
@@ -40,7 +43,8 @@ def stage_command(name: str, options: type, order: Sequence[str], *, help: str,
         The options dataclass; its fields with ``cli=True`` become options of the command.
     order : sequence of str
         Every parameter of the command in the order of ``--help``: the names of the function's
-        own parameters and of the dataclass fields.
+        own parameters, of the dataclass fields and of ``json_out`` (``--json``) and ``force``
+        (``--force``).
     help : str
         The command's help text.
     parent : typer.Typer
@@ -49,8 +53,10 @@ def stage_command(name: str, options: type, order: Sequence[str], *, help: str,
     Notes
     -----
     The decorated function receives ``values``, the dataclass fields given on the command line
-    as a dict (creating the dataclass, which checks them, is the function's call), and its own
-    parameters by keyword. It is wrapped in :func:`rptcal.cli.core.guarded`.
+    as a dict (creating the dataclass, which checks them, is the function's call), its own
+    parameters and ``force`` by keyword. It returns ``(summary, outputs)``: with ``--json`` the
+    command prints ``summary`` with the files ``outputs`` it wrote
+    (:func:`rptcal.cli.core.emit_summary`). It is wrapped in :func:`rptcal.cli.core.guarded`.
     """
     fields = {n: (f, s) for n, (f, s) in specs(options).items() if s.cli}
 
@@ -64,6 +70,10 @@ def stage_command(name: str, options: type, order: Sequence[str], *, help: str,
                 default = (... if f.default is dataclasses.MISSING
                            else None if f.default == () else f.default)
                 params.append(_parameter(pname, default, s))
+            elif pname in _COMMON:
+                annotation, default = _COMMON[pname]
+                params.append(inspect.Parameter(pname, inspect.Parameter.KEYWORD_ONLY,
+                                                default=default, annotation=annotation))
             else:
                 p = own[pname]
                 params.append(inspect.Parameter(pname, inspect.Parameter.KEYWORD_ONLY,
@@ -75,7 +85,10 @@ def stage_command(name: str, options: type, order: Sequence[str], *, help: str,
         @functools.wraps(fn)
         def command(**kwargs: Any) -> None:
             values = {k: kwargs.pop(k) for k in fields}
-            return fn(values, **kwargs)
+            json_out = kwargs.pop("json_out", False)
+            summary, outputs = fn(values, **kwargs)
+            if json_out:
+                emit_summary(summary, *outputs)
 
         command.__signature__ = inspect.Signature(params)
         command.__annotations__ = {p.name: p.annotation for p in params}

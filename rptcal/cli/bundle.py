@@ -3,12 +3,10 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated
 
 import typer
 
-import rptcal.cli as cli
-from rptcal.cli.core import ForceOpt, JsonOpt, app, guarded
+from rptcal.cli.core import ForceOpt, JsonOpt, app, argument, emit_summary, guarded, option, output_option
 
 bundle_app = typer.Typer(
     name="bundle",
@@ -24,6 +22,9 @@ bundle_app = typer.Typer(
 )
 app.add_typer(bundle_app, name="bundle")
 
+#: The bundle a command reads.
+_Bundle = argument("Bundle file.", "BUNDLE")
+
 
 @bundle_app.command("build", help=(
     "Merge stage fragments and the rig into a new bundle version DIR/NAME-vNNNN.h5, N the next "
@@ -38,20 +39,14 @@ app.add_typer(bundle_app, name="bundle")
     "--rig datasets/rig.toml --name calib -o build/bundles"))
 @guarded
 def _bundle_build(
-    fragments: Annotated[list[Path], typer.Argument(help="Stage fragments (.h5).",
-                                                    metavar="FRAGMENT", show_default=False)],
-    rig: Annotated[Path, typer.Option("--rig", help="Rig file (TOML; keys and units: docs/variables.md).",
-                                      show_default=False)],
-    name: Annotated[str, typer.Option("--name", help="Bundle name (letters, digits, '._-').",
-                                      show_default=False)],
-    output: Annotated[Path, typer.Option("-o", "--output", help="Folder of the bundle versions.",
-                                         show_default=False)],
-    prefer: Annotated[list[Path] | None, typer.Option(
-        "--prefer", metavar="FRAGMENT", help="Fragment whose values win conflicts (repeatable).",
-        show_default=False)] = None,
-    require_complete: Annotated[bool, typer.Option(
-        "--require-complete", help="Fail unless every stage group is present and resolved.")
-    ] = False,
+    fragments: argument("Stage fragments (.h5).", "FRAGMENT", list[Path]),
+    rig: option("--rig", help="Rig file (TOML; keys and units: docs/variables.md)."),
+    name: option("--name", help="Bundle name (letters, digits, '._-').", kind=str),
+    output: output_option("Folder of the bundle versions."),
+    prefer: option("--prefer", metavar="FRAGMENT", kind=list[Path] | None,
+                   help="Fragment whose values win conflicts (repeatable).") = None,
+    require_complete: option("--require-complete", kind=bool, show_default=True,
+                             help="Fail unless every stage group is present and resolved.") = False,
     json_out: JsonOpt = False,
 ) -> None:
     from rptcal.commands.bundle import bundle_build  # lazy import keeps --help fast
@@ -59,7 +54,7 @@ def _bundle_build(
     summary = bundle_build(fragments, rig=rig, name=name, out_dir=output, prefer=prefer or (),
                            require_complete=require_complete)
     if json_out:
-        cli.emit_json(summary, output=summary.get("path"))
+        emit_summary(summary, summary.get("path"))
 
 
 @bundle_app.command("inspect", help=(
@@ -67,16 +62,12 @@ def _bundle_build(
     "and ranges, and the provenance of every input (on stderr; --json for the summary). "
     "Example: rptcal bundle inspect build/bundles/calib-v0003.h5"))
 @guarded
-def _bundle_inspect(
-    bundle: Annotated[Path, typer.Argument(help="Bundle file.", metavar="BUNDLE",
-                                           show_default=False)],
-    json_out: JsonOpt = False,
-) -> None:
+def _bundle_inspect(bundle: _Bundle, json_out: JsonOpt = False) -> None:
     from rptcal.commands.bundle import bundle_inspect  # lazy import keeps --help fast
 
     summary = bundle_inspect(bundle)
     if json_out:
-        cli.emit_json(summary)
+        emit_summary(summary)
 
 
 @bundle_app.command("validate", help=(
@@ -88,14 +79,11 @@ def _bundle_inspect(
     "Example: rptcal bundle validate build/bundles/calib-v0003.h5 --chain"))
 @guarded
 def _bundle_validate(
-    bundle: Annotated[Path, typer.Argument(help="Bundle file.", metavar="BUNDLE",
-                                           show_default=False)],
-    require_complete: Annotated[bool, typer.Option(
-        "--require-complete", help="Also fail when a stage group is absent or unresolved.")
-    ] = False,
-    chain: Annotated[bool, typer.Option(
-        "--chain", help="Also check the parent chain down the earlier versions in the same "
-        "folder.")] = False,
+    bundle: _Bundle,
+    require_complete: option("--require-complete", kind=bool, show_default=True,
+                             help="Also fail when a stage group is absent or unresolved.") = False,
+    chain: option("--chain", kind=bool, show_default=True, help="Also check the parent chain "
+                  "down the earlier versions in the same folder.") = False,
     json_out: JsonOpt = False,
 ) -> None:
     from rptcal.commands.bundle import bundle_validate  # lazy import keeps --help fast
@@ -103,7 +91,7 @@ def _bundle_validate(
 
     summary = bundle_validate(bundle, require_complete=require_complete, chain=chain)
     if json_out:
-        cli.emit_json(summary)
+        emit_summary(summary)
     if not summary["valid"]:
         raise BundleError(summary["error"])
 
@@ -114,16 +102,13 @@ def _bundle_validate(
     "changed inputs. Example: rptcal bundle diff build/bundles/calib-v0002.h5 "
     "build/bundles/calib-v0003.h5"))
 @guarded
-def _bundle_diff(
-    a: Annotated[Path, typer.Argument(help="The old bundle.", metavar="A", show_default=False)],
-    b: Annotated[Path, typer.Argument(help="The new bundle.", metavar="B", show_default=False)],
-    json_out: JsonOpt = False,
-) -> None:
+def _bundle_diff(a: argument("The old bundle.", "A"), b: argument("The new bundle.", "B"),
+                 json_out: JsonOpt = False) -> None:
     from rptcal.commands.bundle import bundle_diff  # lazy import keeps --help fast
 
     summary = bundle_diff(a, b)
     if json_out:
-        cli.emit_json(summary)
+        emit_summary(summary)
 
 
 def _export_format(value: str | None) -> str | None:
@@ -140,14 +125,10 @@ def _export_format(value: str | None) -> str | None:
     "Example: rptcal bundle export build/bundles/calib-v0003.h5 --format mat -o build/calib.mat"))
 @guarded
 def _bundle_export(
-    bundle: Annotated[Path, typer.Argument(help="Bundle file.", metavar="BUNDLE",
-                                           show_default=False)],
-    output: Annotated[Path, typer.Option("-o", "--output", help="File to write (.mat or .json).",
-                                         show_default=False)],
-    fmt: Annotated[str | None, typer.Option("--format", metavar="mat|json",
-                                            callback=_export_format,
-                                            help="Output format [default: from the suffix].",
-                                            show_default=False)] = None,
+    bundle: _Bundle,
+    output: output_option("File to write (.mat or .json)."),
+    fmt: option("--format", metavar="mat|json", callback=_export_format, kind=str | None,
+                help="Output format [default: from the suffix].") = None,
     json_out: JsonOpt = False,
     force: ForceOpt = False,
 ) -> None:
@@ -155,6 +136,6 @@ def _bundle_export(
 
     summary = bundle_export(bundle, output, fmt, force=force)
     if json_out:
-        cli.emit_json(summary, output=summary.get("path", output))
+        emit_summary(summary, summary.get("path", output))
 
 

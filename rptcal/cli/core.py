@@ -234,6 +234,37 @@ def guarded(fn):
 JsonOpt = Annotated[bool, typer.Option("--json", help="Print the result summary as JSON on stdout.")]
 ForceOpt = Annotated[bool, typer.Option("--force", help="Overwrite an existing output.")]
 
+
+# --- the shapes of the commands' parameters (``Annotated`` types for their signatures) --------
+
+def argument(help: str, metavar: str, kind: Any = Path) -> Any:
+    """A positional argument of a command (``kind``: its type, ``list[Path]`` for several)."""
+    return Annotated[kind, typer.Argument(help=help, metavar=metavar, show_default=False)]
+
+
+def option(*flags: str, help: str, kind: Any = Path, **kwargs: Any) -> Any:
+    """An option of a command, its default not shown unless ``show_default=True`` (``**kwargs``:
+    of ``typer.Option``)."""
+    kwargs.setdefault("show_default", False)
+    return Annotated[kind, typer.Option(*flags, help=help, **kwargs)]
+
+
+def output_option(help: str) -> Any:
+    """``-o/--output``: the command's output."""
+    return option("-o", "--output", help=help)
+
+
+def plot_option(what: str) -> Any:
+    """``--plot``: the command's figure, ``what`` (``"the Fig. 6 analogue"``)."""
+    return option("--plot", help=f"Also write {what} (.png, .pdf or .svg).", kind=Path | None)
+
+
+def emit_summary(summary: Any, *outputs: Any) -> None:
+    """:func:`emit_json` of a command's result (a mapping) with the files it wrote."""
+    import rptcal.cli as cli
+
+    cli.emit_json(dict(summary), output=_paths(*outputs))
+
 def main() -> None:
     """Console-script entry point.
 

@@ -3,12 +3,18 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated
 
-import typer
-
-import rptcal.cli as cli
-from rptcal.cli.core import ForceOpt, JsonOpt, _paths, app, guarded
+from rptcal.cli.core import (
+    ForceOpt,
+    JsonOpt,
+    app,
+    argument,
+    emit_summary,
+    guarded,
+    option,
+    output_option,
+    plot_option,
+)
 
 
 @app.command("sweep", help=(
@@ -30,21 +36,15 @@ from rptcal.cli.core import ForceOpt, JsonOpt, _paths, app, guarded
     "--plot runs/gains.png"))
 @guarded
 def _sweep(
-    sweep_file: Annotated[Path, typer.Argument(help="Sweep file (TOML).", metavar="SWEEP",
-                                               show_default=False)],
-    output: Annotated[Path, typer.Option("-o", "--output", help="Table to write (.parquet or "
-                                         ".csv), one row per run.", show_default=False)],
-    jobs: Annotated[int | None, typer.Option("--jobs", "-j", min=1, help="Worker processes of "
-                                             "the local pool [default: the usable cores].",
-                                             show_default=False)] = None,
-    scheduler: Annotated[str | None, typer.Option("--scheduler", metavar="ADDRESS", help="Run "
-                                                  "on a Dask distributed cluster, "
-                                                  "tcp://HOST:PORT (pip install "
-                                                  "'rptcal[sweep]'); the files must be "
-                                                  "readable at the same paths on its workers.",
-                                                  show_default=False)] = None,
-    plot: Annotated[Path | None, typer.Option("--plot", help="Also write the summary figure "
-                                              "(.png, .pdf or .svg).", show_default=False)] = None,
+    sweep_file: argument("Sweep file (TOML).", "SWEEP"),
+    output: output_option("Table to write (.parquet or .csv), one row per run."),
+    jobs: option("--jobs", "-j", min=1, kind=int | None,
+                 help="Worker processes of the local pool [default: the usable cores].") = None,
+    scheduler: option("--scheduler", metavar="ADDRESS", kind=str | None,
+                      help="Run on a Dask distributed cluster, tcp://HOST:PORT (pip install "
+                      "'rptcal[sweep]'); the files must be readable at the same paths on its "
+                      "workers.") = None,
+    plot: plot_option("the summary figure") = None,
     json_out: JsonOpt = False,
     force: ForceOpt = False,
 ) -> None:
@@ -53,7 +53,7 @@ def _sweep(
     summary = sweep(sweep_file, output=output, jobs=jobs, scheduler=scheduler, plot=plot,
                     force=force)
     if json_out:
-        cli.emit_json(summary)
+        emit_summary(summary)
 
 
 @app.command("synth", help=(
@@ -64,9 +64,9 @@ def _sweep(
     "Example: rptcal synth datasets --seed 0 --force"))
 @guarded
 def _synth(
-    outdir: Annotated[Path, typer.Argument(help="Output folder.", metavar="OUTDIR",
-                                           show_default=False)],
-    seed: Annotated[int, typer.Option("--seed", min=0, help="Seed of every random stream.")] = 0,
+    outdir: argument("Output folder.", "OUTDIR"),
+    seed: option("--seed", min=0, kind=int, show_default=True,
+                 help="Seed of every random stream.") = 0,
     json_out: JsonOpt = False,
     force: ForceOpt = False,
 ) -> None:
@@ -74,7 +74,7 @@ def _synth(
 
     result = synth(outdir, seed=seed, force=force)
     if json_out:
-        cli.emit_json({"files": result["files"], "truth": result["truth"]}, output=outdir)
+        emit_summary({"files": result["files"], "truth": result["truth"]}, outdir)
 
 
 @app.command("report", help=(
@@ -87,15 +87,11 @@ def _synth(
     "Example: rptcal report bundles/rig-v0001.h5 build/runs/pump.parquet -o reports/rig"))
 @guarded
 def _report(
-    bundle: Annotated[Path, typer.Argument(help="The bundle (NAME-vNNNN.h5).", metavar="BUNDLE",
-                                           show_default=False)],
-    runs: Annotated[list[Path] | None, typer.Argument(help="Run files of rptcal emulate.",
-                                                      metavar="RUN", show_default=False)] = None,
-    output: Annotated[Path, typer.Option("-o", "--output", help="Report folder (receives "
-                                         "index.html).", show_default=False)] = ...,
-    truth: Annotated[Path | None, typer.Option("--truth", help="truth.json of synthetic data: "
-                                                "compare the identified values with it.",
-                                               show_default=False)] = None,
+    bundle: argument("The bundle (NAME-vNNNN.h5).", "BUNDLE"),
+    runs: argument("Run files of rptcal emulate.", "RUN", list[Path] | None) = None,
+    output: output_option("Report folder (receives index.html).") = ...,
+    truth: option("--truth", kind=Path | None, help="truth.json of synthetic data: compare the "
+                  "identified values with it.") = None,
     json_out: JsonOpt = False,
     force: ForceOpt = False,
 ) -> None:
@@ -103,7 +99,7 @@ def _report(
 
     summary = report(bundle, runs or [], output=output, truth=truth, force=force)
     if json_out:
-        cli.emit_json(summary)
+        emit_summary(summary)
 
 
 @app.command("pipeline", help=(
@@ -114,13 +110,12 @@ def _report(
     "Example: rptcal pipeline datasets/project.toml"))
 @guarded
 def _pipeline(
-    project: Annotated[Path, typer.Argument(help="The project TOML file.", metavar="PROJECT",
-                                            show_default=False)],
+    project: argument("The project TOML file.", "PROJECT"),
     json_out: JsonOpt = False,
-    rerun: Annotated[bool, typer.Option("--rerun", help="Rerun every stage, even those whose "
-                                        "inputs are unchanged.")] = False,
-    force: Annotated[bool, typer.Option("--force", hidden=True,
-                                        help="Deprecated name of --rerun.")] = False,
+    rerun: option("--rerun", kind=bool, show_default=True,
+                  help="Rerun every stage, even those whose inputs are unchanged.") = False,
+    force: option("--force", kind=bool, hidden=True, show_default=True,
+                  help="Deprecated name of --rerun.") = False,
 ) -> None:
     from rptcal.console import warn
     from rptcal.pipeline.run import run_pipeline
@@ -131,7 +126,7 @@ def _pipeline(
     if json_out:
         outs = [summary["bundle"]["path"], *(r["path"] for r in summary["runs"].values()),
                 summary["report"]]
-        cli.emit_json(summary, output=_paths(*outs))
+        emit_summary(summary, *outs)
     else:
         from rptcal.console import info
 

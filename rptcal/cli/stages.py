@@ -10,17 +10,17 @@ create the dataclass (which checks the options) and call the stage function of
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated, Any
+from typing import Any
 
 import typer
 
-import rptcal.cli as cli
 from rptcal.cli.builder import stage_command
-from rptcal.cli.core import ForceOpt, JsonOpt, _paths
+from rptcal.cli.core import argument, option, output_option, plot_option
 from rptcal.options import stages as o
 from rptcal.options.spec import values as fields
 
-_OUTPUT = "Fragment to write (.h5)."
+#: ``-o`` of the calibration stages.
+_Fragment = output_option("Fragment to write (.h5).")
 
 
 @stage_command("build-tables", o.BuildTables,
@@ -38,22 +38,16 @@ _OUTPUT = "Fragment to write (.h5)."
     "-o build/tables.h5 --plot build/tables.png"))
 def _build_tables(
     values: dict[str, Any],
-    cfd: Annotated[list[Path], typer.Argument(help="CFD result files (CSV, Parquet, HDF5, .mat).",
-                                              metavar="CFD", show_default=False)],
-    rig: Annotated[Path, typer.Option("--rig", help="Rig file (TOML; keys and units: docs/variables.md).",
-                                      show_default=False)],
-    output: Annotated[Path, typer.Option("-o", "--output", help=_OUTPUT, show_default=False)],
-    plot: Annotated[Path | None, typer.Option("--plot", help="Also write the Fig. 4 analogue "
-                                              "(.png, .pdf or .svg).", show_default=False)] = None,
-    json_out: JsonOpt = False,
-    force: ForceOpt = False,
-) -> None:
+    cfd: argument("CFD result files (CSV, Parquet, HDF5, .mat).", "CFD", list[Path]),
+    rig: option("--rig", help="Rig file (TOML; keys and units: docs/variables.md)."),
+    output: _Fragment,
+    plot: plot_option("the Fig. 4 analogue") = None,
+    force: bool = False,
+) -> tuple:
     from rptcal.commands.build_tables import build_tables  # lazy import keeps --help fast
 
-    opts = o.BuildTables(**values)
-    summary = build_tables(cfd, rig=rig, output=output, plot=plot, force=force, **fields(opts))
-    if json_out:
-        cli.emit_json(summary, output=_paths(output, plot))
+    return build_tables(cfd, rig=rig, output=output, plot=plot, force=force,
+                        **fields(o.BuildTables(**values))), (output, plot)
 
 
 def _friction_keys(summary: dict) -> dict:
@@ -91,21 +85,16 @@ def _friction_keys(summary: dict) -> dict:
     "-o build/friction_hydraulic.h5 --plot build/friction_hydraulic.png"))
 def _fit_friction(
     values: dict[str, Any],
-    logs: Annotated[list[Path], typer.Argument(help="Friction-step logs (CSV, Parquet, HDF5, "
-                                               ".mat, MDF .mf4).", metavar="LOG",
-                                               show_default=False)],
-    output: Annotated[Path, typer.Option("-o", "--output", help=_OUTPUT, show_default=False)],
-    plot: Annotated[Path | None, typer.Option("--plot", help="Also write the Fig. 6 analogue "
-                                              "(.png, .pdf or .svg).", show_default=False)] = None,
-    json_out: JsonOpt = False,
-    force: ForceOpt = False,
-) -> None:
+    logs: argument("Friction-step logs (CSV, Parquet, HDF5, .mat, MDF .mf4).", "LOG", list[Path]),
+    output: _Fragment,
+    plot: plot_option("the Fig. 6 analogue") = None,
+    force: bool = False,
+) -> tuple:
     from rptcal.commands.fit_friction import fit_friction  # lazy import keeps --help fast
 
-    opts = o.FitFriction(**values)
-    summary = fit_friction(logs, output=output, plot=plot, force=force, **fields(opts))
-    if json_out:
-        cli.emit_json(_friction_keys(summary), output=_paths(output, plot))
+    summary = fit_friction(logs, output=output, plot=plot, force=force,
+                           **fields(o.FitFriction(**values)))
+    return _friction_keys(summary), (output, plot)
 
 
 @stage_command("identify-inertia", o.IdentifyInertia,
@@ -134,35 +123,31 @@ def _fit_friction(
     "--setup hydraulic -o build/inertia_hydraulic.h5"))
 def _identify_inertia(
     values: dict[str, Any],
-    output: Annotated[Path, typer.Option("-o", "--output", help=_OUTPUT, show_default=False)],
-    logs: Annotated[list[Path] | None, typer.Argument(
-        help="Coast-down logs (CSV, Parquet, HDF5, .mat, MDF .mf4), one test each; a log with "
+    output: _Fragment,
+    logs: argument(
+        "Coast-down logs (CSV, Parquet, HDF5, .mat, MDF .mf4), one test each; a log with "
         "torque steps (at least 3, more than its coast-downs) is taken as a torque-step test.",
-        metavar="LOG", show_default=False)] = None,
-    friction: Annotated[list[Path] | None, typer.Option(
+        "LOG", list[Path] | None) = None,
+    friction: option(
         "--friction", help="Friction of the same setup: a friction fragment or a bundle; give it "
         "twice for the emulator im and pmsm fragments (needed with coast-down logs).",
-        show_default=False)] = None,
-    torque_steps: Annotated[list[Path] | None, typer.Option(
+        kind=list[Path] | None) = None,
+    torque_steps: option(
         "--torque-steps", help="Torque-step acceleration test logs (tauN or tau_setN: hydraulic; "
         "tau_setN, the stepping drive's command: emulator); repeatable.",
-        show_default=False)] = None,
-    plot: Annotated[Path | None, typer.Option("--plot", help="Also write the coast-down figure "
-                                              "(.png, .pdf or .svg).", show_default=False)] = None,
-    json_out: JsonOpt = False,
-    force: ForceOpt = False,
-) -> None:
+        kind=list[Path] | None) = None,
+    plot: plot_option("the coast-down figure") = None,
+    force: bool = False,
+) -> tuple:
     from rptcal.commands.identify_inertia import identify_inertia  # lazy import keeps --help fast
 
     if not friction and not torque_steps:   # coast-downs need the friction: a usage error
         typer.echo("error: missing option '--friction' (the friction of the setup, for the "
                    "coast-downs; torque-step logs alone: --torque-steps)", err=True)
         raise typer.Exit(2)
-    opts = o.IdentifyInertia(**values)
-    summary = identify_inertia(logs or [], friction=friction or [], output=output, plot=plot,
-                               force=force, torque_steps=torque_steps or [], **fields(opts))
-    if json_out:
-        cli.emit_json(summary, output=_paths(output, plot))
+    return identify_inertia(logs or [], friction=friction or [], output=output, plot=plot,
+                            force=force, torque_steps=torque_steps or [],
+                            **fields(o.IdentifyInertia(**values))), (output, plot)
 
 
 @stage_command("calibrate-dtc", o.CalibrateDtc,
@@ -181,27 +166,20 @@ def _identify_inertia(
     "\n\nExample: rptcal calibrate-dtc datasets/dtc_map.parquet -o build/dtc.h5 --plot build/dtc.png"))
 def _calibrate_dtc(
     values: dict[str, Any],
-    logs: Annotated[list[Path], typer.Argument(help="DTC-map logs (CSV, Parquet, HDF5, .mat, "
-                                               "MDF .mf4).", metavar="LOG", show_default=False)],
-    output: Annotated[Path, typer.Option("-o", "--output", help=_OUTPUT, show_default=False)],
-    friction: Annotated[list[Path] | None, typer.Option(
+    logs: argument("DTC-map logs (CSV, Parquet, HDF5, .mat, MDF .mf4).", "LOG", list[Path]),
+    output: _Fragment,
+    friction: option(
         "--friction", help="IM friction of the emulator setup: a friction fragment or a bundle; "
         "needed for --reference airgap. Repeatable as in identify-inertia (e.g. the im and pmsm "
         "fragments, or one IM fragment per drivetrain): the IM tables of the files are merged; "
-        "a drivetrain in two files is an error.", show_default=False)] = None,
-    plot: Annotated[Path | None, typer.Option("--plot", help="Also write the Fig. 8 and Fig. 10 "
-                                              "analogues (.png, .pdf or .svg).",
-                                              show_default=False)] = None,
-    json_out: JsonOpt = False,
-    force: ForceOpt = False,
-) -> None:
+        "a drivetrain in two files is an error.", kind=list[Path] | None) = None,
+    plot: plot_option("the Fig. 8 and Fig. 10 analogues") = None,
+    force: bool = False,
+) -> tuple:
     from rptcal.commands.calibrate_dtc import calibrate_dtc  # lazy import keeps --help fast
 
-    opts = o.CalibrateDtc(**values)
-    summary = calibrate_dtc(logs, output=output, friction=friction or None, plot=plot,
-                            force=force, **fields(opts))
-    if json_out:
-        cli.emit_json(summary, output=_paths(output, plot))
+    return calibrate_dtc(logs, output=output, friction=friction or None, plot=plot,
+                         force=force, **fields(o.CalibrateDtc(**values))), (output, plot)
 
 
 @stage_command("emulate", o.Emulate,
@@ -229,25 +207,16 @@ def _calibrate_dtc(
     "--plot runs/pump.png"))
 def _emulate(
     values: dict[str, Any],
-    bundle: Annotated[Path, typer.Argument(help="Parameter bundle (.h5, docs/bundle-schema.md).",
-                                           metavar="BUNDLE", show_default=False)],
-    scenario: Annotated[Path, typer.Option("--scenario", help="Scenario file (TOML, docs/formats.md).",
-                                           show_default=False)],
-    output: Annotated[Path, typer.Option("-o", "--output", help="Run to write (.csv, .parquet "
-                                         "or .h5).", show_default=False)],
-    plot: Annotated[Path | None, typer.Option("--plot", help="Also write the Fig. 9 and Fig. 10 "
-                                              "analogues (.png, .pdf or .svg).",
-                                              show_default=False)] = None,
-    json_out: JsonOpt = False,
-    force: ForceOpt = False,
-) -> None:
+    bundle: argument("Parameter bundle (.h5, docs/bundle-schema.md).", "BUNDLE"),
+    scenario: option("--scenario", help="Scenario file (TOML, docs/formats.md)."),
+    output: output_option("Run to write (.csv, .parquet or .h5)."),
+    plot: plot_option("the Fig. 9 and Fig. 10 analogues") = None,
+    force: bool = False,
+) -> tuple:
     from rptcal.commands.emulate import emulate  # lazy import keeps --help fast
 
-    opts = o.Emulate(**values)
-    summary = emulate(bundle, scenario=scenario, output=output, plot=plot, force=force,
-                      **fields(opts))
-    if json_out:
-        summary = dict(summary)
-        if plot is not None:        # "output" stays the run (as before); the figure beside it
-            summary["plot"] = str(plot)
-        cli.emit_json(summary)
+    summary = dict(emulate(bundle, scenario=scenario, output=output, plot=plot, force=force,
+                           **fields(o.Emulate(**values))))
+    if plot is not None:        # "output" stays the run (as before); the figure beside it
+        summary["plot"] = str(plot)
+    return summary, ()

@@ -1,7 +1,8 @@
 """Command-level functions of ``rptcal bundle build|inspect|validate|diff|export``.
 
 Each calls :mod:`rptcal.bundle`, prints its human summary on stderr (:mod:`rptcal.console`) and
-returns the ``--json`` summary.
+returns the ``--json`` summary; ``inspect``, ``validate`` and ``diff`` as a result object, a
+mapping over that summary with ``.to_frame()`` (:mod:`rptcal.commands.bundle_results`).
 """
 
 from __future__ import annotations
@@ -12,6 +13,7 @@ from pathlib import Path
 from typing import Any
 
 from rptcal import bundle as _bundle
+from rptcal.commands.bundle_results import DiffResult, InspectResult, ValidationResult
 from rptcal.commands.outputs import check_outputs
 from rptcal.console import info, warn
 from rptcal.units import unit_of
@@ -99,13 +101,13 @@ def _format_dataset(name: str, d: dict[str, Any]) -> str:
     return f"{name} [{shape}]{rng}{nan}"
 
 
-def bundle_inspect(path: str | Path) -> dict[str, Any]:
+def bundle_inspect(path: str | Path) -> InspectResult:
     """A readable summary of a bundle (``rptcal bundle inspect``).
 
     Returns
     -------
-    dict
-        :func:`rptcal.bundle.inspect`.
+    InspectResult
+        A mapping over :func:`rptcal.bundle.inspect`; ``.to_frame()``: one row per parameter.
     """
     s = _bundle.inspect(path)
     info(f"bundle {s['path']}: {s['name']} version {s['version']} (schema {s['schema_version']})")
@@ -145,11 +147,11 @@ def bundle_inspect(path: str | Path) -> dict[str, Any]:
         info(f"      {role}{row.get('path', '')} sha256 {row.get('sha256', '')[:12]}{frag}")
     if not s["valid"]:
         warn(f"{s['path']}: fails validation: {s['errors'][0] if s['errors'] else 'hash'}")
-    return s
+    return InspectResult(s)
 
 
 def bundle_validate(path: str | Path, *, require_complete: bool = False,
-                    chain: bool = False) -> dict[str, Any]:
+                    chain: bool = False) -> ValidationResult:
     """Check a bundle (``rptcal bundle validate``): hash, schema, layout, physics.
 
     The caller (the CLI) exits 1 with ``summary["error"]`` when ``summary["valid"]`` is false.
@@ -158,8 +160,9 @@ def bundle_validate(path: str | Path, *, require_complete: bool = False,
 
     Returns
     -------
-    dict
-        :func:`rptcal.bundle.validate`.
+    ValidationResult
+        A mapping over :func:`rptcal.bundle.validate`, true when the bundle is valid;
+        ``.to_frame()``: one row per error, warning, absent or unresolved group.
     """
     s = _bundle.validate(path, require_complete=require_complete)
     if chain:
@@ -188,16 +191,17 @@ def bundle_validate(path: str | Path, *, require_complete: bool = False,
     else:
         for e in s["errors"][1:]:
             info(f"  also: {e}")
-    return s
+    return ValidationResult(s)
 
 
-def bundle_diff(a: str | Path, b: str | Path) -> dict[str, Any]:
+def bundle_diff(a: str | Path, b: str | Path) -> DiffResult:
     """What changed from bundle ``a`` to bundle ``b`` (``rptcal bundle diff``).
 
     Returns
     -------
-    dict
-        :func:`rptcal.bundle.diff`.
+    DiffResult
+        A mapping over :func:`rptcal.bundle.diff`, true when the bundles differ;
+        ``.to_frame()``: one row per change.
     """
     d = _bundle.diff(a, b)
     for label in ("a", "b"):
@@ -205,7 +209,7 @@ def bundle_diff(a: str | Path, b: str | Path) -> dict[str, Any]:
             warn(f"{d[label]}: content hash mismatch (the file was modified after it was written)")
     if d["identical"]:
         info(f"{a} and {b}: identical content")
-        return d
+        return DiffResult(d)
     info(f"{a} → {b}" + (" (same content apart from created, version, parent)"
                           if d["same_content"] else ""))
     for k, v in d["bundle"].items():
@@ -235,7 +239,7 @@ def bundle_diff(a: str | Path, b: str | Path) -> dict[str, Any]:
         info(f"  new input: {r['path']} ({r['sha256'][:12]})")
     for r in d["provenance"]["removed"]:
         info(f"  input gone: {r['path']} ({r['sha256'][:12]})")
-    return d
+    return DiffResult(d)
 
 
 def bundle_export(path: str | Path, out: str | Path, fmt: str | None = None, *,

@@ -16,7 +16,8 @@ from pathlib import Path
 import numpy as np
 
 from rptcal.bundle.layout import dtc_group, friction_pattern, read_friction, read_stage_file, write_dtc
-from rptcal.commands.outputs import check_outputs
+from rptcal.commands.outputs import PLOT
+from rptcal.commands.results import DtcResult, check_stage_outputs, write_stage_outputs
 from rptcal.console import info, warn
 from rptcal.dtc import (
     DEFAULT_OMEGA_TOL,
@@ -31,10 +32,10 @@ from rptcal.dtc import (
 )
 from rptcal.errors import BundleError, InputError
 from rptcal.friction import FrictionTable
-from rptcal.io.fragment import make_fragment, write_fragment
-from rptcal.io.logs import RigLog, read_log
+from rptcal.io.fragment import make_fragment
+from rptcal.io.logs import RigLog
+from rptcal.io.sources import Logs, file_paths, log_sources, provenance_hashes
 from rptcal.options import CalibrateDtc as CalibrateDtcOptions
-from rptcal.report.figure_file import write_figure
 
 __all__ = ["calibrate_dtc", "read_im_friction", "read_im_frictions"]
 
@@ -163,21 +164,24 @@ def _dtc_runners(log: RigLog) -> list[int]:
     return runners
 
 
-def calibrate_dtc(logs: list[str | os.PathLike], *, output: str | os.PathLike,
+def calibrate_dtc(logs: Logs, *, output: str | os.PathLike | None = None,
                   reference: str = "shaft",
                   friction: str | os.PathLike | Sequence[str | os.PathLike] | None = None,
                   channels: str | os.PathLike | None = None, settle: float = DEFAULT_SETTLE,
                   plot: str | os.PathLike | None = None, force: bool = False,
                   omega_tol: float = DEFAULT_OMEGA_TOL, tau_tol: float = DEFAULT_TAU_TOL,
-                  rate: float | None = None) -> dict:
+                  rate: float | None = None) -> DtcResult:
     """Calibrate the DTC drives from DTC-map logs and write a ``dtc`` fragment (SPEC §4.3).
 
     Parameters
     ----------
-    logs : list of path
+    logs : path, DataFrame or sequence of them
         DTC-map logs (SPEC §3.3): held speeds, staircases of ``tau_setN`` and the sensor ``tauN``.
-    output : path
-        The fragment to write (HDF5).
+        Files, or DataFrames with the columns :func:`rptcal.read_log` gives (canonical names,
+        SI), named ``<DataFrame k>`` in messages and the provenance (:mod:`rptcal.io.sources`).
+    output : path or None
+        The fragment to write (HDF5); None: nothing is written (the result's
+        :meth:`~rptcal.commands.results.StageResult.save` writes it later).
     reference : {"shaft", "airgap"}
         Desired torque of the calibration: the sensor torque, or the air-gap torque τ + τ_f,IM.
     friction : path or sequence of path, optional
@@ -199,15 +203,18 @@ def calibrate_dtc(logs: list[str | os.PathLike], *, output: str | os.PathLike,
 
     Returns
     -------
-    dict
-        ``{runnerN: {omega_range, tau_range, raw_rmse, calibrated_rmse}}`` (SPEC §4).
+    DtcResult
+        A mapping ``{runnerN: {omega_range, tau_range, raw_rmse, calibrated_rmse}}`` (SPEC §4,
+        with ``drive_lag``, ``drive_lag_std``, ``J_im_steps`` where the lag was identified).
+        Also ``.to_frame()``, ``.plot()``, ``.save(path)`` (:mod:`rptcal.commands.results`).
 
     Raises
     ------
     InputError, BundleError, OutputExistsError
         Bad input (each with a one-line message); nothing is written then.
     """
-    if not logs:
+    (sources,) = log_sources(logs)
+    if not sources:
         raise InputError("calibrate-dtc: no log given")
     CalibrateDtcOptions(reference=reference, settle=settle, omega_tol=omega_tol, tau_tol=tau_tol,
                         channels=channels, rate=rate)     # checks the options
@@ -217,8 +224,8 @@ def calibrate_dtc(logs: list[str | os.PathLike], *, output: str | os.PathLike,
         fric_files = [Path(friction)]
     else:
         fric_files = [Path(f) for f in friction]
-    inputs = [*logs, *fric_files, *([channels] if channels is not None else [])]
-    output, plot_path, plot_fmt = check_outputs(output, plot, force, inputs, fragment=True)
+    files = [*file_paths(sources), *fric_files, *([channels] if channels is not None else [])]
+    output, plot_path, plot_fmt = check_stage_outputs(output, plot, force, files, figure=PLOT)
 
     fric_tables: dict[int, FrictionTable] = {}
     fric_sources: dict[int, Path] = {}
@@ -233,8 +240,8 @@ def calibrate_dtc(logs: list[str | os.PathLike], *, output: str | os.PathLike,
 
     per_runner: dict[int, list[SteadySegments]] = {}
     lags: dict[int, list] = {}
-    for path in logs:
-        log = read_log(path, channels=channels, rate=rate)
+    for path in sources:
+        log = path.read(channels=channels, rate=rate)
         for note in log.notes:
             info(f"{log.path}: {note}")
         for r in _dtc_runners(log):
@@ -260,15 +267,7 @@ def calibrate_dtc(logs: list[str | os.PathLike], *, output: str | os.PathLike,
         fits[r] = fit_dtc(segs, reference=reference, friction_im=fric, omega_tol=omega_tol,
                           tau_tol=tau_tol, label=where)
 
-    # Everything is computed; render the figure before writing anything.
-    figure_bytes = None
-    if plot_path is not None:
-        from rptcal.report.dtc_plot import plot_dtc_summary
-
-        fig = plot_dtc_summary({f"runner{r}": f for r, f in fits.items()})
-        figure_bytes = write_figure(fig, fmt=plot_fmt)
-
-    inputs: list[str | os.PathLike] = list(logs)
+    inputs: list[str | os.PathLike] = [p.path or p.name for p in sources]
     used = list(dict.fromkeys(fric_sources.values()))   # the files whose IM tables were used
     if reference == "airgap":
         inputs.extend(used)
@@ -301,10 +300,7 @@ def calibrate_dtc(logs: list[str | os.PathLike], *, output: str | os.PathLike,
         if math.isfinite(j_im):
             node.attrs["J_im_steps"] = j_im
     fragment = make_fragment("dtc", groups, inputs, options=options,
-                             command="rptcal.calibrate_dtc")
-    write_fragment(output, fragment, force=force)
-    if figure_bytes is not None:
-        write_figure(figure_bytes, plot_path, force=force)
+                             command="rptcal.calibrate_dtc", hashes=provenance_hashes(sources))
 
     summary = {}
     for r, f in fits.items():
@@ -329,5 +325,16 @@ def calibrate_dtc(logs: list[str | os.PathLike], *, output: str | os.PathLike,
                  f"setpoint steps (IM-side inertia seen in them {j_im:.3g} kg·m²)")
             summary[f"runner{r}"].update({"drive_lag": lag, "drive_lag_std": std,
                                           "J_im_steps": j_im})
-    info(f"wrote {output}" + (f" and {plot_path}" if plot_path is not None else ""))
-    return summary
+    result = DtcResult(summary=summary, fragment=fragment, inputs=files, output=output,
+                       reference=reference, fits=fits)
+    # Everything is computed; render the figure before writing anything.
+    figure_bytes = None
+    if plot_path is not None:
+        from rptcal.report.figure_file import write_figure
+
+        figure_bytes = write_figure(result.plot(), fmt=plot_fmt)
+    write_stage_outputs(output, fragment, plot_path, figure_bytes, force=force, say=False)
+    written = [str(p) for p in (output, plot_path) if p is not None]
+    if written:
+        info(f"wrote {' and '.join(written)}")
+    return result

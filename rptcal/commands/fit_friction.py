@@ -51,7 +51,8 @@ from typing import Any
 import numpy as np
 
 from rptcal.bundle.layout import friction_group
-from rptcal.commands.outputs import FRICTION_PLOT, check_outputs, write_fragment_and_figure
+from rptcal.commands.outputs import FRICTION_PLOT
+from rptcal.commands.results import FrictionResult, check_stage_outputs, write_stage_outputs
 from rptcal.console import info, warn
 from rptcal.conventions import COMPONENTS, SETUPS
 from rptcal.cores import usable_cores, worker_pool
@@ -69,14 +70,12 @@ from rptcal.friction import (
 from rptcal.io.channels import load_channel_map
 from rptcal.io.fragment import make_fragment
 from rptcal.io.hdf5tree import Node
-from rptcal.io.logs import RigLog, read_log
+from rptcal.io.logs import RigLog
+from rptcal.io.sources import Logs, LogSource, file_paths, log_sources, provenance_hashes
 from rptcal.options import FitFriction as FitFrictionOptions
 from rptcal.options import parse_offset
-from rptcal.provenance import file_sha256_later
 
 __all__ = ["fit_friction", "SETUPS", "COMPONENTS", "component_from_name", "parse_offset"]
-
-
 
 def component_from_name(path: str | os.PathLike) -> str | None:
     """The machine a log characterises, from its file name: ``im`` or ``pmsm`` as a word.
@@ -105,7 +104,7 @@ def component_from_name(path: str | os.PathLike) -> str | None:
     return found[0] if len(found) == 1 else None
 
 
-def _components(logs: Sequence[Path], setup: str, component) -> list[str | None]:
+def _components(logs: Sequence[LogSource], setup: str, component) -> list[str | None]:
     """The component of each log (see the module notes)."""
     if component is None:
         comps: list[str] = []
@@ -130,50 +129,49 @@ def _components(logs: Sequence[Path], setup: str, component) -> list[str | None]
                          "once for all logs, or once per log in the order of the logs")
     out = []
     for p in logs:
-        c = component_from_name(p)
+        c = component_from_name(p.name) if p.is_file else None
         if c is None:
+            hint = "name the file with _im or _pmsm" if p.is_file else "a DataFrame has no name"
             raise InputError(f"{p}: cannot tell whether this log characterises the 'im' or the "
-                             "'pmsm' (give --component, or name the file with _im or _pmsm)")
+                             f"'pmsm' (give --component, or {hint})")
         out.append(c)
     return out
 
 
-def _check_distinct_machines(paths: Sequence[Path], comps: Sequence[str | None]) -> None:
+def _check_distinct_machines(sources: Sequence[LogSource], comps: Sequence[str | None]) -> None:
     """Refuse one log given for both machines of the emulator setup (issue #14).
 
-    Logs are compared by SHA-256 (a copy under another name counts), and only those of equal
-    size are hashed.
+    Logs are compared by SHA-256 (a copy under another name counts; DataFrames by their values,
+    :func:`rptcal.io.sources.frame_sha256`), and only those of equal size (files: bytes,
+    DataFrames: rows) are hashed.
 
     Raises
     ------
     InputError
-        Naming both files and the two components.
+        Naming both logs and the two components.
     """
-    from rptcal.provenance import file_sha256
-
-    by_size: dict[int, list[tuple[Path, str]]] = {}
-    for path, comp in zip(paths, comps, strict=True):
+    by_size: dict[Any, list[tuple[LogSource, str]]] = {}
+    for src, comp in zip(sources, comps, strict=True):
         if comp is None:
             continue
-        try:
-            size = path.stat().st_size
-        except OSError:
+        size = src.size() if src.is_file else ("rows", len(src.frame))
+        if size is None:
             continue  # read_log reports a missing or unreadable log
-        by_size.setdefault(size, []).append((path, comp))
+        by_size.setdefault(size, []).append((src, comp))
     for group in by_size.values():
         if len({c for _, c in group}) < 2:
             continue
-        seen: dict[str, tuple[Path, str]] = {}
-        for path, comp in group:
-            digest = file_sha256(path)
+        seen: dict[str, tuple[LogSource, str]] = {}
+        for src, comp in group:
+            digest = src.sha256()
             if digest in seen and seen[digest][1] != comp:
                 first, first_comp = seen[digest]
-                same = "the same file" if path.resolve() == first.resolve() else \
-                    "the same content (SHA-256)"
-                raise InputError(f"{path}: given as the {comp} log but {same} as the "
+                same = ("the same content (SHA-256)" if not src.same_file(first)
+                        else "the same file" if src.is_file else "the same DataFrame")
+                raise InputError(f"{src}: given as the {comp} log but {same} as the "
                                  f"{first_comp} log {first}; each machine needs its own "
                                  "staircase")
-            seen.setdefault(digest, (path, comp))
+            seen.setdefault(digest, (src, comp))
 
 
 def _each_in_threads(fn, items: list) -> list:
@@ -326,7 +324,7 @@ def _machine_inertia(parts: list, friction):
     return StepInertia(J, float(1.0 / np.sqrt(weights.sum())), sum(f.n_steps for f in found))
 
 
-def fit_friction(logs: Sequence[str | os.PathLike], *, setup: str, output: str | os.PathLike,
+def fit_friction(logs: Logs, *, setup: str, output: str | os.PathLike | None = None,
                  component: str | Sequence[str] | None = None,
                  plot: str | os.PathLike | None = None, channels: str | os.PathLike | None = None,
                  robust: str | None = None, f_scale: float | None = None,
@@ -335,18 +333,21 @@ def fit_friction(logs: Sequence[str | os.PathLike], *, setup: str, output: str |
                  omega_min: float = FitFrictionOptions.omega_min,
                  merge_tol: float = FitFrictionOptions.merge_tol,
                  force: bool = False, rate: float | None = None, offset="auto",
-                 offset_from: Sequence[str | os.PathLike] = (),
-                 accept_poor_fit: bool = False) -> dict[str, Any]:
+                 offset_from: Logs = (),
+                 accept_poor_fit: bool = False) -> FrictionResult:
     """Identify friction from friction-step logs and write a ``friction`` fragment.
 
     Parameters
     ----------
-    logs : sequence of path
-        Friction-step logs (SPEC §3.3), one or both drivetrains each.
+    logs : path, DataFrame or sequence of them
+        Friction-step logs (SPEC §3.3), one or both drivetrains each: files, or DataFrames with
+        the columns :func:`rptcal.read_log` gives (canonical names, SI), named ``<DataFrame k>``
+        in messages and the provenance (:mod:`rptcal.io.sources`).
     setup : {"hydraulic", "emulator"}
         Test setup the logs come from.
-    output : path
-        The fragment to write.
+    output : path or None
+        The fragment to write; None: nothing is written (the result's :meth:`~rptcal.commands.
+        results.StageResult.save` writes it later).
     component : str, sequence of str or None
         Emulator setup: ``im`` or ``pmsm``, once for all logs or once per log; ``None`` reads it
         from the file names (module notes).
@@ -376,7 +377,7 @@ def fit_friction(logs: Sequence[str | os.PathLike], *, setup: str, output: str |
         Zero offset of the torque sensor (module notes): ``auto`` estimates it from plateaus in
         both directions or, failing those, standstill stretches; ``none`` assumes none; a value
         is the offset in the logs' torque [N·m] (hydraulic setup). Hydraulic: kept out of beta.
-    offset_from : sequence of path
+    offset_from : path, DataFrame or sequence of them
         Hydraulic setup, ``offset="auto"``: more logs whose standstill stretches give the
         sensor's zero (e.g. the coast-downs, which end at rest with the AF-PMSM off); pooled
         with the friction logs' own standstills by inverse variance.
@@ -385,10 +386,11 @@ def fit_friction(logs: Sequence[str | os.PathLike], *, setup: str, output: str |
 
     Returns
     -------
-    dict
-        ``{runnerN: {alpha, beta, alpha_std, beta_std, n_plateaus, rmse, lut_omega, lut_tau}}``
-        (SPEC §4); emulator setup also ``component``, and with both machines the drivetrain
-        values plus ``im`` and ``pmsm`` sub-dicts.
+    FrictionResult
+        A mapping ``{runnerN: {alpha, beta, alpha_std, beta_std, n_plateaus, rmse, lut_omega,
+        lut_tau}}`` (SPEC §4); emulator setup also ``component``, and with both machines the
+        drivetrain values plus ``im`` and ``pmsm`` sub-dicts. Also ``.to_frame()``,
+        ``.plot()``, ``.save(path)`` (:mod:`rptcal.commands.results`).
 
     Raises
     ------
@@ -399,21 +401,21 @@ def fit_friction(logs: Sequence[str | os.PathLike], *, setup: str, output: str |
     OutputExistsError
         An output exists and ``force`` is false.
     """
+    paths, zero_paths = log_sources(logs, offset_from)
     opts = FitFrictionOptions(setup=setup, robust=robust, f_scale=f_scale, settle=settle,
                               min_duration=min_duration, omega_min=omega_min,
                               merge_tol=merge_tol, offset=offset, component=component,
-                              offset_from=offset_from, accept_poor_fit=accept_poor_fit,
+                              offset_from=tuple(zero_paths), accept_poor_fit=accept_poor_fit,
                               channels=channels, rate=rate)   # checks the options
     loss, offset_mode = opts.loss, opts.offset_mode
-    paths = [Path(p) for p in logs]
     if not paths:
         raise InputError("no log given")
-    zero_paths = [Path(p) for p in opts.offset_from]
     comps = _components(paths, setup, component)
     _check_distinct_machines(paths, comps)
-    out_path, plot_path, plot_fmt = check_outputs(
-        output, plot, force, [*paths, *zero_paths, *([channels] if channels is not None else [])],
-        fragment=True, figure=FRICTION_PLOT)
+    files = [*file_paths(paths), *file_paths(zero_paths),
+             *([channels] if channels is not None else [])]
+    out_path, plot_path, plot_fmt = check_stage_outputs(output, plot, force, files,
+                                                        figure=FRICTION_PLOT)
     cmap = load_channel_map(channels) if channels is not None else None
 
     # -- plateaus of every log, pooled per (runner, component) --------------------------------
@@ -423,10 +425,10 @@ def fit_friction(logs: Sequence[str | os.PathLike], *, setup: str, output: str |
     hashes: dict[str, Future[str]] = {}
     stills: dict[tuple[int, str | None], list[tuple[float, float, float]]] = {}
     for path, comp in zip(paths, comps, strict=True):
-        log = read_log(path, channels=cmap, keep_float32=True, rate=rate)
+        log = path.read(channels=cmap, keep_float32=True, rate=rate)
         # hash it for the provenance while its plateaus are found (its bytes are in the cache)
-        if str(path) not in hashes:
-            hashes[str(path)] = file_sha256_later(path)
+        if path.name not in hashes:
+            hashes[path.name] = path.sha256_later()
         for note in log.notes:
             info(f"{path}: {note}")
         runners = _runner_channels(log)
@@ -456,16 +458,16 @@ def fit_friction(logs: Sequence[str | os.PathLike], *, setup: str, output: str |
                 zero = standstill_zero(log.t, log[f"omega{r}"], log[f"tau{r}"])
                 if zero is not None:
                     stills.setdefault((r, comp), []).append(zero)
-            sources.setdefault((r, comp), []).append(str(path))
+            sources.setdefault((r, comp), []).append(path.name)
             if comp is not None:
                 steps.setdefault((r, comp), []).append((log.t, log[f"omega{r}"], log[f"tau{r}"],
                                                         plats))
 
     # -- the sensor's zero from other logs' standstills (--offset-from) ------------------------
     for path in zero_paths:
-        log = read_log(path, channels=cmap, keep_float32=True, rate=rate)
-        if str(path) not in hashes:
-            hashes[str(path)] = file_sha256_later(path)
+        log = path.read(channels=cmap, keep_float32=True, rate=rate)
+        if path.name not in hashes:
+            hashes[path.name] = path.sha256_later()
         found = []
         for r in _runner_channels(log):
             if (r, None) not in pooled:
@@ -551,10 +553,7 @@ def fit_friction(logs: Sequence[str | os.PathLike], *, setup: str, output: str |
     # -- groups ------------------------------------------------------------------------------
     groups: dict[str, Node] = {}
     summary: dict[str, Any] = {}
-    series: list = []  # figure content, only when a figure is wanted (matplotlib is slow to import)
-    if plot_path is not None:
-        from rptcal.report.friction_plot import FrictionSeries
-
+    series: list[dict[str, Any]] = []  # the figure's FrictionSeries (matplotlib loads late)
     runners = sorted({r for r, _ in fits})
     for r in runners:
         name = f"runner{r}"
@@ -572,9 +571,8 @@ def fit_friction(logs: Sequence[str | os.PathLike], *, setup: str, output: str |
             summary[name] = {**_summary(fit, tables[(r, None)]), "offset": zero,
                              "offset_std": zero_u, "offset_source": zero_src,
                              "warnings": list(gate_warnings.get(r, []))}
-            if plot_path is not None:
-                series.append(FrictionSeries("hydraulic", p.omega, p.tau, p.std, fit.model,
-                                             "hydraulic", panel=name))
+            series.append(dict(label="hydraulic", omega=p.omega, tau=p.tau, std=p.std,
+                               model=fit.model, setup="hydraulic", panel=name))
             continue
         node = Node()
         present = [c for c in COMPONENTS if (r, c) in fits]
@@ -600,9 +598,8 @@ def fit_friction(logs: Sequence[str | os.PathLike], *, setup: str, output: str |
                 info(f"{name} {c}: inertia from the {inertia.n_steps} speed steps "
                      f"J_{c} = {inertia.J:.4g} ± {inertia.J_std:.2g} kg·m² (the torque-sensor "
                      "side split the load observer of the emulator uses)")
-            if plot_path is not None:
-                series.append(FrictionSeries(f"emulator {c}", p.omega, p.tau, p.std,
-                                             FrictionTable(*lut), "emulator", panel=name))
+            series.append(dict(label=f"emulator {c}", omega=p.omega, tau=p.tau, std=p.std,
+                               model=FrictionTable(*lut), setup="emulator", panel=name))
         if len(present) == 2:
             fi, fp = fits[(r, "im")], fits[(r, "pmsm")]
             try:   # the table and its eq. (10) fit with alpha, beta >= 0, as bundle build does
@@ -627,10 +624,9 @@ def fit_friction(logs: Sequence[str | os.PathLike], *, setup: str, output: str |
                              "lut_tau": tau_dt.tolist(), "component": "im+pmsm",
                              "im": _summary(fi, tables[(r, "im")]),
                              "pmsm": _summary(fp, tables[(r, "pmsm")])}
-            if plot_path is not None:
-                series.append(FrictionSeries("emulator drivetrain (im + pmsm)",
-                                             model=FrictionTable(omega_dt, tau_dt),
-                                             setup="emulator", omega_range=(lo, hi), panel=name))
+            series.append(dict(label="emulator drivetrain (im + pmsm)",
+                               model=FrictionTable(omega_dt, tau_dt), setup="emulator",
+                               omega_range=(lo, hi), panel=name))
             info(f"{name}: drivetrain table (im + pmsm), {omega_dt.size} breakpoints "
                  f"{omega_dt[0]:.4g}..{omega_dt[-1]:.4g} rad/s, both machines measured over "
                  f"{lo:.4g}..{hi:.4g} rad/s (outside it one table is extrapolated); "
@@ -645,26 +641,27 @@ def fit_friction(logs: Sequence[str | os.PathLike], *, setup: str, output: str |
             summary[name]["warnings"] = list(gate_warnings.get(r, []))
         groups[friction_group("emulator", name)] = node
 
-    # Everything is computed: render the figure, then write the fragment and the figure.
-    figure_bytes = None
-    if plot_path is not None:
-        from rptcal.report.figure_file import write_figure
-        from rptcal.report.friction_plot import friction_figure
-
-        fig = friction_figure(series, title=f"Friction characterisation, {setup} setup")
-        figure_bytes = write_figure(fig, fmt=plot_fmt, dpi=120)
-
     used = sorted({c for c in comps if c})
     options = {"setup": setup,
                "component": "+".join(used) if used else None,
-               "components": {str(p): c for p, c in zip(paths, comps, strict=True) if c},
+               "components": {p.name: c for p, c in zip(paths, comps, strict=True) if c},
                "loss": loss, "f_scale": f_scale, "settle": settle, "min_duration": min_duration,
                "omega_min": omega_min, "merge_tol": merge_tol,
                "offset": offset_mode, "accept_poor_fit": bool(accept_poor_fit),
                "channels": str(channels) if channels is not None else None,
                **({"rate": rate} if rate is not None else {})}
-    inputs: list[str | os.PathLike] = list(paths) + ([channels] if channels is not None else [])
+    inputs: list[str | os.PathLike] = [p.path or p.name for p in paths] + (
+        [channels] if channels is not None else [])
     fragment = make_fragment("friction", groups, inputs, options=options,
-                             command="rptcal.fit_friction", hashes=hashes)
-    write_fragment_and_figure(out_path, fragment, plot_path, figure_bytes, force=force)
-    return summary
+                             command="rptcal.fit_friction",
+                             hashes=provenance_hashes(paths, hashes))
+    result = FrictionResult(summary=summary, fragment=fragment, inputs=files, output=out_path,
+                            setup=setup, series=series)
+    # Everything is computed: render the figure, then write the fragment and the figure.
+    figure_bytes = None
+    if plot_path is not None:
+        from rptcal.report.figure_file import write_figure
+
+        figure_bytes = write_figure(result.plot(), fmt=plot_fmt, dpi=120)
+    write_stage_outputs(out_path, fragment, plot_path, figure_bytes, force=force)
+    return result

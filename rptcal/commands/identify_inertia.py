@@ -66,7 +66,8 @@ from rptcal.bundle.layout import (
     read_friction,
     read_stage_file,
 )
-from rptcal.commands.outputs import FRICTION_PLOT, check_outputs, write_fragment_and_figure
+from rptcal.commands.outputs import FRICTION_PLOT
+from rptcal.commands.results import InertiaResult, check_stage_outputs, write_stage_outputs
 from rptcal.console import info, warn
 from rptcal.errors import BundleError, ComputationError, InputError
 from rptcal.friction import FrictionTable, LinearFriction, drivetrain_friction
@@ -82,7 +83,7 @@ from rptcal.inertia import (
 from rptcal.io.channels import load_channel_map
 from rptcal.io.fragment import make_fragment
 from rptcal.io.hdf5tree import Node
-from rptcal.io.logs import read_log
+from rptcal.io.sources import Logs, file_paths, log_sources, provenance_hashes
 from rptcal.options import DEFAULT_OMEGA_END
 from rptcal.options import IdentifyInertia as IdentifyInertiaOptions
 
@@ -279,28 +280,31 @@ def _t0_per_log(t0, n: int) -> list[float | None]:
                      "once per log in the order of the logs")
 
 
-def identify_inertia(logs: Sequence[str | os.PathLike], *,
+def identify_inertia(logs: Logs, *,
                      friction: str | os.PathLike | Sequence[str | os.PathLike], setup: str,
-                     output: str | os.PathLike, omega_end: float | None = None,
+                     output: str | os.PathLike | None = None, omega_end: float | None = None,
                      t0: float | Sequence[float] | None = None,
                      plot: str | os.PathLike | None = None,
                      channels: str | os.PathLike | None = None, force: bool = False,
                      rate: float | None = None, accept_poor_fit: bool = False,
-                     torque_steps: Sequence[str | os.PathLike] = ()) -> dict[str, Any]:
+                     torque_steps: Logs = ()) -> InertiaResult:
     """Identify the inertia of each drivetrain from coast-down logs and write an ``inertia`` fragment.
 
     Parameters
     ----------
-    logs : sequence of path
+    logs : path, DataFrame or sequence of them
         Coast-down logs (SPEC §3.3), one test each, one or both drivetrains; torque-step logs
-        among them are recognised (module notes).
+        among them are recognised (module notes). Files, or DataFrames with the columns
+        :func:`rptcal.read_log` gives (canonical names, SI), named ``<DataFrame k>`` in messages
+        and the provenance (:mod:`rptcal.io.sources`).
     friction : path or sequence of path
         Friction fragment(s) or a bundle with the friction of ``setup`` (module notes); may be
         empty when there are only torque-step logs.
     setup : {"hydraulic", "emulator"}
         Test setup of the logs.
-    output : path
-        The fragment to write.
+    output : path or None
+        The fragment to write; None: nothing is written (the result's :meth:`~rptcal.commands.
+        results.StageResult.save` writes it later).
     omega_end : float or None
         End speed ``ω(T)``: default 0 (standstill) for hydraulic, 35 rad/s for emulator [rad/s].
     t0 : float, sequence of float or None
@@ -318,17 +322,18 @@ def identify_inertia(logs: Sequence[str | os.PathLike], *,
     accept_poor_fit : bool
         Keep a coast-down whose fit is bad (:func:`rptcal.inertia.coastdown_quality`) with a
         warning instead of failing.
-    torque_steps : sequence of path
+    torque_steps : path, DataFrame or sequence of them
         Torque-step acceleration test logs (module notes).
 
     Returns
     -------
-    dict
-        ``{runnerN: {J, J_std, J_u, n_tests, T0, T, J_fit, J_tests, J_fit_tests, release_by,
+    InertiaResult
+        A mapping ``{runnerN: {J, J_std, J_u, n_tests, T0, T, J_fit, J_tests, J_fit_tests, release_by,
         release, method, J_steps, J_steps_u, n_steps, drive_residual, warnings}}`` (SPEC §4;
         ``T0``, ``T``, ``release*``, ``drive_residual`` and the ``*_tests`` are lists, one entry
         per coast-down: a log may hold several). ``J_u`` is the standard uncertainty of ``J``
         [kg·m²]; ``warnings`` the marginal fits, the cross-check and the drive residuals.
+        Also ``.to_frame()``, ``.plot()``, ``.save(path)`` (:mod:`rptcal.commands.results`).
 
     Raises
     ------
@@ -345,29 +350,28 @@ def identify_inertia(logs: Sequence[str | os.PathLike], *,
     w_end = IdentifyInertiaOptions(setup=setup, omega_end=omega_end, t0=t0,
                                    accept_poor_fit=accept_poor_fit, channels=channels,
                                    rate=rate).end_speed    # checks the options
-    paths = [Path(p) for p in logs]
-    step_paths = [Path(p) for p in torque_steps]
+    paths, step_paths = log_sources(logs, torque_steps)
     if not paths and not step_paths:
         raise InputError("no log given")
     fpaths = [Path(friction)] if isinstance(friction, (str, os.PathLike)) else \
         [Path(f) for f in friction]
     t0s = _t0_per_log(t0, len(paths))
-    out_path, plot_path, plot_fmt = check_outputs(
-        output, plot, force, [*paths, *step_paths, *fpaths,
-                              *([channels] if channels is not None else [])],
-        fragment=True, figure=FRICTION_PLOT)
+    files = [*file_paths(paths), *file_paths(step_paths), *fpaths,
+             *([channels] if channels is not None else [])]
+    out_path, plot_path, plot_fmt = check_stage_outputs(output, plot, force, files,
+                                                        figure=FRICTION_PLOT)
     f_unc: dict[int, Any] = {}
     models = load_friction(fpaths, setup, uncertainty=f_unc) if fpaths else {}
     im_side = _im_side(fpaths) if setup == "emulator" and fpaths else {}
     cmap = load_channel_map(channels) if channels is not None else None
     fsrc = ", ".join(str(f) for f in fpaths)
 
-    results: dict[int, list[tuple[Path, Coastdown]]] = {}
-    steps: dict[int, list[tuple[Path, Any]]] = {}
+    results: dict[int, list[tuple[Any, Coastdown]]] = {}
+    steps: dict[int, list[tuple[Any, Any]]] = {}
     residuals: dict[int, list[float]] = {}
     warnings: dict[int, list[str]] = {}
 
-    def step_test(path: Path, log, r: int, required: bool):
+    def step_test(path, log, r: int, required: bool):
         channel = _step_channel(setup, r, log)
         if channel is None:
             if not required:
@@ -394,7 +398,7 @@ def identify_inertia(logs: Sequence[str | os.PathLike], *,
 
     def read_with_runners(path):
         """The log and its drivetrains that have a speed (a log without any is an error)."""
-        log = read_log(path, channels=cmap, rate=rate)
+        log = path.read(channels=cmap, rate=rate)
         for note in log.notes:
             info(f"{path}: {note}")
         runners = [r for r in log.runners() if f"omega{r}" in log]
@@ -463,7 +467,7 @@ def identify_inertia(logs: Sequence[str | os.PathLike], *,
 
     groups: dict[str, Node] = {}
     summary: dict[str, Any] = {}
-    plots = []
+    coastdowns: list[tuple[str, Coastdown]] = []
     for r in sorted(set(results) | set(steps)):
         tests = results.get(r, [])
         found = steps.get(r, [])
@@ -546,21 +550,7 @@ def identify_inertia(logs: Sequence[str | os.PathLike], *,
         spread = f" (sample std {J_std:.2g})" if n > 1 else " (one test: no spread)"
         info(f"runner{r}: J = {J_mean:.5g} ± {J_u:.2g} kg·m²{spread} over {n} test(s); "
              f"J_fit = {J_fit:.5g} kg·m²")
-        if plot_path is not None:
-            from rptcal.report.friction_plot import CoastdownSeries
-
-            for path, cd in tests:
-                plots.append(CoastdownSeries(f"{path.name} runner{r}", cd.t_plot, cd.omega_plot,
-                                             cd.t_model, cd.omega_model, cd.omega_model_fit,
-                                             cd.T0, cd.T, cd.J, cd.J_fit))
-
-    figure_bytes = None
-    if plot_path is not None and plots:
-        from rptcal.report.figure_file import write_figure
-        from rptcal.report.friction_plot import coastdown_figure
-
-        fig = coastdown_figure(plots, title=f"Coast-downs, {setup} setup")
-        figure_bytes = write_figure(fig, fmt=plot_fmt, dpi=120)
+        coastdowns.extend((f"{path.label} runner{r}", cd) for path, cd in tests)
 
     options = {"setup": setup, "omega_end": w_end,
                "t0": [v for v in t0s] if t0 is not None else None,
@@ -569,9 +559,17 @@ def identify_inertia(logs: Sequence[str | os.PathLike], *,
                "accept_poor_fit": bool(accept_poor_fit),
                "torque_steps": [str(p) for p in step_paths],
                **({"rate": rate} if rate is not None else {})}
-    inputs: list[str | os.PathLike] = [*paths, *step_paths, *fpaths] + (
-        [channels] if channels else [])
+    inputs: list[str | os.PathLike] = [*(p.path or p.name for p in [*paths, *step_paths]),
+                                       *fpaths] + ([channels] if channels else [])
     fragment = make_fragment("inertia", groups, inputs, options=options,
-                             command="rptcal.identify_inertia")
-    write_fragment_and_figure(out_path, fragment, plot_path, figure_bytes, force=force)
-    return summary
+                             command="rptcal.identify_inertia",
+                             hashes=provenance_hashes([*paths, *step_paths]))
+    result = InertiaResult(summary=summary, fragment=fragment, inputs=files, output=out_path,
+                           setup=setup, coastdowns=coastdowns)
+    figure_bytes = None
+    if plot_path is not None and coastdowns:
+        from rptcal.report.figure_file import write_figure
+
+        figure_bytes = write_figure(result.plot(), fmt=plot_fmt, dpi=120)
+    write_stage_outputs(out_path, fragment, plot_path, figure_bytes, force=force)
+    return result
