@@ -17,6 +17,7 @@ from rptcal.commands.outputs import check_output_folder, write_marker
 from rptcal.console import Progress, info
 from rptcal.errors import InputError, OutputExistsError
 from rptcal.io.atomic import atomic_dir
+from rptcal.options import Report as ReportOptions
 from rptcal.report.parameters import check_truth
 from rptcal.report.paths import display_command, display_path
 
@@ -54,8 +55,9 @@ def _read_truth(path: str | os.PathLike) -> Any:
 
 
 def report(bundle: str | os.PathLike, runs: Sequence[str | os.PathLike] = (), *,
-           output: str | os.PathLike, truth: str | os.PathLike | None = None,
-           force: bool = False, base: str | os.PathLike | None = None) -> dict[str, Any]:
+           output: str | os.PathLike, truth: str | os.PathLike | None = ReportOptions.truth,
+           force: bool = False, base: str | os.PathLike | None = ReportOptions.base
+           ) -> dict[str, Any]:
     """Write the HTML report of a bundle and its runs (``rptcal report``).
 
     Parameters
@@ -89,6 +91,7 @@ def report(bundle: str | os.PathLike, runs: Sequence[str | os.PathLike] = (), *,
     from rptcal.provenance import creator_version
     from rptcal.report.page import report_page
 
+    ReportOptions(truth=truth, base=base)                    # checks the options
     out = Path(output)
     if out.exists() and not force:
         raise OutputExistsError(f"{out}: output exists (use --force to overwrite)")

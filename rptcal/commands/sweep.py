@@ -16,8 +16,8 @@ from pathlib import Path
 
 from rptcal.commands.outputs import check_outputs
 from rptcal.console import info, warn
-from rptcal.errors import InputError
 from rptcal.io.atomic import atomic_write
+from rptcal.options import Sweep as SweepOptions
 from rptcal.report.figure_file import write_figure
 
 __all__ = ["sweep", "TABLE_SUFFIXES"]
@@ -40,9 +40,10 @@ def _write_table(frame, path: Path, meta: dict, force: bool) -> None:
         pq.write_table(table.replace_schema_metadata(md), tmp)
 
 
-def sweep(sweep_file: str | os.PathLike, *, output: str | os.PathLike, jobs: int | None = None,
-          scheduler: str | None = None, plot: str | os.PathLike | None = None,
-          force: bool = False, progress: bool = True) -> dict:
+def sweep(sweep_file: str | os.PathLike, *, output: str | os.PathLike,
+          jobs: int | None = SweepOptions.jobs, scheduler: str | None = SweepOptions.scheduler,
+          plot: str | os.PathLike | None = None, force: bool = False,
+          progress: bool = True) -> dict:
     """Run the emulations of a sweep file and write one row per run.
 
     Parameters
@@ -77,12 +78,11 @@ def sweep(sweep_file: str | os.PathLike, *, output: str | os.PathLike, jobs: int
     """
     from rptcal.sweep import check_bundle, load_sweep, rows_frame, run_sweep
 
+    SweepOptions(jobs=jobs, scheduler=scheduler)            # checks the options
     sw = load_sweep(sweep_file)
     out_path, plot_path, plot_fmt = check_outputs(output, plot, force, sw.inputs,
                                                   suffixes=TABLE_SUFFIXES,
                                                   written="a table (.parquet or .csv)")
-    if jobs is not None and jobs < 1:
-        raise InputError(f"--jobs {jobs}: must be ≥ 1")
     check_bundle(sw)
     if sw.mc_n and sw.plant is None:
         warn(f"{sw.source}: Monte-Carlo without 'plant': the plant is the bundle's nominal rig, "

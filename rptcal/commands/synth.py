@@ -14,6 +14,7 @@ from pathlib import Path
 
 from rptcal.commands.outputs import check_output_folder, write_marker
 from rptcal.console import Progress, info
+from rptcal.options import Synth as SynthOptions
 from rptcal.synth import OUTPUT_FILES, generate
 
 __all__ = ["synth"]
@@ -64,7 +65,7 @@ def _legacy_synth(folder: Path) -> set[str] | None:
         n for n in OUTPUT_FILES if not n.endswith(".parquet")}   # rig.toml, truth.json…
 
 
-def synth(outdir: str | os.PathLike, *, seed: int = 0, force: bool = False) -> dict:
+def synth(outdir: str | os.PathLike, *, seed: int = SynthOptions.seed, force: bool = False) -> dict:
     """Write the synthetic reference datasets into ``outdir`` (see :func:`rptcal.synth.generate`).
 
     Parameters
@@ -87,9 +88,11 @@ def synth(outdir: str | os.PathLike, *, seed: int = 0, force: bool = False) -> d
     OutputExistsError
         An output file exists and ``force`` is false.
     InputError
-        With ``force``: a file that would be replaced is not an earlier output of ``synth`` (the
-        folder's marker does not list it), or ``outdir`` is a file.
+        ``seed`` is not a whole number ≥ 0; with ``force``: a file that would be replaced is not
+        an earlier output of ``synth`` (the folder's marker does not list it), or ``outdir`` is a
+        file.
     """
+    SynthOptions(seed=seed)                                  # checks the options
     check_output_folder(outdir, "synth", force=force, writes=OUTPUT_FILES, legacy=_legacy_synth)
     progress = _StageProgress()
     try:

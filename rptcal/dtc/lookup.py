@@ -27,12 +27,26 @@ class _Bilinear:
 
     Beyond an axis end the first / last interval of that axis is extended, in both axes at once
     (the bilinear form with fractions outside [0, 1]). The scalar ``_lookup`` works on cached
-    Python lists (about a microsecond); ``evaluate`` is the vectorised equivalent.
+    Python lists (about a microsecond); ``evaluate`` is the vectorised equivalent. A subclass names
+    its arrays in its class statement (``torque=``, ``speed=``, ``values=``: see
+    :meth:`__init_subclass__`).
     """
 
     _x_name = "x"
     _y_name = "y"
     _v_name = "values"
+
+    def __init_subclass__(cls, *, torque: tuple[str, str] | None = None,
+                          speed: tuple[str, str] | None = None,
+                          values: tuple[str, str] | None = None, **kwargs) -> None:
+        """Name a table's arrays: ``(name, doc)`` of the torque axis x, the speed axis y and the
+        values; each becomes a read-only property and the dataset name of :meth:`from_node`."""
+        super().__init_subclass__(**kwargs)
+        for slot, attr, named in (("_xa", "_x_name", torque), ("_ya", "_y_name", speed),
+                                  ("_va", "_v_name", values)):
+            if named is not None:
+                setattr(cls, attr, named[0])
+                setattr(cls, named[0], _axis(slot, named[1]))
 
     def __init__(self, x, y, values) -> None:
         x = np.array(x, dtype=float).ravel()
@@ -109,7 +123,9 @@ class _Bilinear:
         return a + (b - a) * fx
 
 
-class DTCCalibration(_Bilinear):
+class DTCCalibration(_Bilinear, torque=("tau_target", "Desired-torque breakpoints [N·m]."),
+                     speed=("omega", "Speed breakpoints [rad/s]."),
+                     values=("tau_setpoint", "Setpoints, (n_tau, n_omega) [N·m].")):
     """The DTC calibration table: (desired torque, ω) → setpoint τ̂* for the drive (paper §4.2).
 
     Parameters
@@ -128,18 +144,13 @@ class DTCCalibration(_Bilinear):
     microsecond; a NaN input gives NaN (the emulator's safety layer handles it).
     """
 
-    _x_name = "tau_target"
-    _y_name = "omega"
-    _v_name = "tau_setpoint"
-    omega = _axis("_ya", "Speed breakpoints [rad/s].")
-    tau_target = _axis("_xa", "Desired-torque breakpoints [N·m].")
-    tau_setpoint = _axis("_va", "Setpoints, (n_tau, n_omega) [N·m].")
-
     def __init__(self, omega, tau_target, tau_setpoint) -> None:
         super().__init__(tau_target, omega, tau_setpoint)
 
 
-class DTCErrorMap(_Bilinear):
+class DTCErrorMap(_Bilinear, torque=("tau_set_meas", "Setpoints [N·m]."),
+                  speed=("omega_meas", "Held speeds [rad/s]."),
+                  values=("error", "ε, (n_tau, n_omega) [N·m].")):
     """The drive's measured torque error ε(τ̂, ω) = τ − τ̂ (paper Fig. 8), for the plant model.
 
     Parameters
@@ -157,13 +168,6 @@ class DTCErrorMap(_Bilinear):
     (:meth:`response`). Bilinear with linear extrapolation in both axes; ``emap(tau_set, omega)``
     is a fast scalar call.
     """
-
-    _x_name = "tau_set_meas"
-    _y_name = "omega_meas"
-    _v_name = "error"
-    omega_meas = _axis("_ya", "Held speeds [rad/s].")
-    tau_set_meas = _axis("_xa", "Setpoints [N·m].")
-    error = _axis("_va", "ε, (n_tau, n_omega) [N·m].")
 
     def __init__(self, omega_meas, tau_set_meas, error) -> None:
         super().__init__(tau_set_meas, omega_meas, error)

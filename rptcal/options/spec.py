@@ -36,7 +36,8 @@ class Spec:
         The option's type on the command line (``float | None``, ``list[Path] | None``…).
     kind : str
         Its type in a project file (:data:`rptcal.pipeline.project.KINDS`): ``real``, ``bool``,
-        ``str``, ``choice``, ``path``, ``paths``, ``reals``, ``robust`` or ``offset``.
+        ``str``, ``choice``, ``path``, ``paths``, ``reals``, ``robust``, ``offset`` or ``whole``
+        (an integer: ``--jobs``, ``--seed``; no project section takes one yet).
     unit : str
         Unit of the value (``"s"``, ``"rad/s"``, ``"N·m"``; empty: none).
     metavar, show_default, callback, min

@@ -18,6 +18,7 @@ from matplotlib.figure import Figure
 from matplotlib.ticker import MaxNLocator
 
 from rptcal.report.axes import figure_and_axes
+from rptcal.report.stage_panels import draw_dtc
 
 __all__ = ["plot_torque_error", "plot_calibration_check", "plot_dtc_summary"]
 
@@ -205,24 +206,12 @@ def plot_dtc_summary(fits: Mapping[str, object]) -> Figure:
     fig = Figure(figsize=(20, 4.6 * n), layout="constrained")
     subs = np.atleast_1d(fig.subfigures(n, 1, squeeze=False).ravel())
     for sub, (name, fit) in zip(subs, fits.items(), strict=False):
-        em = fit.error_map
-        seg = fit.segments
         grid = sub.add_gridspec(2, 3, width_ratios=(1, 1, 1.3), height_ratios=(3, 2))
         ax_m = sub.add_subplot(grid[:, 0])
         ax_g = sub.add_subplot(grid[:, 1], sharey=ax_m)
         ax_v = sub.add_subplot(grid[0, 2])
         ax_d = sub.add_subplot(grid[1, 2], sharex=ax_v)
-        plot_torque_error(em.omega, em.tau_set, em.error, filled=em.filled, runner=name,
-                          points=(seg.omega, seg.tau_set, seg.error), axes=(ax_m, ax_g))
-        ok = np.isfinite(fit.cv_setpoint)
-        cal_txt = (f"{fit.calibrated_rmse:.3g}" if np.isfinite(fit.calibrated_rmse) else "n/a")
-        plot_calibration_check(fit.desired[ok], fit.cv_setpoint[ok],
-                               fit.desired[ok] + fit.cv_error[ok],
-                               omega=em.omega[em.omega_label[ok]],
-                               measured_label="torque reached (cross-validated)",
-                               axes=(ax_v, ax_d),
-                               title=f"calibration check (Fig. 10): RMS error uncalibrated "
-                                     f"{fit.raw_rmse:.3g} N·m, calibrated {cal_txt} N·m")
+        draw_dtc((ax_m, ax_g, ax_v, ax_d), {name: fit}, runner_in_check=False)
         sub.suptitle(f"{name}: torque error ε = τ − τ̂ of the drive (Fig. 8) and the calibration "
                      f"with reference '{fit.reference}'", fontsize="large")
     return fig

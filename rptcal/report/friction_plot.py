@@ -1,7 +1,8 @@
 """Figures of the friction and inertia characterisation (paper Fig. 6 and the coast-downs of §4.1).
 
 Functions take arrays and result objects and return a :class:`matplotlib.figure.Figure`; they never
-write files or print, so the commands and the HTML report can both use them.
+write files or print, so the commands and the HTML report can both use them. The panels are drawn
+by :mod:`rptcal.report.stage_panels` (the one implementation, also behind ``result.plot(ax=...)``).
 """
 
 from __future__ import annotations
@@ -11,6 +12,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from matplotlib.figure import Figure
+
+from rptcal.report.stage_panels import draw_coastdowns, draw_friction, friction_panels
 
 __all__ = ["FrictionSeries", "CoastdownSeries", "friction_figure", "coastdown_figure"]
 
@@ -95,46 +98,13 @@ def friction_figure(series: Sequence[FrictionSeries], *, title: str | None = Non
     matplotlib.figure.Figure
         The figure (not shown, not saved).
     """
-    panels = list(dict.fromkeys(s.panel for s in series)) or [""]
+    panels = friction_panels(series)
     fig = Figure(figsize=(6.0 * len(panels), 4.5), layout="constrained")
     axes = fig.subplots(1, len(panels), squeeze=False).ravel()
-    colors = [f"C{i}" for i in range(10)]
-    for ax, panel in zip(axes, panels, strict=True):
-        members = [s for s in series if s.panel == panel]
-        for k, s in enumerate(members):
-            _draw_series(ax, s, colors[k % len(colors)])
-        ax.axhline(0.0, color="0.6", lw=0.6)
-        ax.set_xlabel("rotational speed ω [rad/s]")
-        ax.set_ylabel("friction torque τ_f [N·m]")
-        ax.grid(True, lw=0.4, alpha=0.6)
-        if members:
-            ax.legend(fontsize=7)
-        if panel:
-            ax.set_title(panel, fontsize=9)
+    draw_friction(axes, series)
     if title:
         fig.suptitle(title)
     return fig
-
-
-def _draw_series(ax, s: FrictionSeries, color: str) -> None:
-    style = "-" if s.setup == "hydraulic" else "--"
-    lo = hi = None
-    if s.omega is not None and len(s.omega):
-        w = np.asarray(s.omega, dtype=float)
-        y = np.asarray(s.tau, dtype=float)
-        err = None if s.std is None else np.asarray(s.std, dtype=float)
-        ax.errorbar(w, y, yerr=err, fmt="o", ms=3.0, color=color, capsize=1.5, lw=0.7,
-                    label=f"{s.label} plateaus (±1 std)")
-        lo, hi = float(w.min()), float(w.max())
-    if s.omega_range is not None:
-        lo, hi = s.omega_range
-    if s.model is not None and lo is not None:
-        grid = np.linspace(lo, hi, 400)
-        if lo < 0.0 < hi:  # draw the jump of sign(ω) at standstill
-            grid = np.unique(np.concatenate([grid, [-1e-9, 1e-9]]))
-        kind = "eq. (10)" if s.setup == "hydraulic" else "table"
-        ax.plot(grid, np.asarray(s.model(grid), dtype=float), style, color=color, lw=1.3,
-                label=f"{s.label} {kind}")
 
 
 def coastdown_figure(tests: Sequence[CoastdownSeries], *, title: str | None = None) -> Figure:
@@ -157,20 +127,7 @@ def coastdown_figure(tests: Sequence[CoastdownSeries], *, title: str | None = No
     rows = int(np.ceil(n / cols))
     fig = Figure(figsize=(4.2 * cols, 3.2 * rows), layout="constrained")
     axes = fig.subplots(rows, cols, squeeze=False).ravel()
-    for ax, c in zip(axes, tests, strict=False):
-        ax.plot(c.t, c.omega, color="0.45", lw=0.6, label="measured ω")
-        ax.plot(c.t_model, c.omega_model, "C0-", lw=1.4, label=f"eq. (11): J = {c.J:.4f} kg·m²")
-        if c.omega_model_fit is not None:
-            ax.plot(c.t_model, c.omega_model_fit, "C3--", lw=1.2,
-                    label=f"fit: J = {c.J_fit:.4f} kg·m²")
-        for x in (c.T0, c.T):
-            if np.isfinite(x):
-                ax.axvline(x, color="0.7", lw=0.6, ls=":")
-        ax.set_title(c.label, fontsize=8)
-        ax.set_xlabel("t [s]")
-        ax.set_ylabel("ω [rad/s]")
-        ax.grid(True, lw=0.4, alpha=0.6)
-        ax.legend(fontsize=7)
+    draw_coastdowns(axes[:len(tests)], tests)
     for ax in axes[len(tests):]:
         ax.set_visible(False)
     if title:

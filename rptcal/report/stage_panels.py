@@ -14,12 +14,15 @@ axes per panel, in the order of the figure:
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from rptcal.report.friction_plot import CoastdownSeries, FrictionSeries, _draw_series
+if TYPE_CHECKING:
+    from rptcal.report.friction_plot import CoastdownSeries, FrictionSeries
 
-__all__ = ["friction_panels", "draw_friction", "draw_coastdowns", "DTC_PANELS", "draw_dtc"]
+__all__ = ["friction_panels", "draw_friction", "draw_friction_series", "draw_coastdowns",
+           "DTC_PANELS", "draw_dtc"]
 
 #: Panels per drivetrain of the DTC figure.
 DTC_PANELS = 4
@@ -44,7 +47,7 @@ def draw_friction(axes: Sequence, series: Sequence[FrictionSeries]) -> None:
     for ax, panel in zip(axes, friction_panels(series), strict=True):
         members = [s for s in series if s.panel == panel]
         for k, s in enumerate(members):
-            _draw_series(ax, s, colors[k % len(colors)])
+            draw_friction_series(ax, s, colors[k % len(colors)])
         ax.axhline(0.0, color="0.6", lw=0.6)
         ax.set_xlabel("rotational speed ω [rad/s]")
         ax.set_ylabel("friction torque τ_f [N·m]")
@@ -53,6 +56,39 @@ def draw_friction(axes: Sequence, series: Sequence[FrictionSeries]) -> None:
             ax.legend(fontsize=7)
         if panel:
             ax.set_title(panel, fontsize=9)
+
+
+def draw_friction_series(ax, s: FrictionSeries, color: str) -> None:
+    """One friction series into ``ax``: plateau means with ±1 std error bars and the model line.
+
+    Parameters
+    ----------
+    ax : matplotlib.axes.Axes
+        Where to draw.
+    s : FrictionSeries
+        Plateau means [rad/s], [N·m] and the model through them; hydraulic series solid, emulator
+        ones dashed.
+    color : str
+        Matplotlib colour of the points and the line.
+    """
+    style = "-" if s.setup == "hydraulic" else "--"
+    lo = hi = None
+    if s.omega is not None and len(s.omega):
+        w = np.asarray(s.omega, dtype=float)
+        y = np.asarray(s.tau, dtype=float)
+        err = None if s.std is None else np.asarray(s.std, dtype=float)
+        ax.errorbar(w, y, yerr=err, fmt="o", ms=3.0, color=color, capsize=1.5, lw=0.7,
+                    label=f"{s.label} plateaus (±1 std)")
+        lo, hi = float(w.min()), float(w.max())
+    if s.omega_range is not None:
+        lo, hi = s.omega_range
+    if s.model is not None and lo is not None:
+        grid = np.linspace(lo, hi, 400)
+        if lo < 0.0 < hi:  # draw the jump of sign(ω) at standstill
+            grid = np.unique(np.concatenate([grid, [-1e-9, 1e-9]]))
+        kind = "eq. (10)" if s.setup == "hydraulic" else "table"
+        ax.plot(grid, np.asarray(s.model(grid), dtype=float), style, color=color, lw=1.3,
+                label=f"{s.label} {kind}")
 
 
 def draw_coastdowns(axes: Sequence, tests: Sequence[CoastdownSeries]) -> None:
@@ -74,7 +110,7 @@ def draw_coastdowns(axes: Sequence, tests: Sequence[CoastdownSeries]) -> None:
         ax.legend(fontsize=7)
 
 
-def draw_dtc(axes: Sequence, fits: Mapping[str, object]) -> None:
+def draw_dtc(axes: Sequence, fits: Mapping[str, object], *, runner_in_check: bool = True) -> None:
     """The error map ε = τ − τ̂ [N·m] (Fig. 8) and the cross-validated calibration check
     (Fig. 10), :data:`DTC_PANELS` axes per drivetrain.
 
@@ -84,6 +120,9 @@ def draw_dtc(axes: Sequence, fits: Mapping[str, object]) -> None:
         ``DTC_PANELS × len(fits)``: per drivetrain turbine mode, pump mode, check, deviations.
     fits : mapping of str to DTCFit
         ``{"runner1": fit, ...}``.
+    runner_in_check : bool
+        Put the drivetrain name in front of the calibration check's title (the figure of
+        :func:`~rptcal.report.dtc_plot.plot_dtc_summary` names it in the row title instead).
     """
     from rptcal.report.dtc_plot import plot_calibration_check, plot_torque_error
 
@@ -96,10 +135,11 @@ def draw_dtc(axes: Sequence, fits: Mapping[str, object]) -> None:
                           points=(seg.omega, seg.tau_set, seg.error), axes=(ax_m, ax_g))
         ok = np.isfinite(fit.cv_setpoint)
         cal = f"{fit.calibrated_rmse:.3g}" if np.isfinite(fit.calibrated_rmse) else "n/a"
+        head = f"{name}: " if runner_in_check else ""
         plot_calibration_check(fit.desired[ok], fit.cv_setpoint[ok],
                                fit.desired[ok] + fit.cv_error[ok],
                                omega=em.omega[em.omega_label[ok]],
                                measured_label="torque reached (cross-validated)",
                                axes=(ax_v, ax_d),
-                               title=f"{name}: calibration check (Fig. 10): RMS error "
+                               title=f"{head}calibration check (Fig. 10): RMS error "
                                      f"uncalibrated {fit.raw_rmse:.3g} N·m, calibrated {cal} N·m")

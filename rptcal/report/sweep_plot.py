@@ -35,6 +35,25 @@ def _values(frame, column: str) -> np.ndarray:
     return np.where(ok, v, np.nan)
 
 
+def _worst(frame, keys: Sequence[str], column: str) -> tuple[list[list], np.ndarray, np.ndarray]:
+    """The largest ``|column|`` of the successful runs in each cell of the grid of ``keys``.
+
+    Returns the values of each key in first-seen order, the worst value per cell (NaN where no
+    successful run has one) [unit of ``column``] and the number of failed runs per cell, both of
+    shape ``(len(values of keys[0]), …)``.
+    """
+    values = [list(dict.fromkeys(frame[k].tolist())) for k in keys]
+    worst = np.full(tuple(len(v) for v in values), np.nan)
+    n_failed = np.zeros(worst.shape, int)
+    for *cell, v, ok in zip(*(frame[k] for k in keys), _values(frame, column),
+                            frame["status"] == "ok", strict=True):
+        at = tuple(vs.index(c) for vs, c in zip(values, cell, strict=True))
+        n_failed[at] += not ok
+        if np.isfinite(v):
+            worst[at] = abs(v) if np.isnan(worst[at]) else max(worst[at], abs(v))
+    return values, worst, n_failed
+
+
 def _label(v) -> str:
     if isinstance(v, (int, float, np.number)) and not isinstance(v, bool):
         return f"{v:g}"
@@ -60,17 +79,8 @@ def plot_gap_map(frame, x_key: str, y_key: str, ax=None, *, column: str = GAP_CO
     matplotlib.figure.Figure
     """
     fig, ax = figure_and_axes(ax, (6.4, 4.8))
-    xs = list(dict.fromkeys(frame[x_key].tolist()))
-    ys = list(dict.fromkeys(frame[y_key].tolist()))
-    vals = _values(frame, column)
-    grid = np.full((len(ys), len(xs)), np.nan)
-    failed = np.zeros(grid.shape, bool)
-    for (xv, yv, v, ok) in zip(frame[x_key], frame[y_key], vals,
-                               frame["status"] == "ok", strict=True):
-        i, j = ys.index(yv), xs.index(xv)
-        failed[i, j] |= not ok
-        if np.isfinite(v):
-            grid[i, j] = abs(v) if np.isnan(grid[i, j]) else max(grid[i, j], abs(v))
+    (ys, xs), grid, n_failed = _worst(frame, (y_key, x_key), column)
+    failed = n_failed > 0
     im = ax.imshow(grid, origin="lower", aspect="auto", cmap="viridis")
     cb = fig.colorbar(im, ax=ax)
     cb.set_label("worst overshoot gap [points]" if column == GAP_COLUMN else column)
@@ -116,15 +126,7 @@ def plot_gap_line(frame, key: str, ax=None, *, column: str = GAP_COLUMN):
     matplotlib.figure.Figure
     """
     fig, ax = figure_and_axes(ax, (6.4, 4.0))
-    xs = list(dict.fromkeys(frame[key].tolist()))
-    vals = _values(frame, column)
-    worst = np.full(len(xs), np.nan)
-    nfail = np.zeros(len(xs), int)
-    for xv, v, ok in zip(frame[key], vals, frame["status"] == "ok", strict=True):
-        j = xs.index(xv)
-        nfail[j] += not ok
-        if np.isfinite(v):
-            worst[j] = abs(v) if np.isnan(worst[j]) else max(worst[j], abs(v))
+    (xs,), worst, nfail = _worst(frame, (key,), column)
     numeric = all(isinstance(v, (int, float, np.number)) and not isinstance(v, bool) for v in xs)
     pos = np.asarray(xs, dtype=float) if numeric else np.arange(len(xs), dtype=float)
     ax.plot(pos, worst, "o-", label="worst overshoot gap" if column == GAP_COLUMN else column)

@@ -13,7 +13,6 @@ from __future__ import annotations
 import dataclasses
 import math
 import os
-import re
 import sys
 import time
 from collections.abc import Callable, Mapping
@@ -22,6 +21,7 @@ from typing import Any
 import numpy as np
 
 from rptcal.errors import InputError, RptcalError
+from rptcal.options.commands import scheduler_error
 from rptcal.sweep.file import Sweep
 from rptcal.sweep.specs import run_specs
 from rptcal.sweep.table import flatten_summary
@@ -162,13 +162,9 @@ def _run_pool(specs, jobs: int, advance: Callable[[int], None]) -> list[dict[str
     return results  # type: ignore[return-value]
 
 
-_SCHEDULER = re.compile(r"^(tcp|tls|ucx|ws|wss)://[^\s/:]+(:\d+)?/?$")
-
-
 def _run_dask(specs, address: str, advance: Callable[[int], None]) -> list[dict[str, Any]]:
-    if not _SCHEDULER.match(address):
-        raise InputError(f"--scheduler {address!r}: expected a Dask scheduler address "
-                         "tcp://HOST:PORT")
+    if (msg := scheduler_error(address)) is not None:
+        raise InputError(msg)
     try:
         from distributed import Client
     except ImportError:
