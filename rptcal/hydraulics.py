@@ -461,8 +461,46 @@ def conduit_head_loss(Q, rig):
             if np.any(moving):
                 f[moving] = colebrook_white(Re[moving], roughness / diameter)
         total = total + darcy_weisbach_head(f, length, diameter, v, g)
-    minor: Mapping[str, float] = conduit.minor_losses or {}
-    k_total = float(sum(float(k) for k in minor.values()))
+    k_fwd, k_rev = minor_loss_sums(conduit.minor_losses or {})
     v_ref = Q / (0.25 * math.pi * segments[0][1] ** 2)
-    total = total + minor_loss_head(k_total, v_ref, g)
+    total = total + np.where(Q >= 0.0, minor_loss_head(k_fwd, v_ref, g),
+                             minor_loss_head(k_rev, v_ref, g))
     return _float(total)
+
+
+#: Minor-loss names whose fitting changes role when the flow reverses (SPEC §2, eq. 6).
+ENTRANCE, EXIT = "entrance", "exit"
+#: Optional names of the coefficients of those two ends in reverse flow.
+REVERSE_KEYS = {ENTRANCE: "entrance_reverse", EXIT: "exit_reverse"}
+
+
+def minor_loss_sums(minor: Mapping[str, float]) -> tuple[float, float]:
+    """Σk of the minor losses for forward and for reverse flow [-] (eq. 6).
+
+    In reverse flow the conduit's exit becomes its entrance and the entrance its exit, so the two
+    coefficients swap their roles: ``entrance_reverse`` (the inlet loss of the former exit) and
+    ``exit_reverse`` (the discharge loss of the former entrance) replace ``entrance`` and
+    ``exit`` when the map gives them. Without them the ends are taken as alike (the same inlet
+    shape, a full discharge loss), and Σk is the same in both directions. The ``*_reverse``
+    entries never count in forward flow. Every coefficient is referred to the conduit's reference
+    section (the first segment).
+
+    Parameters
+    ----------
+    minor : mapping of str to float
+        Minor loss name → k [-].
+
+    Returns
+    -------
+    (float, float)
+        Σk forward (the mode's flow direction), Σk reverse [-].
+    """
+    reverse_names = set(REVERSE_KEYS.values())
+    fwd = [float(k) for name, k in minor.items() if name not in reverse_names]
+    rev = []
+    for name, k in minor.items():
+        if name in reverse_names:
+            continue
+        alt = REVERSE_KEYS.get(name)
+        rev.append(float(minor[alt]) if alt is not None and alt in minor else float(k))
+    return math.fsum(fwd), math.fsum(rev)

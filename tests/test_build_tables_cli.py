@@ -464,7 +464,8 @@ def test_dataset_cli_and_unit_annotated_copy(tmp_path, datasets_dir, truth):
         "omega1 [rpm]": df.omega1 * rpm, "omega2 [rpm]": df.omega2 * rpm,
         "Q [l/s]": df.Q * 1e3, "h1 [mm]": df.h1 * 1e3, "h2 [cm]": df.h2 * 1e2,
         "tau1 [kN·m]": df.tau1 / 1e3, "tau2 [N·m]": df.tau2,
-        "converged": df.converged.map({True: "yes", False: "no"})})
+        "converged": df.converged.map({True: "yes", False: "no"}),
+        "region": df.region})         # the shipped set has four-quadrant runs (issue #16)
     annotated = tmp_path / "cfd_units.parquet"
     conv.to_parquet(annotated)
     out = tmp_path / "units.h5"

@@ -84,9 +84,11 @@ def test_tree_round_trip(tmp_path):
 @settings(max_examples=30, deadline=None)
 @given(values=st.lists(st.floats(allow_nan=True, allow_infinity=True, width=64), min_size=0,
                        max_size=100),
-       # HDF5 variable-length strings cannot hold NUL; no rptcal attribute ever does
+       # HDF5 variable-length strings cannot hold NUL, nor a lone surrogate (not encodable as
+       # UTF-8, so not text a file could carry); no rptcal attribute ever does
        attr=st.one_of(st.integers(-2**40, 2**40), st.floats(allow_nan=False),
-                      st.text(st.characters(exclude_characters="\x00"), max_size=20)))
+                      st.text(st.characters(exclude_characters="\x00", exclude_categories=("Cs",)),
+                              max_size=20)))
 def test_tree_round_trip_hypothesis(tmp_path_factory, values, attr):
     d = tmp_path_factory.mktemp("h")
     arr = np.array(values, dtype=float)

@@ -131,8 +131,23 @@ def test_drivetrain_table_is_the_exact_sum(a, b, points):
     # Two piecewise linear tables sum to a piecewise linear one with breakpoints at the union,
     # so the drivetrain table equals the sum everywhere, extrapolation included.
     omega, tau = drivetrain_table(*a, *b)
-    assert_allclose(omega, np.union1d(a[0], b[0]))
     x = np.array(points)
+    union = np.union1d(a[0], b[0])
+    if union[0] < 0.0 and (a[0][0] >= 0.0) != (b[0][0] >= 0.0):
+        # one table measured in both rotation directions, the other at ω ≥ 0 only: the one-sided
+        # table brakes in reverse rotation too, τ_f(−ω) = −τ_f(ω) (eq. 10 is odd; issue #16),
+        # exactly, between the mirrored breakpoints (the sum's own breakpoints)
+        def signed(t):
+            f = FrictionTable(*t)
+            return (lambda w: np.where(w < 0.0, -f(-w), f(w))) if t[0][0] >= 0.0 else f
+        # (the Coulomb jump at ω = 0 is spread over the innermost mirrored interval)
+        one = a[0] if a[0][0] >= 0.0 else b[0]
+        w_in = float(np.min(one[one > 0.0])) if np.any(one > 0.0) else 0.0
+        x = x[(x <= -w_in) | (x >= 0.0)]
+        expect = signed(a)(x) + signed(b)(x)
+        assert_allclose(FrictionTable(omega, tau)(x), expect, rtol=1e-9, atol=1e-9)
+        return
+    assert_allclose(omega, union)
     expect = FrictionTable(*a)(x) + FrictionTable(*b)(x)
     assert_allclose(FrictionTable(omega, tau)(x), expect, rtol=1e-9, atol=1e-9)
 

@@ -107,7 +107,8 @@ _BASE = scenario_text("pump")
                              "(t = 0 s)"),
     ("\nt = 0.0", "\nt = 0.5", "'profile[1].t' = 0.5 s: the first profile point must be at "
                              "t = 0"),
-    ("omega1 = 110.0", "omega1 = -110.0", "'profile[2].omega1' = -110.0 is out of range"),
+    # speeds are signed (SPEC §7.1: reverse rotation, start from standstill); beyond ±1e4 rad/s
+    ("omega1 = 110.0", "omega1 = -20000.0", "'profile[2].omega1' = -20000.0 is out of range"),
     ("torque_max = 200.0", "torque_max = 0.0", "'pmsm1.torque_max' = 0.0 is out of range"),
     ("encoder_ppr = 0", "encoder_ppr = 10.5", "'plant.encoder_ppr' must be a whole number"),
     ("drive_lag = 0.004", 'drive_lag = "fast"', "'plant.drive_lag' must be a number, got 'fast'"),

@@ -39,13 +39,13 @@ from rptcal.bundle.layout import PROVENANCE, ROOT, read_friction, runner_name, s
 from rptcal.bundle.schema import (
     EXPECTED_GROUPS,
     SCHEMA,
-    SCHEMA_VERSION,
     CheckReport,
     check_content,
     check_root,
     expected_eq9,
     problems_message,
     rig_tree,
+    schema_version_for,
 )
 from rptcal.console import warn
 from rptcal.errors import BundleError, InputError, OutputExistsError
@@ -517,7 +517,7 @@ def build(fragments: Sequence[str | Path], rig: str | Path, name: str, out_dir: 
         parent = _parent_hash(versions[version - 1], name, version - 1) if version > 1 else ""
         root = Node(attrs={
             "schema": SCHEMA,
-            "schema_version": SCHEMA_VERSION,
+            "schema_version": schema_version_for(content),   # 1.1 with four-quadrant tables
             "name": name,
             "version": version,
             "created": datetime.now(UTC).strftime("%Y-%m-%dT%H:%M:%SZ"),

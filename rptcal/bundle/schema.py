@@ -10,6 +10,9 @@ for the full description)::
                                         segment_length, segment_diameter [m];
                                         /rig/conduit/minor_losses attrs: name → k [-]
     /tables/{pump,turbine}/runner{1,2}  datasets lambda, zeta, Ch, eta, lambda_min, lambda_max
+    /tables/{pump,turbine}/runner{1,2}/four_quadrant   (schema 1.1, optional) datasets x, psi,
+                                        WH, WB, source; attrs frame, extrapolated_zones,
+                                        method, units_<dataset>
     /friction/hydraulic/runner{1,2}     attrs alpha, beta, alpha_std, beta_std
     /friction/emulator/runner{1,2}      datasets omega, tau, omega_im, tau_im, omega_pmsm,
                                         tau_pmsm, omega_fb, tau_fb; attrs alpha, beta,
@@ -22,6 +25,11 @@ for the full description)::
 Only ``/rig`` and ``/provenance`` are required; a stage group that is absent makes the bundle
 *incomplete* (a warning at build time, an error with ``--require-complete``), a stage group that
 is present must hold its required items and pass the physics checks of SPEC §5.
+
+Schema versions: 1.0 is the layout above without the four-quadrant groups; 1.1 adds them
+(issue #16). A bundle is written with the lowest version that describes it
+(:func:`schema_version_for`), so a bundle without four-quadrant tables is still 1.0, and every
+1.x bundle loads (a 1.0 bundle's ``tables[mode].four_quadrant`` is None).
 """
 
 from __future__ import annotations
@@ -36,6 +44,7 @@ from typing import Any
 import numpy as np
 
 from rptcal.bundle.canonical import values_equal
+from rptcal.bundle.four_quadrant_checks import four_quadrant_problems
 from rptcal.bundle.layout import (
     BUNDLE_SCHEMA,
     EXPECTED_GROUPS,
@@ -45,6 +54,7 @@ from rptcal.bundle.layout import (
     STAGE_GROUPS,
     TOP_GROUPS,
     dtc_group,
+    has_four_quadrant,
     split_group,
 )
 from rptcal.bundle.layout import read_rig as rig_from_bundle
@@ -58,6 +68,8 @@ from rptcal.tables.tableset import TABLE_DATASETS
 __all__ = [
     "SCHEMA",
     "SCHEMA_VERSION",
+    "SCHEMA_VERSION_BASE",
+    "schema_version_for",
     "MODES",
     "RUNNERS",
     "SETUPS",
@@ -76,7 +88,10 @@ __all__ = [
 ]
 
 SCHEMA = BUNDLE_SCHEMA
-SCHEMA_VERSION = "1.0"
+#: The newest schema version this rptcal writes and reads (1.1: four-quadrant tables).
+SCHEMA_VERSION = "1.1"
+#: The version of a bundle without four-quadrant tables.
+SCHEMA_VERSION_BASE = "1.0"
 ROOT_ATTRS = ("schema", "schema_version", "name", "version", "created", "creator",
               "creator_version", "git_revision", "parent_sha256", "content_sha256")
 DTC_REFERENCES = ("shaft", "airgap")
@@ -280,6 +295,17 @@ def _check_tables(rep: CheckReport, where: str, node: Node) -> None:
             rep.errors.append(f"{where}: stability limits [{_fmt(lo[i])}, {_fmt(hi[i])}] of line "
                               f"[{i}] lie outside the lambda grid [{_fmt(lam[0])}, "
                               f"{_fmt(lam[-1])}]")
+
+
+def schema_version_for(tree: Mapping[str, Node]) -> str:
+    """The lowest schema version that describes ``tree``: 1.1 with four-quadrant groups, else 1.0."""
+    return SCHEMA_VERSION if has_four_quadrant(tree) else SCHEMA_VERSION_BASE
+
+
+def _check_four_quadrant(rep: CheckReport, tree: Mapping[str, Node]) -> None:
+    """The four-quadrant groups (schema 1.1): :func:`rptcal.bundle.four_quadrant_checks.
+    four_quadrant_problems`."""
+    rep.errors += four_quadrant_problems(tree, SCHEMA_VERSION)
 
 
 def _check_friction_hydraulic(rep: CheckReport, where: str, node: Node) -> None:
@@ -515,6 +541,7 @@ def check_content(tree: Mapping[str, Node]) -> CheckReport:
             _check_inertia(rep, gp, node)
         else:
             _check_dtc(rep, gp, node)
+    _check_four_quadrant(rep, tree)
     _check_provenance(rep, tree)
     known_levels = {ROOT + "/".join(split_group(g)[:i]) for g in EXPECTED_GROUPS
                     for i in range(1, len(split_group(g)))}

@@ -24,8 +24,8 @@ _Fragment = output_option("Fragment to write (.h5).")
 
 
 @stage_command("build-tables", o.BuildTables,
-               ("cfd", "rig", "output", "zeta_tol", "zeta_step", "channels", "strict", "plot",
-                "json_out", "force"), help=(
+               ("cfd", "rig", "output", "zeta_tol", "zeta_step", "channels", "strict",
+                "four_quadrant", "plot", "json_out", "force"), help=(
 
     "Build the C_h and eta lookup tables and the stability limits, per mode and runner, from "
     "steady CFD runs (docs/formats.md; paper eq. 1-3, Fig. 4). Each file has a 'mode' column "
@@ -33,7 +33,10 @@ _Fragment = output_option("Fragment to write (.h5).")
     "either omega1, omega2, Q, h1, h2, tau1, tau2 (derived with the rig's R, A, rho, g) or "
     "lambda1, lambda2, zeta, Ch1, Ch2, eta1, eta2; runs with converged = false are excluded. Runs "
     "are grouped into zeta lines within --zeta-tol; a scattered set is resampled onto zeta lines "
-    "by Delaunay interpolation. Writes an HDF5 fragment of kind 'tables'. "
+    "by Delaunay interpolation. Runs outside the stability region (signed columns, or "
+    "region = 'four_quadrant'; docs/four-quadrant.md) give four-quadrant tables WH, WB over the "
+    "flow and speed-ratio angles, extended where no run lies (a warning names the zones). "
+    "Writes an HDF5 fragment of kind 'tables'. "
     "Example: rptcal build-tables datasets/cfd_runs.parquet --rig datasets/rig.toml "
     "-o build/tables.h5 --plot build/tables.png"))
 def _build_tables(

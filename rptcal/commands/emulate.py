@@ -185,6 +185,24 @@ def emulate(bundle: str | os.PathLike, *, scenario: str | os.PathLike,
     info(f"tracking vs the hydraulic-setup model: ω1 RMS {tr['omega1']['rms']:.3g} rad/s "
          f"(max {tr['omega1']['max']:.3g}), ω2 RMS {tr['omega2']['rms']:.3g} rad/s (max "
          f"{tr['omega2']['max']:.3g}), Q RMS {tr['Q']['rms']:.3g} m³/s")
+    trans = summary.get("transient")
+    if trans is not None:
+        a, z, e = trans["after"], trans["zero_crossings"], trans["end"]
+        what = f"after the trip at {trans['trip_at']:g} s" if trans["trip_at"] is not None \
+            else "from standstill"
+        crossed = ", ".join(f"{n} at {z[n]:.3g} s" for n in ("Q", "omega1", "omega2")
+                            if z[n] is not None) or "none"
+        info(f"{what}: ω1 RMS {a['omega1']['rms']:.3g} rad/s, ω2 RMS {a['omega2']['rms']:.3g} "
+             f"rad/s, Q RMS {100 * a['Q_rms_relative']:.3g} % of the initial flow; through zero: "
+             f"{crossed}; end ω1 {e['omega1']:.4g}, ω2 {e['omega2']:.4g} rad/s, "
+             f"Q {e['Q']:.4g} m³/s (hydraulic setup {e['omega1_ref_model']:.4g}, "
+             f"{e['omega2_ref_model']:.4g} rad/s, {e['Q_ref_model']:.4g} m³/s)")
+    if "extrapolated" in run.data:
+        share = float(np.mean(np.asarray(run.data["extrapolated"]) != 0))
+        if share:
+            warn(f"the operating point left every CFD run in {100 * share:.3g} % of the samples "
+                 "(the bundle's four-quadrant extension, a warning state: run column "
+                 "'extrapolated')")
     if summary["inertia"]:
         for r, v in summary["inertia"].items():
             info(f"{r}: inertia seen in the release {v['J_seen']:.4g} kg·m² vs J_a "

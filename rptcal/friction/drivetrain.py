@@ -42,12 +42,29 @@ def drivetrain_table(omega_im, tau_im, omega_pmsm, tau_pmsm) -> tuple[np.ndarray
     Notes
     -----
     Each table is piecewise linear, so their sum is piecewise linear with breakpoints at the union:
-    the returned table reproduces the sum exactly at every speed, extrapolation included.
+    the returned table reproduces the sum exactly at every speed, extrapolation included. When one
+    table covers both rotation directions and the other only ω ≥ 0, the one-sided table is
+    continued as an odd function, τ_f(−ω) = −τ_f(ω) (friction brakes in both directions, eq. 10;
+    issue #16), not extrapolated linearly across zero.
     """
     im = FrictionTable(omega_im, tau_im)
     pm = FrictionTable(omega_pmsm, tau_pmsm)
     omega = np.union1d(im.omega, pm.omega)
-    return omega, im(omega) + pm(omega)
+    if omega[0] < 0.0:
+        # one table measured in both directions, the other in one: the one-sided table is
+        # continued as an odd function (eq. 10 brakes in both directions, as the runtime reads a
+        # one-sided table), with its mirrored breakpoints so the sum stays exact
+        for t in (im, pm):
+            if t.omega[0] >= 0.0:
+                omega = np.union1d(omega, -t.omega[t.omega > 0.0])
+    return omega, _odd_continued(im, omega) + _odd_continued(pm, omega)
+
+
+def _odd_continued(table: FrictionTable, omega: np.ndarray) -> np.ndarray:
+    """``table(ω)``, and for a table measured at ω ≥ 0 only ``−table(−ω)`` at ω < 0 [N·m]."""
+    if table.omega[0] >= 0.0 and omega[0] < 0.0:
+        return np.where(omega < 0.0, -table(-omega), table(omega))
+    return table(omega)
 
 
 class DrivetrainFitError(ComputationError):

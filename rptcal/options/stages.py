@@ -219,6 +219,11 @@ class BuildTables(_Checked):
     channels: Path | None = _channels("the file's column names")
     strict: bool = option(False, flags=("--strict",), annotation=bool, kind="bool",
                           help="Reject duplicated operating points instead of averaging them.")
+    four_quadrant: bool = option(
+        False, flags=("--four-quadrant",), annotation=bool, kind="bool",
+        help="Also write four-quadrant tables WH, WB over (x, psi) when the set has no "
+        "four-quadrant runs (from the C_h/eta tables of both modes and an extension); with "
+        "four-quadrant runs they are always written.")
 
 
 @dataclass(frozen=True)

@@ -17,6 +17,7 @@ Functions take a :class:`rptcal.runtime.run.Run` and return a matplotlib
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping, Sequence
 
 import numpy as np
@@ -71,7 +72,8 @@ def flow_floor_note(run) -> dict | None:
 
     The emulator's flow model holds Q at a tiny positive floor
     (:data:`rptcal.runtime.rpt.Q_FLOOR`) instead of reversing it; there λ = R·ω/(Q/A) reads
-    10⁵ or more, far outside every table.
+    10⁵ or more, far outside every table. A run whose emulated flow does reverse (the
+    four-quadrant emulator of issue #16) has no such floor: None.
 
     Parameters
     ----------
@@ -90,12 +92,16 @@ def flow_floor_note(run) -> dict | None:
 
     q = np.asarray(run["Q"], dtype=float)
     t = np.asarray(run["t"], dtype=float)
+    if np.any(q < -2.0 * Q_FLOOR):
+        return None     # the emulated flow reverses (issue #16): no floor holds it
     at = q <= 2.0 * Q_FLOOR
     if not np.any(at):
         return None
     k = int(np.flatnonzero(at)[0])
-    lam = max(float(np.nanmax(np.abs(run["lambda1"][at]))),
-              float(np.nanmax(np.abs(run["lambda2"][at]))))
+    lams = np.abs(np.concatenate([np.asarray(run["lambda1"], dtype=float)[at],
+                                  np.asarray(run["lambda2"], dtype=float)[at]]))
+    lams = lams[np.isfinite(lams)]
+    lam = float(lams.max()) if lams.size else math.nan    # NaN: λ undefined there
     fault = bool(np.any(np.asarray(run["fault"])[at] != 0))
     released = run.release_at is not None and t[k] >= run.release_at
     dt = float(np.median(np.diff(t))) if t.size > 1 else 0.0

@@ -25,6 +25,20 @@ def tables_figure(bundle) -> Figure | None:
                        limits=True)
 
 
+def four_quadrant_figures(bundle) -> dict[str, tuple[Figure, tuple[str, ...]]]:
+    """Per mode with four-quadrant tables: their figure and the zones they extend (issue #16)."""
+    from rptcal.report.four_quadrant_plot import plot_four_quadrant
+
+    out: dict[str, tuple[Figure, tuple[str, ...]]] = {}
+    if not has_tables(bundle.tree):
+        return out
+    for mode in bundle.tables:
+        fq = bundle.tables[mode].four_quadrant
+        if fq is not None:
+            out[mode] = (plot_four_quadrant(None, fq, mode), tuple(fq.extrapolated_zones))
+    return out
+
+
 def friction_figure(bundle) -> Figure | None:
     """Fig. 6 analogue: plateau means with error bars and the friction models of both setups."""
     from rptcal.report.friction_plot import FrictionSeries
@@ -164,3 +178,29 @@ def run_figures(bundle, run, name: str) -> dict[str, Figure]:
             fid["frequency_response"], run.J_a,
             title=f"{name}: apparent inertia and damping against frequency")
     return figs
+
+
+def four_quadrant_of(bundle, mode: str | None):
+    """The bundle's four-quadrant tables of ``mode`` (:class:`rptcal.tables.four_quadrant.
+    FourQuadrant`), or None (no mode, no tables, or a bundle of schema 1.0 without them)."""
+    if mode is None or not has_tables(bundle.tree):
+        return None
+    mode_tables = bundle.tables.get(mode)
+    return getattr(mode_tables, "four_quadrant", None) if mode_tables is not None else None
+
+
+def transient_figures(bundle, run, name: str) -> dict[str, Figure]:
+    """The figures of a run through zero speed or flow (issue #16): ``transient`` (speeds, flow,
+    torques, heads over time, with the rig's drive limit) and ``path`` (the operating point over
+    the four-quadrant characteristic, over WH of runner 1 when the bundle holds the tables).
+    """
+    from rptcal.report.transient_plot import plot_operating_path, plot_transient, run_mode
+
+    rig = bundle.rig
+    mode = run_mode(run)
+    return {"transient": plot_transient(run, rig=rig, title=f"{name}: speeds, flow, torques and "
+                                                              "heads through zero"),
+            "path": plot_operating_path(run, rig, four_quadrant=four_quadrant_of(bundle, mode),
+                                        mode=mode, title=f"{name}: operating point over the "
+                                        "four-quadrant characteristic"
+                                        + (f" ({mode} frame)" if mode else ""))}

@@ -111,6 +111,13 @@ def _tables_section(bundle, figs: EmbeddedFigures) -> tuple[str, str, str]:
                          "own λ), one line per ζ; markers: each line's own points (its ends "
                          "and bends, the CFD runs it was built from); black triangles joined "
                          "by a dashed line: the stability limits λ_min, λ_max per ζ.")
+    for mode, (fig, zones) in F.four_quadrant_figures(bundle).items():
+        body += figs.add(
+            fig, f"four_quadrant_{mode}",
+            f"{mode.capitalize()} mode, four-quadrant characteristics (docs/four-quadrant.md): "
+            "WH (head) and WB (torque) of each runner over the flow angle x and the speed-ratio "
+            "angle ψ, in the mode's frame; h = N²·WH/(2g), τ_h = ρ·A·R·N²·WB. Hatched: extended "
+            f"beyond every CFD run (zones with extension: {', '.join(zones) or 'none'}).")
     return ("tables", "C_h / η tables (Fig. 4)", body or "<p>No tables.</p>")
 
 

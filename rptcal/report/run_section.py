@@ -38,6 +38,7 @@ def run_section(bundle, path: Path, figs_out: EmbeddedFigures, bases: Sequence[P
     from rptcal.friction import LinearFriction
     from rptcal.report.emulate_plot import FILTER_WINDOW, flow_floor_note
     from rptcal.report.figures import run_figures
+    from rptcal.report.transient_plot import transient_reasons
     from rptcal.runtime.run import Run
 
     J_a = friction_a = None
@@ -129,5 +130,34 @@ def run_section(bundle, path: Path, figs_out: EmbeddedFigures, bases: Sequence[P
                                        "the hydraulic setup, with J_a ± 5 %")):
         if figs.get(key) is not None:
             parts.append(figs_out.add(figs[key], f"{name}_{key}", caption, notes.get(key, "")))
+    if transient_reasons(run):
+        parts.append(_transient_part(bundle, run, name, figs_out))
     return "".join(parts)
+
+
+def _transient_part(bundle, run, name: str, figs_out: EmbeddedFigures) -> str:
+    """The two figures of a run through zero speed or flow, with what the run is (issue #16)."""
+    from rptcal.report.figures import four_quadrant_of, transient_figures
+    from rptcal.report.transient_plot import run_mode, transient_caption, transient_summary
+
+    figs = transient_figures(bundle, run, name)
+    summary = transient_caption(transient_summary(run))
+    background = ("over the head coefficient WH of runner 1 of the bundle's four-quadrant "
+                  "tables (h = N²·WH/(2g); hatched: the tables' extension beyond every CFD run)"
+                  if four_quadrant_of(bundle, run_mode(run)) is not None else
+                  "(the bundle holds no four-quadrant tables, so no characteristic is drawn "
+                  "beneath it)")
+    return (figs_out.add(figs["transient"], f"{name}_transient",
+                         "Through zero: (a) speeds, emulated (solid), hydraulic-setup reference "
+                         "model (dotted) and speed references (dashed); (b) flow rate; (c) "
+                         "hydraulic torques τ_h, drive setpoints τ̂*_r and AF-PMSM torques τ_m "
+                         "(braking positive) with the drive limit; (d) heads h1, h2 and h1 + h2 "
+                         "against the fallhead. Shaded: the four-quadrant lookup used table "
+                         "nodes beyond every CFD run (extrapolated, a warning state).", summary)
+            + figs_out.add(figs["path"], f"{name}_path",
+                           "The operating point's direction over time (colour: time), x = "
+                           "atan2(Q/A, R·√(ω1² + ω2²)) against ψ = atan2(ω2, ω1), in the mode's "
+                           "frame, " + background + ". Solid line x = 0: zero flow; dashed ψ = "
+                           "±90°: ω1 = 0; dotted ψ = 0°, ±180°: ω2 = 0; the normal zone (the "
+                           "C_h/η tables' stability region) is x > 0, 0° < ψ < 90°."))
 

@@ -36,12 +36,14 @@ from rptcal.integrator import kernel
 from rptcal.runtime.lookup import Pack
 from rptcal.runtime.rpt import (
     R_AREA,
+    R_G,
     R_RADIUS,
     R_TAB1,
     R_TURBINE,
     RPT_BASE,
     RPT_SIZE,
     _flow_limits,
+    has_four_quadrant,
     heads,
     operating_point,
     pack_rpt,
@@ -73,7 +75,9 @@ C_KMINOR = 5         # Σk/(2·g·A_1²), minor losses [s²/m⁵]
 C_NSEG = 6           # number of segments
 C_SEG = 7            # offset of the segment data, 4 values each (see pack_conduit)
 C_NU = 8             # kinematic viscosity [m²/s]
-CON_SIZE = 10
+C_KQ_REV = 9         # C_KQ for reverse flow (entrance and exit losses swapped) [s²/m⁵]
+C_KMINOR_REV = 10    # C_KMINOR for reverse flow [s²/m⁵]
+CON_SIZE = 12
 #: Size of the fixed RPT + conduit blocks at the start of every runtime parameter buffer.
 HYDRAULIC_SIZE = CON_BASE + CON_SIZE
 
@@ -101,17 +105,21 @@ def pack_conduit(pack: Pack, rig, fallhead: float) -> None:
         raise InputError(f"fallhead = {fallhead!r}: must be a finite number ≥ 0 m")
     segs = [(float(s.length), float(s.diameter)) for s in c.segments]
     area1 = 0.25 * math.pi * segs[0][1] ** 2
-    k_minor = math.fsum(float(k) for k in (c.minor_losses or {}).values())
-    kminor = k_minor / (2.0 * g * area1**2)
+    k_fwd, k_rev = hydraulics.minor_loss_sums(c.minor_losses or {})
+    kminor = k_fwd / (2.0 * g * area1**2)
+    kminor_rev = k_rev / (2.0 * g * area1**2)
     data = []
     kq = kminor
+    kq_rev = kminor_rev
     for length, diameter in segs:
         area = 0.25 * math.pi * diameter**2
         coef = length / (diameter * 2.0 * g)          # f·coef·v|v| is eq. (4) of the segment
         rr = float(c.roughness) / diameter
         data += [coef, area, diameter, rr]
         if c.friction_factor == "rough":
-            kq += float(hydraulics.colebrook_rough(rr)) * coef / area**2
+            friction = float(hydraulics.colebrook_rough(rr)) * coef / area**2
+            kq += friction
+            kq_rev += friction
     b = CON_BASE
     pack.set(b + C_FALLHEAD, fallhead)
     pack.set(b + C_INERTANCE, c.inertance(g))
@@ -122,6 +130,8 @@ def pack_conduit(pack: Pack, rig, fallhead: float) -> None:
     pack.set(b + C_NSEG, len(segs))
     pack.set(b + C_SEG, pack.append(data))
     pack.set(b + C_NU, float(rig.machine.nu))
+    pack.set(b + C_KQ_REV, kq_rev)
+    pack.set(b + C_KMINOR_REV, kminor_rev)
 
 
 def pack_hydraulics(pack: Pack, rig, mode: str, fallhead: float, mode_tables) -> None:
@@ -178,7 +188,8 @@ def colebrook_white_factor(Re, rr):
 
 @kernel
 def head_loss(P, Q):
-    """Conduit head loss at flow Q, eq. (4)–(6), signed like Q.
+    """Conduit head loss at flow Q, eq. (4)–(6), signed like Q (the entrance and exit losses
+    swap in reverse flow, :func:`rptcal.hydraulics.minor_loss_sums`).
 
     Parameters
     ----------
@@ -193,9 +204,10 @@ def head_loss(P, Q):
         h_loss [m].
     """
     b = CON_BASE
+    rev = Q < 0.0
     if P[b + C_COLEBROOK] < 0.5:
-        return P[b + C_KQ] * Q * abs(Q)
-    total = P[b + C_KMINOR] * Q * abs(Q)
+        return P[b + (C_KQ_REV if rev else C_KQ)] * Q * abs(Q)
+    total = P[b + (C_KMINOR_REV if rev else C_KMINOR)] * Q * abs(Q)
     nu = P[b + C_NU]
     o = int(P[b + C_SEG])
     for s in range(int(P[b + C_NSEG])):
@@ -249,6 +261,33 @@ def water_column_derivative(t, S, xo, P, do):
 @kernel
 def quasi_static_flow(P, omega1, omega2, q_guess):
     """Flow rate with ``H_drive(Q) = h_loss(Q)`` at fixed speeds: a solve that never fails.
+
+    The solve inside the stability limits (:func:`limited_flow`); where it finds no root there
+    and the buffer has four-quadrant tables, :func:`four_quadrant_flow` (signed Q).
+
+    Parameters
+    ----------
+    P : buffer
+        Parameter buffer.
+    omega1, omega2 : float
+        Runner speeds [rad/s].
+    q_guess : float
+        Warm start, e.g. the previous flow [m³/s].
+
+    Returns
+    -------
+    (float, bool)
+        Q [m³/s] (always finite) and whether it is a root at a described point.
+    """
+    q, ok = limited_flow(P, omega1, omega2, q_guess)
+    if ok or not has_four_quadrant(P):
+        return q, ok
+    return four_quadrant_flow(P, omega1, omega2, q_guess)
+
+
+@kernel
+def limited_flow(P, omega1, omega2, q_guess):
+    """Flow rate with ``H_drive(Q) = h_loss(Q)`` inside the stability limits: never fails.
 
     The root is bracketed by the flow range in which both runners are inside their stability
     limits and refined by the Illinois variant of regula falsi, first in a narrow bracket around
@@ -308,7 +347,13 @@ def quasi_static_flow(P, omega1, omega2, q_guess):
             return a, True
         if fc == 0.0:
             return c, True
-    # Illinois iteration on [a, c], f(a)·f(c) < 0 (a < c); returns the last iterate
+    return _illinois(P, a, fa, c, fc, omega1, omega2), True
+
+
+@kernel
+def _illinois(P, a, fa, c, fc, omega1, omega2):
+    """The root of the flow balance in [a, c], f(a)·f(c) < 0 (a < c), by the Illinois variant of
+    regula falsi; returns the last iterate [m³/s]."""
     side = 0
     x = 0.5 * (a + c)
     for _ in range(_MAX_SOLVE):
@@ -318,7 +363,7 @@ def quasi_static_flow(P, omega1, omega2, q_guess):
             x = 0.5 * (a + c)
         fx, ix = flow_balance(P, x, omega1, omega2)
         if fx == 0.0:
-            return x, True
+            return x
         if fx * fc > 0.0:
             c, fc = x, fx
             if side == -1:
@@ -329,9 +374,53 @@ def quasi_static_flow(P, omega1, omega2, q_guess):
             if side == 1:
                 fc = 0.5 * fc
             side = 1
-        if abs(c - a) <= 1e-13 * c or abs(x - x_old) <= 1e-15 * x:
+        if abs(c - a) <= 1e-13 * max(abs(a), abs(c)) or abs(x - x_old) <= 1e-15 * abs(x):
             break
-    return x, True
+    return x
+
+
+@kernel
+def four_quadrant_flow(P, omega1, omega2, q_guess):
+    """Steady flow ``H_drive(Q) = h_loss(Q)`` at fixed speeds with the four-quadrant model.
+
+    Q is signed; from ``q_guess`` (0 when not finite) the bracket grows in the direction the
+    water column would move (the sign of the balance, dQ/dt ∝ H_drive − h_loss), so the root
+    found is the one the rigid water column settles to from there, then Illinois refines it.
+
+    Returns
+    -------
+    (float, bool)
+        Q [m³/s] and whether a root was bracketed at a described point.
+    """
+    q0 = q_guess if math.isfinite(q_guess) else 0.0
+    f0, ok0 = flow_balance(P, q0, omega1, omega2)
+    if f0 == 0.0 or not math.isfinite(f0):
+        return q0, ok0 and math.isfinite(f0)
+    b = RPT_BASE
+    speed = math.sqrt(omega1 * omega1 + omega2 * omega2)
+    step = 0.05 * P[b + R_AREA] * P[b + R_RADIUS] * (speed if speed > 1.0 else 1.0)
+    sign = 1.0 if f0 > 0.0 else -1.0
+    # no flow faster than 100× the free-fall velocity of the fallhead (or of 1 m): beyond, the
+    # characteristic has no balance (a corrupt table); keep the warm start and say so
+    dh = P[CON_BASE + C_FALLHEAD]
+    q_cap = 100.0 * P[b + R_AREA] * math.sqrt(2.0 * P[b + R_G] * (dh if dh > 1.0 else 1.0))
+    a, fa = q0, f0
+    for _ in range(_MAX_SOLVE):
+        c = a + sign * step
+        if abs(c) > q_cap:
+            return q0, False
+        fc, okc = flow_balance(P, c, omega1, omega2)
+        if not math.isfinite(fc):
+            return a, False
+        if fc == 0.0:
+            return c, okc
+        if fc * fa < 0.0:
+            if c < a:
+                return _illinois(P, c, fc, a, fa, omega1, omega2), okc
+            return _illinois(P, a, fa, c, fc, omega1, omega2), okc
+        a, fa = c, fc
+        step = 2.0 * step
+    return a, False
 
 
 class HydraulicSystem:
@@ -384,6 +473,7 @@ class HydraulicSystem:
         r = operating_point(self.P, float(Q), float(omega1), float(omega2))
         out: dict = {n: float(v) for n, v in zip(names, r[:11], strict=True)}
         out["inside"] = bool(r[11])
+        out["extrapolated"] = bool(r[12])
         return out
 
     def flow_limits(self, omega1: float, omega2: float) -> tuple[float, float]:

@@ -22,7 +22,7 @@ Kernels (:func:`rptcal.integrator.kernel`) on floats and the parameter buffer.
 from __future__ import annotations
 
 from rptcal.integrator import kernel
-from rptcal.runtime.lookup import lookup1d, lookup2d
+from rptcal.runtime.lookup import lookup1d, lookup2d_odd
 
 __all__ = ["linear_friction", "friction_table_torque", "runner_torque", "model_following_torque",
            "calibrated_setpoint"]
@@ -137,6 +137,9 @@ def model_following_torque(tau_h, J_a, J_b, tau_load, tau_fb, tau_fa):
 def calibrated_setpoint(P, o, tau_r, omega):
     """The DTC-calibrated setpoint τ̂* = cal(τ_r, ω) (paper §4.2); ``o < 0``: no calibration.
 
+    A map measured in the forward direction only is mirrored into reverse rotation: the drive's
+    error is odd, e(τ, −ω) = −e(−τ, ω), so cal(τ, −ω) = −cal(−τ, ω).
+
     Parameters
     ----------
     P : buffer
@@ -155,4 +158,4 @@ def calibrated_setpoint(P, o, tau_r, omega):
     """
     if o < 0:
         return tau_r
-    return lookup2d(P, o, tau_r, omega)
+    return lookup2d_odd(P, o, tau_r, omega)

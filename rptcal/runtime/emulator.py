@@ -77,13 +77,16 @@ __all__ = [
 EmulatorState = namedtuple(
     "EmulatorState",
     ["Q", "lambda1", "lambda2", "zeta", "Ch1", "Ch2", "eta1", "eta2", "h1", "h2", "tau_h1",
-     "tau_h2", "tau_r1", "tau_r2", "domega1", "domega2", "inside", "fault"])
+     "tau_h2", "tau_r1", "tau_r2", "domega1", "domega2", "inside", "fault", "extrapolated"])
 EmulatorState.__doc__ = """The emulator's state after a step (SPEC §6), all SI.
 
 Q [m³/s]; lambda1, lambda2, zeta [-]; Ch1, Ch2 [-]; eta1, eta2 [-]; h1, h2 [m]; tau_h1, tau_h2
 (eq. 3) [N·m]; tau_r1, tau_r2 (eq. 9, before the DTC map) [N·m]; domega1, domega2 (filtered dω/dt)
-[rad/s²]; inside (both runners inside the stability limits) [bool]; fault (latched fault code of
-:mod:`rptcal.runtime.safety`, 0 when healthy) [int]. After a non-finite input the model values are
+[rad/s²]; inside (the operating point is described: both runners inside the stability limits,
+or covered by the bundle's four-quadrant tables) [bool]; fault (latched fault code of
+:mod:`rptcal.runtime.safety`, 0 when healthy) [int]; extrapolated (the warning state: the
+four-quadrant lookup used nodes that ``build-tables`` extended beyond every CFD run) [bool].
+After a non-finite input the model values are
 those of the last valid step."""
 
 _new_state = tuple.__new__

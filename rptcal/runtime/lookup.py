@@ -21,7 +21,7 @@ arrays are stored as floats):
 * axis: ``[n, x0, 1/h, m, off_x, off_acc, off_inv]`` with ``x`` the n breakpoints, ``inv`` the
   n − 1 inverse interval lengths and ``acc`` the m acceleration cells of width h;
 * 1-D table: ``[off_axis, off_y, off_slope, odd]``;
-* 2-D table: ``[off_axis_x, off_axis_y, off_v]``, ``v`` row-major (n_x × n_y).
+* 2-D table: ``[off_axis_x, off_axis_y, off_v, odd]``, ``v`` row-major (n_x × n_y).
 """
 
 from __future__ import annotations
@@ -31,7 +31,8 @@ import numpy as np
 from rptcal.errors import InputError
 from rptcal.integrator import kernel, kernel_buffer
 
-__all__ = ["Pack", "pack_axis", "pack_table1d", "pack_table2d", "locate", "lookup1d", "lookup2d"]
+__all__ = ["Pack", "pack_axis", "pack_table1d", "pack_table2d", "locate", "lookup1d", "lookup2d",
+           "lookup2d_odd"]
 
 # axis block
 A_N = 0
@@ -143,8 +144,12 @@ def pack_table1d(pack: Pack, x, y, name: str = "table", *, odd: bool = False) ->
     return o
 
 
-def pack_table2d(pack: Pack, x, y, values, name: str = "table") -> int:
+def pack_table2d(pack: Pack, x, y, values, name: str = "table", *, odd: bool = False) -> int:
     """Append a 2-D table (bilinear inter- and extrapolation); returns its block offset.
+
+    With ``odd`` the block is flagged for :func:`lookup2d_odd`: a map measured in one rotation
+    direction (second axis ≥ 0) that is odd, ``v(x, −y) = −v(−x, y)`` (the DTC error and
+    calibration maps, issue #16).
 
     Parameters
     ----------
@@ -162,7 +167,8 @@ def pack_table2d(pack: Pack, x, y, values, name: str = "table") -> int:
     v = np.asarray(values, dtype=float)
     if v.shape != (xs.size, ys.size) or not np.all(np.isfinite(v)):
         raise InputError(f"{name}: values must be finite with shape ({xs.size}, {ys.size})")
-    o = pack.append(np.zeros(3))
+    o = pack.append(np.zeros(4))
+    pack.set(o + 3, 1.0 if odd else 0.0)
     pack.set(o, pack_axis(pack, xs, name))
     pack.set(o + 1, pack_axis(pack, ys, name))
     pack.set(o + 2, pack.append(v))
@@ -255,3 +261,15 @@ def lookup2d(P, o, x, y):
     a = P[v] + (P[v + 1] - P[v]) * fy
     b = P[v + ny] + (P[v + ny + 1] - P[v + ny]) * fy
     return a + (b - a) * fx
+
+
+@kernel
+def lookup2d_odd(P, o, x, y):
+    """:func:`lookup2d`, mirrored for y < 0 when the block is flagged odd: ``−v(−x, −y)``.
+
+    A map measured at y ≥ 0 only (the rotation speed of a DTC map) is continued into the other
+    direction by its symmetry, not extrapolated across zero.
+    """
+    if y < 0.0 and P[o + 3] > 0.5:
+        return -lookup2d(P, o, -x, -y)
+    return lookup2d(P, o, x, y)

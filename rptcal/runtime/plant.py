@@ -51,7 +51,7 @@ from rptcal.integrator import kernel, rk4_kernel
 from rptcal.interp import interp_linear
 from rptcal.runtime.conduit import C_INERTANCE, C_WATER_INERTIA, CON_BASE, head_loss, quasi_static_flow
 from rptcal.runtime.correction import friction_table_torque, linear_friction
-from rptcal.runtime.lookup import Pack, lookup2d, pack_table2d
+from rptcal.runtime.lookup import Pack, lookup2d_odd, pack_table2d
 from rptcal.runtime.rpt import R_TURBINE, RPT_BASE, operating_point
 from rptcal.runtime.step import EMULATOR_SIZE, ES_SIZE, _friction_table
 
@@ -436,7 +436,7 @@ def pack_plant(pack: Pack, rig: EmulatorRig, controllers: tuple[SpeedController,
         emap = rig.error_map[i]
         pack.set(b + se, -1.0 if emap is None else
                  pack_table2d(pack, emap.tau_set_meas, emap.omega_meas, emap.error,
-                              f"{r} DTC error map"))
+                              f"{r} DTC error map", odd=bool(np.min(emap.omega_meas) >= 0.0)))
         im = rig.friction_im[i]
         pack.set(b + si, -1.0 if im is None else _friction_table(pack, im, f"{r} IM friction"))
     pack.set(b + PL_LAG1, rig.lag(0))
@@ -553,7 +553,7 @@ def drive_response(P, o_err, o_im, tau_set, omega):
     (the IM friction acts apart, in :func:`plant_derivative`).
     """
     if o_err >= 0:
-        return tau_set + lookup2d(P, o_err, tau_set, omega)
+        return tau_set + lookup2d_odd(P, o_err, tau_set, omega)
     if o_im >= 0 and P[PLANT_BASE + PL_AIRGAP] < 0.5:
         return tau_set - friction_table_torque(P, o_im, omega)
     return tau_set

@@ -37,6 +37,7 @@ from rptcal.conventions import MODES
 from rptcal.errors import InputError
 from rptcal.integrator import kernel
 from rptcal.runtime.lookup import A_INV, A_N, A_XS, Pack, locate, pack_axis
+from rptcal.runtime.rpt4q import four_quadrant_point, pack_four_quadrant_table
 from rptcal.tables.fill import empty_line, fill_lines
 
 __all__ = [
@@ -49,6 +50,7 @@ __all__ = [
     "heads",
     "operating_point",
     "hydraulic_torque",
+    "has_four_quadrant",
 ]
 
 # --- the RPT block of the parameter buffer (at RPT_BASE) ------------------------------------------
@@ -63,7 +65,9 @@ R_TAB2 = 6         # offset of runner 2's table block
 R_OMEGA_MIN = 7    # |ω| below which ω is replaced by ±R_OMEGA_MIN in divisions [rad/s]
 R_ETA_MIN = 8      # lower bound of η in eq. (3) [-]
 R_Q_MIN = 9        # lower bound of Q in eq. (2) [m³/s]
-RPT_SIZE = 10
+R_FQ1 = 10         # offset of runner 1's four-quadrant block (−1: the bundle has none)
+R_FQ2 = 11         # offset of runner 2's four-quadrant block (−1: none)
+RPT_SIZE = 12
 
 #: |ω| floor of the divisions ω2/ω1 and ρgQhη/ω [rad/s]; far below any operating speed.
 OMEGA_FLOOR = 1e-3
@@ -153,6 +157,11 @@ def pack_rpt(pack: Pack, machine, mode: str, mode_tables) -> None:
     pack.set(b + R_Q_MIN, Q_FLOOR)
     pack.set(b + R_TAB1, pack_runner_table(pack, mode_tables.runner1, f"{mode} runner1"))
     pack.set(b + R_TAB2, pack_runner_table(pack, mode_tables.runner2, f"{mode} runner2"))
+    fq = getattr(mode_tables, "four_quadrant", None)
+    pack.set(b + R_FQ1, -1.0 if fq is None else
+             pack_four_quadrant_table(pack, fq.runner1, f"{mode} runner1"))
+    pack.set(b + R_FQ2, -1.0 if fq is None else
+             pack_four_quadrant_table(pack, fq.runner2, f"{mode} runner2"))
 
 
 @kernel
@@ -308,52 +317,103 @@ def hydraulic_torque(P, Q, h, eta, omega):
 
 
 @kernel
+def has_four_quadrant(P):
+    """Whether the buffer holds four-quadrant tables (a bundle of schema ≥ 1.1)."""
+    return P[RPT_BASE + R_FQ1] >= 0.0
+
+
+@kernel
+def _four_quadrant(P, Q, omega1, omega2):
+    """h1, h2 [m], τ_h1, τ_h2 [N·m], extrapolated, described from the four-quadrant tables."""
+    b = RPT_BASE
+    return four_quadrant_point(P, int(P[b + R_FQ1]), int(P[b + R_FQ2]), Q, omega1, omega2,
+                               P[b + R_RADIUS], P[b + R_AREA], P[b + R_RHO], P[b + R_G])
+
+
+@kernel
 def heads(P, Q, omega1, omega2):
     """Net heads of both runners at (Q, ω1, ω2): eq. (2) → tables → eq. (1) inverted.
+
+    Inside the stability limits (or without four-quadrant tables) from the C_h tables; outside
+    them from the four-quadrant tables (:mod:`rptcal.runtime.rpt4q`), with Q and ω signed.
 
     Parameters
     ----------
     P, Q, omega1, omega2
-        As for :func:`operating_point`: the parameter buffer, the flow rate [m³/s] (floored at a
-        tiny positive value) and the runner speeds [rad/s].
+        As for :func:`operating_point`: the parameter buffer, the flow rate [m³/s] and the runner
+        speeds [rad/s].
 
     Returns
     -------
     (float, float, bool)
-        h1, h2 [m] and whether both runners are inside their stability limits.
+        h1, h2 [m] and whether the point is described: inside both runners' stability limits,
+        or covered by the four-quadrant tables.
     """
     q, cm, lam1, lam2, zeta, ch1, ch2, eta1, eta2, inside = _coefficients(P, Q, omega1, omega2)
-    dyn = 0.5 * cm * cm / P[RPT_BASE + R_G]
-    return ch1 * dyn, ch2 * dyn, inside
+    if inside or not has_four_quadrant(P):
+        dyn = 0.5 * cm * cm / P[RPT_BASE + R_G]
+        return ch1 * dyn, ch2 * dyn, inside
+    h1, h2, t1, t2, ext, ok = _four_quadrant(P, Q, omega1, omega2)
+    return h1, h2, ok
+
+
+@kernel
+def _ratio(a, b):
+    """a/b, NaN when b = 0 (a reported quantity that does not exist there)."""
+    if b == 0.0:
+        return math.nan
+    return a / b
 
 
 @kernel
 def operating_point(P, Q, omega1, omega2):
     """The QSS RPT model at one instant: λ, ζ → C_h, η → h, τ_h of both runners.
 
+    Inside both runners' stability limits, or when the buffer has no four-quadrant tables, the
+    C_h, η tables (eq. 1–3; outside the limits held at the boundary, Q floored at a tiny positive
+    value). Otherwise the four-quadrant tables (:mod:`rptcal.runtime.rpt4q`) with Q and ω
+    signed; λ, ζ, C_h and η are then reported as derived from h and τ_h (NaN where they do
+    not exist: λ and C_h at Q = 0, ζ at ω1 = 0, η where h·Q·ω = 0).
+
     Parameters
     ----------
     P : buffer
         Parameter buffer (RPT block and tables).
     Q : float
-        Flow rate, > 0 in the direction of the mode; floored at a tiny positive value [m³/s].
+        Flow rate, > 0 in the direction of the mode [m³/s].
     omega1, omega2 : float
         Runner speeds [rad/s].
 
     Returns
     -------
     tuple
-        ``(lambda1, lambda2, zeta, Ch1, Ch2, eta1, eta2, h1, h2, tau_h1, tau_h2, inside)``:
-        λ [-], ζ [-], C_h [-], η [-], h [m] (eq. 1), τ_h [N·m] (eq. 3), and whether both runners
-        are inside their stability limits.
+        ``(lambda1, lambda2, zeta, Ch1, Ch2, eta1, eta2, h1, h2, tau_h1, tau_h2, described,
+        extrapolated)``: λ [-], ζ [-], C_h [-], η [-], h [m] (eq. 1), τ_h [N·m] (eq. 3);
+        whether the point is described (inside both runners' stability limits, or covered by
+        the four-quadrant tables) and whether the four-quadrant lookup used an extension node.
     """
     q, cm, lam1, lam2, zeta, ch1, ch2, eta1, eta2, inside = _coefficients(P, Q, omega1, omega2)
-    dyn = 0.5 * cm * cm / P[RPT_BASE + R_G]
-    h1 = ch1 * dyn
-    h2 = ch2 * dyn
-    t1 = hydraulic_torque(P, q, h1, eta1, omega1)
-    t2 = hydraulic_torque(P, q, h2, eta2, omega2)
-    return lam1, lam2, zeta, ch1, ch2, eta1, eta2, h1, h2, t1, t2, inside
+    b = RPT_BASE
+    if inside or not has_four_quadrant(P):
+        dyn = 0.5 * cm * cm / P[b + R_G]
+        h1 = ch1 * dyn
+        h2 = ch2 * dyn
+        t1 = hydraulic_torque(P, q, h1, eta1, omega1)
+        t2 = hydraulic_torque(P, q, h2, eta2, omega2)
+        return lam1, lam2, zeta, ch1, ch2, eta1, eta2, h1, h2, t1, t2, inside, False
+    h1, h2, t1, t2, ext, ok = _four_quadrant(P, Q, omega1, omega2)
+    c = Q / P[b + R_AREA]
+    R = P[b + R_RADIUS]
+    dyn = 0.5 * c * c / P[b + R_G]
+    power = P[b + R_RHO] * P[b + R_G] * Q
+    if P[b + R_TURBINE] > 0.5:
+        eta1 = _ratio(t1 * omega1, power * h1)
+        eta2 = _ratio(t2 * omega2, power * h2)
+    else:
+        eta1 = _ratio(power * h1, -t1 * omega1)
+        eta2 = _ratio(power * h2, -t2 * omega2)
+    return (_ratio(R * omega1, c), _ratio(R * omega2, c), _ratio(omega2, omega1),
+            _ratio(h1, dyn), _ratio(h2, dyn), eta1, eta2, h1, h2, t1, t2, ok, ext)
 
 
 @kernel

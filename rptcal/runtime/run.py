@@ -42,8 +42,14 @@ RUN_COLUMNS = ("t", "omega_ref1", "omega_ref2", "omega1", "omega2", "domega1", "
                "lambda1", "lambda2", "zeta", "Ch1", "Ch2", "eta1", "eta2", "h1", "h2", "tau_h1",
                "tau_h2", "tau_r1", "tau_r2", "tau_set1", "tau_set2", "tau_m1", "tau_m2", "fault",
                "omega1_ref_model", "omega2_ref_model", "Q_ref_model")
+#: Extras beyond SPEC §6 (an older run file may lack them): the sensor torques, the excitation, the
+#: reference model's torques and ``extrapolated``, the warning state (1: the four-quadrant lookup
+#: used nodes that ``build-tables`` extended beyond every CFD run, issue #16).
 EXTRA_COLUMNS = ("tau1", "tau2", "excitation", "tau_h1_ref_model", "tau_h2_ref_model",
-                 "tau_m1_ref_model", "tau_m2_ref_model")
+                 "tau_m1_ref_model", "tau_m2_ref_model", "extrapolated")
+#: Columns stored as integers: the fault code and the warning state (1: the four-quadrant lookup
+#: used nodes beyond every CFD run, issue #16).
+_INTEGER_COLUMNS = ("fault", "extrapolated")
 #: Relative change of a reference below which it counts as constant (reading a run file).
 _CONST_RTOL = 1e-9
 #: The coast-down of eq. (11) ends at this fraction of the release speed (or the end of the run).
@@ -137,7 +143,7 @@ class Run:
         frame = {}
         for c in cols:
             v = np.asarray(self.data[c])
-            frame[c] = v.astype(np.int64) if c == "fault" else v.astype(float)
+            frame[c] = v.astype(np.int64) if c in _INTEGER_COLUMNS else v.astype(float)
         return pd.DataFrame(frame)
 
     def save(self, path: str | os.PathLike, *, force: bool = False, extras: bool = False) -> Path:
@@ -199,7 +205,9 @@ class Run:
         df = read_table(path, required=RUN_COLUMNS)
         data = {c: np.asarray(df[c].to_numpy(), dtype=float) for c in df.columns
                 if c in RUN_COLUMNS or c in EXTRA_COLUMNS}
-        data["fault"] = data["fault"].astype(np.int64)
+        for c in _INTEGER_COLUMNS:
+            if c in data:
+                data[c] = data[c].astype(np.int64)
         stored: dict[str, Any] = {}
         try:
             text = read_table_metadata(path)
@@ -405,11 +413,70 @@ class Run:
                 "noise": noise, "worst_added_ripple": max(ripple) if ripple else math.nan,
                 "frequency_response": freq}
 
+    def transient(self) -> dict[str, Any] | None:
+        """What a trip or a start from standstill did (issue #16); None for other runs.
+
+        Returns
+        -------
+        dict or None
+            ``trip_at`` [s] (or None for a start-up), ``after`` (tracking of ω1, ω2 [rad/s] and
+            Q [m³/s] from the trip, or the whole start-up, each ``{"rms", "max"}``, and
+            ``Q_rms_relative``, the Q RMS over the initial |Q| [-]), ``zero_crossings`` (first
+            time [s] after the trip at which Q, ω1, ω2 change sign, emulated and reference;
+            None when they do not), ``end`` (means over the last second of ω1, ω2 [rad/s],
+            Q [m³/s], emulated and reference), ``extrapolated_share`` (samples in the warning
+            state [-]), ``tau_set_max`` (largest |τ̂*| [N·m]) and ``first_fault``.
+        """
+        d = self.data
+        t = d["t"]
+        trip = self.meta.get("trip_at")
+        start_still = max(abs(float(d["omega1"][0])), abs(float(d["omega2"][0]))) < 1.0
+        if trip is None and not start_still:
+            return None
+        k0 = 0 if trip is None else int(np.searchsorted(t, float(trip) - 1e-12))
+        sel = slice(k0, None)
+        after: dict[str, Any] = {
+            "omega1": _stats((d["omega1"] - d["omega1_ref_model"])[sel]),
+            "omega2": _stats((d["omega2"] - d["omega2_ref_model"])[sel]),
+            "Q": _stats((d["Q"] - d["Q_ref_model"])[sel])}
+        q0 = abs(float(d["Q_ref_model"][k0]))
+        after["Q_rms_relative"] = after["Q"]["rms"] / q0 if q0 > 0.0 else math.nan
+
+        def crossing(col: str) -> float | None:
+            # the first sign change after the first non-zero sample (a start from exactly 0 is
+            # not a crossing)
+            v = np.sign(d[col][k0:])
+            nz = np.flatnonzero(v != 0.0)
+            if not nz.size:
+                return None
+            hit = np.flatnonzero(v[nz] != v[nz[0]])
+            return float(t[k0 + nz[hit[0]]]) if hit.size else None
+
+        names = ("Q", "omega1", "omega2")
+        last = t >= t[-1] - 1.0
+        fault = self.first_fault()
+        extra = d.get("extrapolated")
+        return {
+            "trip_at": None if trip is None else float(trip),
+            "after": after,
+            "zero_crossings": {**{n: crossing(n) for n in names},
+                               **{f"{n}_ref_model": crossing(f"{n}_ref_model") for n in names}},
+            "end": {**{n: float(np.mean(d[n][last])) for n in names},
+                    **{f"{n}_ref_model": float(np.mean(d[f"{n}_ref_model"][last])) for n in names}},
+            "extrapolated_share": None if extra is None else float(np.mean(np.asarray(extra) != 0)),
+            "tau_set_max": float(max(np.max(np.abs(d["tau_set1"])), np.max(np.abs(d["tau_set2"])))),
+            "first_fault": None if fault is None else {"t": fault[0], "code": fault[1]},
+        }
+
     def summary(self) -> dict[str, Any]:
         """The ``--json`` summary of ``rptcal emulate``: ``steady, tracking, inertia, fidelity,
-        timing``."""
-        return {"steady": self.steady(), "tracking": self.tracking(), "inertia": self.inertia(),
-                "fidelity": self.fidelity(), "timing": self.timing()}
+        timing`` and, for a trip or a start from standstill, ``transient``."""
+        out = {"steady": self.steady(), "tracking": self.tracking(), "inertia": self.inertia(),
+               "fidelity": self.fidelity(), "timing": self.timing()}
+        tr = self.transient()
+        if tr is not None:
+            out["transient"] = tr
+        return out
 
     def first_fault(self) -> tuple[float, int] | None:
         """Time and code of the first faulted sample, or None if the emulator never tripped."""

@@ -385,7 +385,7 @@ class Scenario:
         for i, pt in enumerate(self.profile, start=1):
             for name in ("omega1", "omega2"):
                 v = getattr(pt, name)
-                if v > wmax:
+                if abs(v) > wmax:
                     raise ConfigError(f"{self.source}: 'profile[{i}].{name}' = {v:g} rad/s exceeds "
                                       f"the rig's omega_max = {wmax:g} rad/s")
 
@@ -470,10 +470,9 @@ def scenario_from_dict(data: Mapping[str, Any], source: str = "<scenario>") -> S
         item = table(w, key, item)
         reject_unknown(w, key, item.keys(), _POINT_KEYS)
         t = number(w, f"{key}.t", require(w, item, "t", key), 0.0, duration, "s")
-        w1 = number(w, f"{key}.omega1", require(w, item, "omega1", key), 0.0, 1e4, "rad/s",
-                    lo_open=True)
-        w2 = number(w, f"{key}.omega2", require(w, item, "omega2", key), 0.0, 1e4, "rad/s",
-                    lo_open=True)
+        # signed (SPEC §7.1): a profile may start at standstill or run in reverse rotation
+        w1 = number(w, f"{key}.omega1", require(w, item, "omega1", key), -1e4, 1e4, "rad/s")
+        w2 = number(w, f"{key}.omega2", require(w, item, "omega2", key), -1e4, 1e4, "rad/s")
         interp = choice(w, f"{key}.interp", item.get("interp", default_interp), INTERPS,
                         alternatives=True)
         if i == 1 and t != 0.0:

@@ -122,7 +122,7 @@ __all__ = ["COLUMNS", "closed_loop", "closed_loop_init", "simulate"]
 
 #: Column order of the loop's output buffer: SPEC §6's columns, then the sensor torques.
 COLUMNS = RUN_COLUMNS + ("tau1", "tau2", "tau_h1_ref_model", "tau_h2_ref_model",
-                         "tau_m1_ref_model", "tau_m2_ref_model")
+                         "tau_m1_ref_model", "tau_m2_ref_model", "extrapolated")
 NCOL = len(COLUMNS)
 _CHUNK = 2000
 
@@ -281,6 +281,7 @@ def closed_loop(P, S, ref1, ref2, extra, k0, k1, release_step, trip_step, out):
         out[o + 32] = 0.0 if released else opr[10]
         out[o + 33] = rm1
         out[o + 34] = rm2
+        out[o + 35] = 1.0 if r[20] else 0.0
         plant_advance(P, S, t, r[0], r[1])
         reference_advance(P, S, t)
 
@@ -371,6 +372,7 @@ def simulate(scenario: Scenario, params: EmulatorParams, plant: EmulatorRig, *,
     table = np.asarray(out, dtype=float).reshape(n, NCOL)
     data = {name: table[:, i].copy() for i, name in enumerate(COLUMNS)}
     data["fault"] = data["fault"].astype(np.int64)
+    data["extrapolated"] = data["extrapolated"].astype(np.int64)
     data["excitation"] = np.asarray(torque_exc + speed_exc, dtype=float)
     return Run(data, release_at=scenario.release_at, steady_windows=scenario.steady_windows(),
                J_a=hydraulic.J_a, friction_a=hydraulic.friction_a, wall_time=wall,

@@ -64,7 +64,7 @@ from rptcal.runtime.options import (
     EmulatorOptions,
     observer_drive_lag,
 )
-from rptcal.runtime.rpt import R_Q_MIN, RPT_BASE, operating_point
+from rptcal.runtime.rpt import R_Q_MIN, RPT_BASE, has_four_quadrant, operating_point
 from rptcal.runtime.safety import (
     FAULT_LAMBDA,
     FAULT_NONFINITE,
@@ -190,7 +190,8 @@ def pack_emulator(pack: Pack, params, options: EmulatorOptions) -> None:
         pack.set(p + ER_FB, _friction_table(pack, params.friction_b[i], f"{r} tau_fb"))
         cal = params.dtc[i]
         pack.set(p + ER_DTC, -1.0 if cal is None else pack_table2d(
-            pack, cal.tau_target, cal.omega, cal.tau_setpoint, f"{r} DTC calibration"))
+            pack, cal.tau_target, cal.omega, cal.tau_setpoint, f"{r} DTC calibration",
+            odd=bool(np.min(cal.omega) >= 0.0)))
         J_im = params.J_im[i] if options.use_shaft_torque else None
         bandwidth = options.observer_bandwidth
         if bandwidth is None:
@@ -240,7 +241,7 @@ def reset_emulator_state(P, S, omega1: float, omega2: float, *, bumpless: bool =
         _start_speed(S, 0, w1)
         _start_speed(S, 1, w2)
         S[S_STARTED] = 1.0
-    S[S_Q] = max(float(q), float(P[RPT_BASE + R_Q_MIN]))
+    S[S_Q] = float(q) if has_four_quadrant(P) else max(float(q), float(P[RPT_BASE + R_Q_MIN]))
     S[S_BUMPLESS] = 1.0 if bumpless else 0.0
     if bumpless and S[S_STARTED] > 0.5:
         steady_load(P, S, w1, w2)
@@ -413,9 +414,11 @@ def emulator_step_measured(P, S, omega1, omega2, tau_shaft1, tau_shaft2, theta1,
     -------
     tuple
         ``(tau_set1, tau_set2, Q, lambda1, lambda2, zeta, Ch1, Ch2, eta1, eta2, h1, h2,
-        tau_h1, tau_h2, tau_r1, tau_r2, domega1, domega2, inside, fault)``, the units of
-        :class:`rptcal.runtime.emulator.EmulatorState`; the setpoints [N·m] are always finite
-        and within the limits.
+        tau_h1, tau_h2, tau_r1, tau_r2, domega1, domega2, inside, fault, extrapolated)``, the
+        units of :class:`rptcal.runtime.emulator.EmulatorState`; the setpoints [N·m] are always
+        finite and within the limits. ``inside``: the operating point is described (inside the
+        stability limits, or by the four-quadrant tables); ``extrapolated``: the warning state,
+        the four-quadrant lookup used nodes outside every CFD run.
     """
     e = EMU_BASE
     s1 = S_RUNNER
@@ -431,6 +434,7 @@ def emulator_step_measured(P, S, omega1, omega2, tau_shaft1, tau_shaft2, theta1,
         code = code | FAULT_NONFINITE
     observer = P[e + E_ESTIMATOR] > 0.5
     inside = False
+    extrap = False
     d1 = S[s1 + SR_D]
     d2 = S[s2 + SR_D]
     c1 = 0.0
@@ -458,14 +462,15 @@ def emulator_step_measured(P, S, omega1, omega2, tau_shaft1, tau_shaft2, theta1,
         if not math.isfinite(q):
             q = q_old
             code = code | FAULT_NONFINITE
-        elif q < qmin:
+        elif q < qmin and not has_four_quadrant(P):
             q = qmin
         S[S_Q] = q
         # 4. QSS RPT model
         (lam1, lam2, zeta, ch1, ch2, eta1, eta2, h1, h2, th1, th2,
-         inside) = operating_point(P, q, wq1, wq2)
+         inside, extrap) = operating_point(P, q, wq1, wq2)
         released = S[S_RELEASED] > 0.5
         if released:
+            extrap = False
             th1 = 0.0
             th2 = 0.0
         # 5. eq. (9)
@@ -527,4 +532,4 @@ def emulator_step_measured(P, S, omega1, omega2, tau_shaft1, tau_shaft2, theta1,
     o = S_OUT
     return (set1, set2, S[o], S[o + 1], S[o + 2], S[o + 3], S[o + 4], S[o + 5], S[o + 6],
             S[o + 7], S[o + 8], S[o + 9], S[o + 10], S[o + 11], S[o + 12], S[o + 13],
-            S[s1 + SR_D], S[s2 + SR_D], inside, fault)
+            S[s1 + SR_D], S[s2 + SR_D], inside, fault, extrap)

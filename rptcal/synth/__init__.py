@@ -3,8 +3,9 @@
 Nothing here is measured. :func:`generate` simulates the tests of the paper's §4.1–4.2 on a model rig
 whose parameters are known exactly (:class:`ReferenceRig`, after Table 2 and Fig. 6, 8), measures them
 as the paper's acquisition would (:mod:`rptcal.synth.measurement`), adds a steady CFD result set of a
-model pump-turbine (:mod:`rptcal.synth.cfd`), and writes the files plus ``truth.json`` so that every
-calibration stage can be checked against the truth.
+model pump-turbine (:mod:`rptcal.synth.cfd`: runs on ζ lines inside the stability limits and
+four-quadrant runs outside them, :mod:`rptcal.synth.four_quadrant`), and writes the files plus
+``truth.json`` so that every calibration stage can be checked against the truth.
 
 Files written into the output folder: ``cfd_runs.parquet``, ``friction_hydraulic.parquet``,
 ``friction_emulator_im.parquet``, ``friction_emulator_pmsm.parquet``,
@@ -156,7 +157,10 @@ def generate(outdir: str | os.PathLike, *, seed: int = 0, force: bool = False,
 
     m = load_rig(None).machine
     cfd_model = MeanlineRPT(R=m.runner_radius, A=m.runner_area, rho=m.rho, g=m.g)
-    cfd_frame = cfd.cfd_result_set(np.random.default_rng(cfd_seed), model=cfd_model)
+    # the line runs and, from their own stream, the four-quadrant runs (issue 16): the line runs
+    # and every other dataset stay what they were for the same seed
+    cfd_frame = cfd.cfd_result_set(np.random.default_rng(cfd_seed), model=cfd_model,
+                                   four_quadrant=True)
 
     def sim_progress(done: int, total: int) -> None:
         if progress is not None:

@@ -490,6 +490,27 @@ class MeanlineRPT:
                    Ch1=c["Ch1"], Ch2=c["Ch2"])
         return out
 
+    def four_quadrant(self, mode: str, omega1, omega2, Q, R: float | None = None,
+                      A: float | None = None, rho: float | None = None,
+                      g: float | None = None) -> dict[str, np.ndarray]:
+        """Heads and signed hydraulic torques at any signs of flow and speeds (issue 16).
+
+        The four-quadrant surrogate of this model, :func:`rptcal.synth.four_quadrant.four_quadrant`:
+        inputs and outputs in the frame of ``mode`` (SPEC §1, §7.1), ``h1``, ``h2`` [m] and
+        ``tau_h1``, ``tau_h2`` [N·m] (τ_h > 0 drives the runner); inside the stability limits
+        ``h_i`` and ``|tau_h,i|`` equal :meth:`operating_point`'s.
+        """
+        from rptcal.synth import four_quadrant as fq4
+
+        return fq4.four_quadrant(self, mode, omega1, omega2, Q, R=R, A=A, rho=rho, g=g)
+
+    def four_quadrant_coefficients(self, mode: str, x, psi) -> dict[str, np.ndarray]:
+        """Suter-type coefficients ``WH1, WH2, WB1, WB2`` [-] at directions (x, ψ) [rad] of the
+        frame of ``mode`` (:func:`rptcal.synth.four_quadrant.four_quadrant_coefficients`)."""
+        from rptcal.synth import four_quadrant as fq4
+
+        return fq4.four_quadrant_coefficients(self, mode, x, psi)
+
     def nominal(self, mode: str) -> dict[str, float]:
         """The nominal point: best combined efficiency on the nominal ζ line at the nominal ω1.
 

@@ -25,6 +25,20 @@ Modules
 * :mod:`~rptcal.tables.build` — :func:`build_mode_tables`, the tables of one mode;
 * :mod:`~rptcal.tables.fill` — the NaN-free table used outside the stability limits (runtime and
   export).
+
+Four-quadrant tables (issue #16): WH(x, ψ), WB(x, ψ) per mode and runner over every direction of
+(Q/A, R·ω1, R·ω2), finite at standstill, zero flow and in reverse flow and rotation
+(:mod:`rptcal.four_quadrant` for the conventions), attached to :class:`ModeTables` as
+``four_quadrant``:
+
+* :mod:`~rptcal.tables.four_quadrant` — :class:`FourQuadrantTable`, :class:`FourQuadrant`, the
+  checks of the arrays;
+* :mod:`~rptcal.tables.four_quadrant_runs` — CFD runs as directions and coefficients
+  (:class:`DirectionPoints`), runs at the same direction (merged or contradicting);
+* :mod:`~rptcal.tables.four_quadrant_build` — one mode's tables: C_h/η tables, the other mode's
+  mirrored, Delaunay on the runs, the extension; the grid;
+* :mod:`~rptcal.tables.harmonic_fill` — the harmonic fill on the sphere of directions;
+* :mod:`~rptcal.tables.four_quadrant_set` — both modes of a table set, the warnings.
 """
 
 from __future__ import annotations
@@ -32,6 +46,10 @@ from __future__ import annotations
 from rptcal.conventions import MODES, RUNNERS
 from rptcal.tables.build import ModeBuild, build_mode_tables, table_set
 from rptcal.tables.fill import empty_line, fill_lines
+from rptcal.tables.four_quadrant import FourQuadrant, FourQuadrantTable
+from rptcal.tables.four_quadrant_build import FourQuadrantBuild, build_four_quadrant, default_axes
+from rptcal.tables.four_quadrant_runs import DirectionPoints, merge_directions
+from rptcal.tables.four_quadrant_set import build_four_quadrant_set
 from rptcal.tables.lines import (
     DEFAULT_ZETA_TOL,
     DUPLICATE_RTOL,
@@ -69,4 +87,12 @@ __all__ = [
     "table_set",
     "empty_line",
     "fill_lines",
+    "FourQuadrantTable",
+    "FourQuadrant",
+    "FourQuadrantBuild",
+    "DirectionPoints",
+    "merge_directions",
+    "default_axes",
+    "build_four_quadrant",
+    "build_four_quadrant_set",
 ]

@@ -16,11 +16,14 @@ import math
 from bisect import bisect_right
 from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from rptcal.errors import InputError
+
+if TYPE_CHECKING:
+    from rptcal.tables.four_quadrant import FourQuadrant
 
 __all__ = ["QUANTITIES", "Table2D", "RunnerTables", "ModeTables"]
 
@@ -410,11 +413,16 @@ class ModeTables:
         ``pump`` or ``turbine``.
     runner1, runner2 : RunnerTables
         Runner 1 (axis λ1) and runner 2 (axis λ2 = ζ·λ1).
+    four_quadrant : FourQuadrant or None
+        The four-quadrant tables WH, WB of both runners in this mode's frame
+        (:mod:`rptcal.tables.four_quadrant`), or None (a table set or bundle without them,
+        e.g. of schema 1.0).
     """
 
     mode: str
     runner1: RunnerTables
     runner2: RunnerTables
+    four_quadrant: FourQuadrant | None = None
 
     def runner(self, i: int | str) -> RunnerTables:
         """The tables of runner ``i`` (1, 2, ``"runner1"`` or ``"runner2"``)."""

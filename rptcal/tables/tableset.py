@@ -5,7 +5,9 @@ Per mode and runner the group ``/tables/<mode>/<runner>`` holds the breakpoints 
 lines, strictly increasing) and ``lambda`` (one λ grid common to every line), the values ``Ch``
 and ``eta`` of shape (n_zeta, n_lambda), NaN outside the λ range of a line, and the stability
 limits ``lambda_min``, ``lambda_max`` (n_zeta), the λ range of each line; its attributes are the
-build statistics (``n_runs``, ``fit_rmse_Ch``…).
+build statistics (``n_runs``, ``fit_rmse_Ch``…). A mode may also carry its four-quadrant tables
+(``table_set[mode].four_quadrant``, :mod:`rptcal.tables.four_quadrant`; the subgroups
+``/tables/<mode>/<runner>/four_quadrant`` of schema 1.1), None when the set has none.
 """
 
 from __future__ import annotations

@@ -6,6 +6,8 @@ Every other module names a group through these functions; no other module spells
     /rig/{machine,conduit,limits}       rig_group(section); /rig/conduit/minor_losses:
                                         rig_subgroup("conduit", "minor_losses")
     /tables/{pump,turbine}/runner{1,2}  tables_group(mode, runner)
+    /tables/{pump,turbine}/runner{1,2}/four_quadrant   four_quadrant_group(mode, runner)
+                                        (schema 1.1)
     /friction/{hydraulic,emulator}/runner{1,2}   friction_group(setup, runner)
     /inertia/{hydraulic,emulator}/runner{1,2}    inertia_group(setup, runner)
     /dtc/runner{1,2}                    dtc_group(runner)
@@ -37,6 +39,9 @@ __all__ = [
     "tables_group",
     "tables_mode_group",
     "tables_pattern",
+    "four_quadrant_group",
+    "four_quadrant_pattern",
+    "FOUR_QUADRANT_GROUPS",
     "friction_group",
     "friction_prefix",
     "friction_pattern",
@@ -104,6 +109,16 @@ def tables_pattern() -> str:
     return "/tables/{pump,turbine}/runner{1,2}"
 
 
+def four_quadrant_group(mode: str, runner: int | str) -> str:
+    """The four-quadrant tables WH, WB of a mode and runner (issue #16; schema 1.1)."""
+    return f"{tables_group(mode, runner)}/four_quadrant"
+
+
+def four_quadrant_pattern() -> str:
+    """The four-quadrant groups as a pattern, for messages."""
+    return "/tables/{pump,turbine}/runner{1,2}/four_quadrant"
+
+
 def friction_group(setup: str, runner: int | str) -> str:
     """The friction of a setup and runner (SPEC §4.2)."""
     return f"/friction/{setup}/{runner_name(runner)}"
@@ -136,6 +151,9 @@ STAGE_GROUPS: dict[str, tuple[str, ...]] = {
     "inertia": tuple(inertia_group(s, r) for s in SETUPS for r in RUNNERS),
     "dtc": tuple(dtc_group(r) for r in RUNNERS),
 }
+#: The four-quadrant groups a bundle may hold (optional, schema 1.1).
+FOUR_QUADRANT_GROUPS: tuple[str, ...] = tuple(four_quadrant_group(m, r) for m in MODES
+                                              for r in RUNNERS)
 #: Every stage group of a complete bundle.
 EXPECTED_GROUPS: tuple[str, ...] = tuple(g for gs in STAGE_GROUPS.values() for g in gs)
 #: The top-level groups of schema 1.

@@ -25,6 +25,7 @@ import numpy as np
 
 from rptcal.bundle.layout.paths import (
     dtc_group,
+    four_quadrant_group,
     friction_group,
     friction_prefix,
     inertia_group,
@@ -35,15 +36,17 @@ from rptcal.bundle.layout.paths import (
     tables_pattern,
 )
 from rptcal.conventions import MODES, RUNNERS
-from rptcal.errors import BundleError
+from rptcal.errors import BundleError, InputError
 from rptcal.io.hdf5tree import Node, Tree, norm_path
 
 if TYPE_CHECKING:
     from rptcal.dtc import DTCCalibration, DTCErrorMap, DTCFit
     from rptcal.friction import FrictionTable, LinearFriction
     from rptcal.tables import TableSet
+    from rptcal.tables.four_quadrant import FourQuadrant
 
 __all__ = [
+    "FOUR_QUADRANT_UNITS",
     "FRICTION_TABLES",
     "StageGroup",
     "FrictionGroup",
@@ -52,6 +55,9 @@ __all__ = [
     "has_tables",
     "read_tables",
     "write_tables",
+    "has_four_quadrant",
+    "read_four_quadrant",
+    "write_four_quadrant",
     "read_friction",
     "friction_setups",
     "write_friction",
@@ -66,6 +72,18 @@ __all__ = [
 #: drivetrain (``""``), the induction machine, the AF-PMSM and eq. (9)'s resolved τ_fb.
 FRICTION_TABLES = {"": ("omega", "tau"), "im": ("omega_im", "tau_im"),
                    "pmsm": ("omega_pmsm", "tau_pmsm"), "fb": ("omega_fb", "tau_fb")}
+
+
+#: Group attributes giving the unit of each dataset of a four-quadrant group (a bundle holds no
+#: dataset attributes): ``units_<dataset>``.
+FOUR_QUADRANT_UNITS = {"x": "rad", "psi": "rad", "WH": "1", "WB": "1", "source": "1"}
+#: The group attributes a four-quadrant group's writer sets besides the table's own.
+_FQ_NOTES = {
+    "definition": "h_i = N^2 WH_i/(2 g) [m], tau_hi = rho A R N^2 WB_i [N m] (SPEC 1 signs); "
+                  "N^2 = (Q/A)^2 + R^2 (omega1^2 + omega2^2), x = atan2(Q/A, R |omega|), "
+                  "psi = atan2(omega2, omega1), in the mode's frame; WH[j, i] at psi[j], x[i]",
+    "source_codes": "0: data, 1: extension",
+}
 
 
 def _norm(tree: Mapping[str, Node]) -> dict[str, Node]:
@@ -237,14 +255,16 @@ def read_tables(tree: Mapping[str, Node], *, source: str = "") -> TableSet:
                               f"({tables_group(mode, present[0])} is present)")
         runners = [_runner_tables(norm[tables_group(mode, r)], tables_group(mode, r),
                                   f"{mode} {r}", where) for r in RUNNERS]
-        modes[mode] = ModeTables(mode, runners[0], runners[1])
+        modes[mode] = ModeTables(mode, runners[0], runners[1],
+                                 four_quadrant=read_four_quadrant(norm, mode, source=where))
     if not modes:
         raise BundleError(f"{where}: no {tables_pattern()} groups")
     return TableSet(modes)
 
 
 def write_tables(tables: TableSet) -> Tree:
-    """The groups ``/tables/<mode>/<runner>`` (datasets of SPEC §4.1, the stored attrs)."""
+    """The groups ``/tables/<mode>/<runner>`` (datasets of SPEC §4.1, the stored attrs) and,
+    for a mode with four-quadrant tables, ``/tables/<mode>/<runner>/four_quadrant``."""
     tree: Tree = {}
     for mode in tables:
         mt = tables[mode]
@@ -256,7 +276,89 @@ def write_tables(tables: TableSet) -> Tree:
                           "Ch": np.array(rt.Ch.values), "eta": np.array(rt.eta.values),
                           "lambda_min": np.array(rt.Ch.lambda_min),
                           "lambda_max": np.array(rt.Ch.lambda_max)})
+        if mt.four_quadrant is not None:
+            tree.update(write_four_quadrant(mt.four_quadrant, mode=mode))
     return tree
+
+
+def has_four_quadrant(tree: Mapping[str, Node]) -> bool:
+    """True if the tree holds any four-quadrant group (a bundle of schema 1.1)."""
+    norm = _norm(tree)
+    return any(four_quadrant_group(m, r) in norm for m in MODES for r in RUNNERS)
+
+
+def write_four_quadrant(fq: FourQuadrant, mode: str | None = None) -> Tree:
+    """The groups ``/tables/<mode>/<runner>/four_quadrant`` of one mode's four-quadrant tables.
+
+    ``mode`` is the frame (default: the tables' own ``mode``).
+
+    Datasets ``x``, ``psi`` [rad], ``WH``, ``WB`` [-] (n_psi × n_x), ``source`` (uint8); attrs
+    ``frame`` (the mode), ``extrapolated_zones`` (zone keys of
+    :data:`rptcal.four_quadrant.ZONES`), ``method``, ``units_<dataset>``, ``definition``,
+    ``source_codes`` and the table's own attrs (``n_runs``, ``extended_share_<zone>``…).
+    """
+    mode = mode or fq.mode
+    if mode not in MODES:
+        raise BundleError(f"four-quadrant tables without a mode (frame): {mode!r}")
+    tree: Tree = {}
+    for r in RUNNERS:
+        t = fq.runner(r)
+        attrs: dict[str, Any] = {k: v for k, v in fq.attrs.items()}
+        attrs.update({"frame": mode, "extrapolated_zones": list(fq.extrapolated_zones),
+                      **{f"units_{k}": u for k, u in FOUR_QUADRANT_UNITS.items()}, **_FQ_NOTES})
+        tree[four_quadrant_group(mode, r)] = Node(attrs=attrs, datasets={
+            "x": np.array(t.x, dtype=float), "psi": np.array(t.psi, dtype=float),
+            "WH": np.array(t.WH, dtype=float), "WB": np.array(t.WB, dtype=float),
+            "source": np.array(t.source, dtype=np.uint8)})
+    return tree
+
+
+def _zones(value: Any) -> tuple[str, ...]:
+    """The stored ``extrapolated_zones`` (an empty list reads back as an empty float array)."""
+    if value is None:
+        return ()
+    if isinstance(value, str):
+        return (value,) if value else ()
+    return tuple(str(v) for v in np.asarray(value, dtype=object).ravel().tolist())
+
+
+def read_four_quadrant(tree: Mapping[str, Node], mode: str, *, source: str = ""
+                       ) -> FourQuadrant | None:
+    """The four-quadrant tables of ``mode`` in a tree, or None if it holds none (schema 1.0).
+
+    Raises
+    ------
+    BundleError
+        Only one runner's group present, a missing dataset, or an invalid table.
+    """
+    from rptcal.tables.four_quadrant import FOUR_QUADRANT_DATASETS, FourQuadrant
+
+    where = source or "tables"
+    norm = _norm(tree)
+    paths = {r: four_quadrant_group(mode, r) for r in RUNNERS}
+    present = [r for r in RUNNERS if paths[r] in norm]
+    if not present:
+        return None
+    if len(present) != 2:
+        missing = next(r for r in RUNNERS if r not in present)
+        raise BundleError(f"{where}: {paths[missing]} is missing ({paths[present[0]]} is "
+                          "present)")
+    arrays = {}
+    for r in RUNNERS:
+        ds = norm[paths[r]].datasets
+        lacking = [k for k in FOUR_QUADRANT_DATASETS if k not in ds]
+        if lacking:
+            raise BundleError(f"{where}: {paths[r]} lacks the dataset(s) {', '.join(lacking)}")
+        arrays[r] = ds
+    node = norm[paths["runner1"]]
+    skip = {"frame", "extrapolated_zones", "definition", "source_codes",
+            *(f"units_{k}" for k in FOUR_QUADRANT_UNITS)}
+    try:
+        return FourQuadrant.from_arrays(
+            mode, arrays, _zones(node.attrs.get("extrapolated_zones")),
+            {k: v for k, v in node.attrs.items() if k not in skip})
+    except (InputError, ValueError) as exc:
+        raise BundleError(f"{where}: {exc}") from None
 
 
 # --------------------------------------------------------------------------------------------------
