@@ -45,6 +45,8 @@ from rptcal.tables.four_quadrant_build import MAX_EDGE, build_four_quadrant, def
 from rptcal.tables.four_quadrant_runs import DirectionPoints, unit_vectors
 from rptcal.tables.harmonic_fill import harmonic_fill
 
+#: The tables fragment of the shipped CFD set written before issue 16 (tests/data/README.md).
+BEFORE_16 = Path(__file__).parent / "data" / "tables_before_issue16.h5"
 RIG = Rig()
 M = RIG.machine
 R, A, RHO, G = M.runner_radius, M.runner_area, M.rho, M.g
@@ -472,7 +474,7 @@ def test_stable_runs_build_todays_tables_exactly(datasets_dir, tmp_path):
     """Without four-quadrant runs the C_h/η groups are those of the shipped bundle (built before
     issue 16) byte for byte, and no four-quadrant group is written; with --four-quadrant they are
     written besides, with a warning that says where they come from."""
-    shipped = read_tree(datasets_dir.parent / "bundles" / "synthetic-cr-rpt-v0001.h5")
+    shipped = read_tree(BEFORE_16)
     df = pd.read_parquet(datasets_dir / "cfd_runs.parquet")
     if "region" in df.columns:
         df = df[df["region"] != "four_quadrant"]
@@ -607,8 +609,10 @@ def bundles(four_q_sets, tmp_path_factory, datasets_dir):
     quiet_build([d / "cfd.csv"], output=frag)
     with contextlib.redirect_stderr(io.StringIO()):
         new = B.build([frag], rig, "fq", d / "out")        # incomplete: warns
+        # a bundle of the tables rptcal wrote before issue 16: schema 1.0
+        old = B.build([BEFORE_16], rig, "old", d / "old")
     recorded_warnings(clear=True)                          # … not into later tests' summaries
-    return new.path, datasets_dir.parent / "bundles" / "synthetic-cr-rpt-v0001.h5", frag
+    return new.path, old.path, frag
 
 
 def test_bundle_of_schema_1_1_round_trips_and_validates(bundles, four_q_sets):
