@@ -140,10 +140,10 @@ def test_drivetrain_table_is_the_exact_sum(a, b, points):
         def signed(t):
             f = FrictionTable(*t)
             return (lambda w: np.where(w < 0.0, -f(-w), f(w))) if t[0][0] >= 0.0 else f
-        # (the Coulomb jump at ω = 0 is spread over the innermost mirrored interval)
+        # (the Coulomb jump at ω = 0 is spread over the innermost interval (−w_in, w_in))
         one = a[0] if a[0][0] >= 0.0 else b[0]
         w_in = float(np.min(one[one > 0.0])) if np.any(one > 0.0) else 0.0
-        x = x[(x <= -w_in) | (x >= 0.0)]
+        x = x[np.abs(x) >= w_in]
         expect = signed(a)(x) + signed(b)(x)
         assert_allclose(FrictionTable(omega, tau)(x), expect, rtol=1e-9, atol=1e-9)
         return

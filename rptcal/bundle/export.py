@@ -21,7 +21,10 @@ rows along the first breakpoint vector. Each table group has a char field ``layo
   outside the measured range (and interior gaps, if any, are interpolated linearly in λ), the
   same filled table as rptcal's own runtime (:func:`rptcal.tables.fill.fill_lines`). Inside the
   stability limits they equal ``Ch``, ``eta``; outside them they are a finite guard only — the
-  emulator keeps λ inside the limits (SPEC §6).
+  emulator keeps λ inside the limits (SPEC §6). ``usable_zeta``, ``usable_lambda_min``,
+  ``usable_lambda_max`` are the stability limits as the runtime uses them, as 1-D tables over ζ
+  exact with linear interpolation and clipping (:func:`rptcal.bundle.simulink_tables.
+  usable_limits`): on a ζ line its range, between two lines the intersection of both.
 * ``dtc.<runner>``: ``tau_setpoint`` is n_tau × n_omega with Breakpoints 1 = ``tau_target``,
   Breakpoints 2 = ``omega`` (use linear extrapolation, SPEC §4.3); the measured ``error`` is
   n_tau_set_meas × n_omega_meas with Breakpoints 1 = ``tau_set_meas``, Breakpoints 2 =
@@ -34,6 +37,11 @@ In ``.mat`` (v5, compressed; :func:`scipy.io.savemat`) vectors are row vectors, 
 doubles, booleans 0/1, text char arrays, lists of text cell arrays; names that are not MATLAB
 identifiers are changed (``[^A-Za-z0-9_]`` → ``_``, an ``x`` in front of a leading non-letter).
 In JSON, NaN and ±inf become ``null`` and names are kept.
+
+Beside ``X.mat`` the export writes ``X_init.m`` (:mod:`rptcal.bundle.matlab_init`), a MATLAB
+script that loads it and creates ``Simulink.Breakpoint`` and ``Simulink.LookupTable`` objects for
+every table with units, descriptions and the extrapolation the runtime uses, and a struct of the
+scalar parameters with units.
 """
 
 from __future__ import annotations
@@ -49,22 +57,29 @@ from typing import Any
 import numpy as np
 
 from rptcal.bundle.layout import PROVENANCE, ROOT, split_group
+from rptcal.bundle.matlab_init import init_script, init_script_path
 from rptcal.bundle.schema import EMULATOR_TABLES
+from rptcal.bundle.simulink_tables import usable_limits
+from rptcal.console import info
 from rptcal.errors import BundleError, InputError
-from rptcal.io.atomic import atomic_write_bytes
+from rptcal.io.atomic import atomic_write_bytes, ensure_can_write
 from rptcal.io.fragment import read_provenance
 from rptcal.io.hdf5tree import Node, Tree, norm_path
 from rptcal.tables.fill import empty_line, fill_lines
 
 __all__ = ["FORMATS", "TABLE_LAYOUT", "DTC_LAYOUT", "FRICTION_LAYOUT", "filled_table",
-           "hold_line_ends", "export_structure", "mat_bytes", "json_text", "write_export"]
+           "hold_line_ends", "export_structure", "mat_variables", "mat_bytes", "write_mat",
+           "json_text", "write_export"]
 
 FORMATS = ("mat", "json")
 TABLE_LAYOUT = ("Ch, eta, Ch_filled, eta_filled: n_zeta x n_lambda; rows = Breakpoints 1 = zeta, "
                 "columns = Breakpoints 2 = lambda (Simulink 2-D Lookup Table, linear). Ch and eta "
                 "are NaN outside each zeta line's measured lambda range [lambda_min, lambda_max]; "
                 "Ch_filled and eta_filled continue each line's end segments linearly there (no "
-                "NaN), as rptcal's runtime does.")
+                "NaN), as rptcal's runtime does. usable_lambda_min, usable_lambda_max over "
+                "usable_zeta: the stability limits as the runtime uses them (on a zeta line its "
+                "range, between lines the intersection), exact with linear interpolation and "
+                "clipping.")
 DTC_LAYOUT = ("tau_setpoint: n_tau x n_omega; rows = Breakpoints 1 = tau_target, columns = "
               "Breakpoints 2 = omega (linear interpolation and extrapolation). error: "
               "n_tau_set_meas x n_omega_meas; rows = tau_set_meas, columns = omega_meas.")
@@ -130,6 +145,10 @@ def _group_fields(gp: str, node: Node) -> dict[str, Any]:
         lam = np.asarray(node.datasets["lambda"], dtype=float)
         for name in ("Ch", "eta"):
             fields[f"{name}_filled"] = filled_table(node.datasets[name], lam, f"{gp} {name}")
+        if {"zeta", "lambda_min", "lambda_max"} <= node.datasets.keys():
+            bp, lo, hi = usable_limits(node.datasets["zeta"], node.datasets["lambda_min"],
+                                       node.datasets["lambda_max"])
+            fields.update(usable_zeta=bp, usable_lambda_min=lo, usable_lambda_max=hi)
         fields["layout"] = TABLE_LAYOUT
     elif parts[0] == "dtc" and len(parts) == 2:
         fields["layout"] = DTC_LAYOUT
@@ -233,10 +252,8 @@ def _mat_provenance(rows: list[dict[str, str]]) -> dict[str, Any]:
             .reshape(-1, 1) for c in cols}
 
 
-def mat_bytes(structure: Mapping[str, Any]) -> bytes:
-    """The exported structure as the bytes of a MATLAB v5 ``.mat`` file (compressed)."""
-    import scipy.io
-
+def mat_variables(structure: Mapping[str, Any]) -> dict[str, Any]:
+    """The variables of the ``.mat`` file: the exported structure with MATLAB names and types."""
     taken: set[str] = set()
     variables: dict[str, Any] = {}
     for key, value in structure.items():
@@ -244,6 +261,15 @@ def mat_bytes(structure: Mapping[str, Any]) -> bytes:
             variables[_mat_name(key, taken)] = _mat_provenance(value)
         else:
             variables[_mat_name(key, taken)] = _mat_value(value)
+    return variables
+
+
+def mat_bytes(structure: Mapping[str, Any], variables: Mapping[str, Any] | None = None) -> bytes:
+    """The exported structure as the bytes of a MATLAB v5 ``.mat`` file (compressed)."""
+    import scipy.io
+
+    if variables is None:
+        variables = mat_variables(structure)
     buf = io.BytesIO()
     scipy.io.savemat(buf, variables, do_compression=True, format="5", oned_as="row",
                      long_field_names=True)
@@ -291,8 +317,10 @@ def write_export(tree: Tree, out: str | Path, fmt: str | None = None, *, force: 
         A (validated) bundle tree.
     out : path
         Output file; refused if it exists unless ``force``.
-    fmt : {"mat", "json"} or None
-        The format; ``None`` takes it from the suffix of ``out``.
+    fmt : {"mat", "json", "c", "fmu"} or None
+        The format; ``None`` takes it from the suffix of ``out``. ``"c"``: ``out`` is a folder of
+        C99 sources of the emulator step (:func:`rptcal.codegen.c_export.write_c_sources`);
+        ``"fmu"``: an FMI 2.0 co-simulation FMU (:func:`rptcal.codegen.fmu.write_fmu`).
     force : bool
         Overwrite an existing output.
     source : str
@@ -304,14 +332,71 @@ def write_export(tree: Tree, out: str | Path, fmt: str | None = None, *, force: 
         The file written and its format.
     """
     out = Path(out)
+    if fmt == "c":   # a folder of C99 sources of the step (rptcal.codegen, issue #17)
+        from rptcal.bundle import Bundle
+        from rptcal.codegen.c_export import write_c_sources
+
+        write_c_sources(Bundle(source or "bundle", tree), out, force=force)
+        return out, fmt
+    if fmt == "fmu" or (fmt is None and out.suffix.lower() == ".fmu"):
+        # an FMI 2.0 co-simulation FMU of the step (rptcal.codegen.fmu, issue #17); its
+        # warnings (no compiler: a source FMU) are printed by write_fmu
+        from rptcal.bundle import Bundle
+        from rptcal.codegen.fmu import write_fmu
+
+        path, _ = write_fmu(Bundle(source or "bundle", tree), out, force=force)
+        return path, "fmu"
     if fmt is None:
         fmt = out.suffix.lower().lstrip(".")
         if fmt not in FORMATS:
             raise InputError(f"{out}: cannot tell the export format from the suffix "
-                             f"'{out.suffix}' (give --format mat or --format json)")
+                             f"'{out.suffix}' (give --format mat, json, c or fmu)")
     if fmt not in FORMATS:
-        raise InputError(f"--format {fmt!r}: expected one of {', '.join(FORMATS)}")
+        raise InputError(f"--format {fmt!r}: expected one of {', '.join((*FORMATS, 'c', 'fmu'))}")
     structure = export_structure(tree, source)
-    data = mat_bytes(structure) if fmt == "mat" else json_text(structure).encode("utf-8")
-    atomic_write_bytes(out, data, force=force)
+    if fmt == "mat":
+        write_mat(out, structure, force=force)
+        return out, fmt
+    atomic_write_bytes(out, json_text(structure).encode("utf-8"), force=force)
     return out, fmt
+
+
+def write_mat(out: str | Path, structure: Mapping[str, Any], *, force: bool = False) \
+        -> tuple[Path, Path]:
+    """Write the ``.mat`` export and its ``*_init.m`` script (:mod:`rptcal.bundle.matlab_init`).
+
+    Both outputs are checked before either is written (refused if one exists unless ``force``);
+    each is written atomically, and the script is removed again if the ``.mat`` cannot be written.
+
+    Parameters
+    ----------
+    out : path
+        The ``.mat`` file.
+    structure : mapping
+        :func:`export_structure` of the bundle.
+    force : bool
+        Overwrite existing outputs.
+
+    Returns
+    -------
+    (Path, Path)
+        The ``.mat`` file and the script.
+    """
+    out = Path(out)
+    script = init_script_path(out)
+    ensure_can_write(out, force)
+    ensure_can_write(script, force)
+    variables = mat_variables(structure)
+    data = mat_bytes(structure, variables)
+    text = init_script(variables, out.name, script_name=script.name)
+    existed = script.exists()
+    atomic_write_bytes(script, text.encode("ascii"), force=force)
+    try:
+        atomic_write_bytes(out, data, force=force)
+    except BaseException:
+        if not existed:
+            script.unlink(missing_ok=True)
+        raise
+    info(f"wrote {script} (run it in MATLAB to create the Simulink lookup-table objects of "
+         f"{out.name})")
+    return out, script

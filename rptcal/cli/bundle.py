@@ -112,8 +112,8 @@ def _bundle_diff(a: argument("The old bundle.", "A"), b: argument("The new bundl
 
 
 def _export_format(value: str | None) -> str | None:
-    if value is not None and value not in ("mat", "json"):
-        raise typer.BadParameter(f"{value!r} is not one of 'mat', 'json'")
+    if value is not None and value not in ("mat", "json", "c", "fmu"):
+        raise typer.BadParameter(f"{value!r} is not one of 'mat', 'json', 'c', 'fmu'")
     return value
 
 
@@ -121,13 +121,21 @@ def _export_format(value: str | None) -> str | None:
     "Export a (valid) bundle as MATLAB .mat (v5, compressed: nested structs tables.pump.runner1 "
     "etc., each table as the breakpoint vectors and table data of a Simulink n-D Lookup Table, "
     "rows along Breakpoints 1, with Ch_filled/eta_filled free of NaN; see the 'layout' fields) "
-    "or as JSON (NaN -> null). The format defaults to the output's suffix. "
-    "Example: rptcal bundle export build/bundles/calib-v0003.h5 --format mat -o build/calib.mat"))
+    "or as JSON (NaN -> null), or (--format c) as a folder of portable C99 sources of the "
+    "emulator step with the bundle's parameters, both modes, its content_sha256, a Makefile and a "
+    "README (docs/realtime-target.md), or (--format fmu, or a .fmu output) as an FMI 2.0 "
+    "co-simulation FMU of the step with inputs omega1, omega2, tau_shaft1, tau_shaft2, parameters "
+    "mode and fallhead and the setpoints as outputs (binaries for this host when a C compiler is "
+    "present, else a source FMU and a warning). A .mat export also writes NAME_init.m, which makes "
+    "Simulink.Breakpoint and Simulink.LookupTable objects. The format defaults to the output's "
+    "suffix. "
+    "Example: rptcal bundle export build/bundles/calib-v0003.h5 --format mat -o build/calib.mat; "
+    "rptcal bundle export build/bundles/calib-v0003.h5 --format c -o build/calib-c"))
 @guarded
 def _bundle_export(
     bundle: _Bundle,
-    output: output_option("File to write (.mat or .json)."),
-    fmt: option("--format", metavar="mat|json", callback=_export_format, kind=str | None,
+    output: output_option("File to write (.mat or .json), or the folder of the C sources."),
+    fmt: option("--format", metavar="mat|json|c|fmu", callback=_export_format, kind=str | None,
                 help="Output format [default: from the suffix].") = None,
     json_out: JsonOpt = False,
     force: ForceOpt = False,

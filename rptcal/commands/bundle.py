@@ -244,20 +244,27 @@ def bundle_diff(a: str | Path, b: str | Path) -> DiffResult:
 
 def bundle_export(path: str | Path, out: str | Path, fmt: str | None = None, *,
                   force: bool = False) -> dict[str, Any]:
-    """Export a bundle as ``.mat`` or JSON (``rptcal bundle export``).
+    """Export a bundle as ``.mat``, JSON, C99 sources of the step or an FMI 2.0 FMU
+    (``rptcal bundle export``).
 
     The output is checked first (:func:`rptcal.commands.outputs.check_outputs`): never the bundle
-    itself nor another bundle version, and a suffix that matches the format.
+    itself nor another bundle version, and a suffix that matches the format. With ``fmt="c"`` the
+    output is a folder (:func:`rptcal.codegen.c_export.check_c_output`, which applies
+    :func:`rptcal.commands.outputs.check_output_folder`).
 
     Returns
     -------
     dict
         :func:`rptcal.bundle.export`.
     """
-    suffixes = {"mat": (".mat",), "json": (".json",)}
-    if fmt in suffixes:
-        check_outputs(out, None, force, [path], suffixes=suffixes[fmt],
-                      written=f"a {'MATLAB .mat' if fmt == 'mat' else 'JSON'} export")
+    suffixes = {"mat": (".mat",), "json": (".json",), "fmu": (".fmu",)}
+    if fmt == "c":   # a folder of C sources (rptcal.codegen)
+        from rptcal.codegen.c_export import check_c_output
+
+        check_c_output(out, path, force=force)
+    elif fmt in suffixes:
+        written = {"mat": "a MATLAB .mat export", "json": "a JSON export", "fmu": "an FMU"}[fmt]
+        check_outputs(out, None, force, [path], suffixes=suffixes[fmt], written=written)
     else:  # the format comes from the suffix (bundle.export says when it cannot)
         check_outputs(out, None, force, [path])
     s = _bundle.export(path, out, fmt, force=force)
