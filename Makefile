@@ -11,9 +11,11 @@ STAMP  := $(VENV)/.installed
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
 
+# after installing, compile the kernels once (and their ahead-of-time module): not in the first run
 $(STAMP): pyproject.toml | $(BIN)/python
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet -e ".[dev]"
+	$(BIN)/rptcal warmup
 	@touch $(STAMP)
 
 venv: $(STAMP)

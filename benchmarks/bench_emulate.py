@@ -259,6 +259,13 @@ def measure(repeat: int, calls: int, scipy_steps: int, loop_duration: float | No
     set_quiet(True)
     params, plant = build()
     out = {"backend": kernel_backend()}
+    if out["backend"] == "numba":
+        from rptcal.kernel_cache import aot_module
+
+        # the runtime's entry points from the ahead-of-time module of ``rptcal warmup``
+        # (RPTCAL_AOT=0: numba's just-in-time cache)
+        out["kernel_form"] = "ahead-of-time module" if aot_module() is not None else \
+            "just-in-time cache"
     out["closed_loop"] = bench_closed_loop(params, plant, repeat, loop_duration)
     out["step_api"] = bench_step_api(params, calls, repeat)
     out["step_api_measured"] = bench_step_api(params, calls, repeat, measured=True)
@@ -312,7 +319,8 @@ def main(argv: list[str] | None = None) -> int:
         print(json.dumps(res, indent=1))
     else:
         cl, sa = res["closed_loop"], res["step_api"]
-        print(f"kernels: {res['backend']}")
+        print(f"kernels: {res['backend']}"
+              + (f" ({res['kernel_form']})" if "kernel_form" in res else ""))
         print(f"closed loop (emulator + plant + reference model), {cl['steps']} steps of 1 ms: "
               f"{cl['us_per_step']:.2f} µs/step, {cl['realtime_factor']:.0f}× real time "
               f"(first call incl. compile/cache load {cl['first_call_s']:.2f} s)")

@@ -1,11 +1,17 @@
 """Benchmark: ``fit-friction`` on a one-hour 1 kHz log (3.6 M rows) against reading it with pandas.
 
-Targets (issue 4): the whole ``fit_friction`` command function (read, validate, find plateaus of both
-drivetrains, fit, hash the input, write the fragment) in at most 2 × the time ``pandas.read_parquet``
-needs for the same file, and a peak memory of at most 3 × the data's in-memory size.
+Targets: the whole ``fit_friction`` command function (read, validate, find plateaus of both
+drivetrains, fit, hash the input, write the fragment) in at most 1.5 × the time
+``pandas.read_parquet`` needs for the same file (issue 18; issue 4 asked for 2 ×), and a peak memory
+of at most 3 × the data's in-memory size (issue 4).
 
-The machine this was tuned on (2 shared vCPUs) gave time ratios of 1.74–1.88 (six runs, median
-1.77) and memory ratios of 1.9–2.1; its single timings vary by ±15 %, so run it a few times.
+On the machine of issue 18 (2 shared vCPUs) the time ratio was 2.36 before it (median of 7, in the
+same session) and 1.69–1.84 after (the log's checks and the reader no longer call BLAS from the
+reading threads, whose OpenBLAS threads spun against each other; the standstill zero is found in
+the drivetrains' workers); memory 2.1–2.3. The command's CPU time is some 1.7 × that of pandas' read
+(which keeps both cores busy): the read itself, the plateaus of both drivetrains, the SHA-256
+and the fragment, so on two cores its wall time stays near 1.6–1.7 × unless that work shrinks.
+Single timings vary by ±15 %, so run it a few times.
 
 The log is the committed synthetic hydraulic staircase (``datasets/friction_hydraulic.parquet``,
 both drivetrains, with its encoder quantisation, noise, outliers and gap) tiled in time to
@@ -41,7 +47,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 SOURCE = ROOT / "datasets" / "friction_hydraulic.parquet"
-TIME_TARGET = 2.0
+TIME_TARGET = 1.5
 MEMORY_TARGET = 3.0
 
 _CHILD = r"""

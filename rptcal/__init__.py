@@ -2,14 +2,7 @@
 
 from __future__ import annotations
 
-from importlib.metadata import PackageNotFoundError, version
-
-try:
-    __version__ = version("rptcal")
-except PackageNotFoundError:  # running from a source tree that is not installed
-    __version__ = "0.1.0"
-
-from rptcal.errors import (  # noqa: E402
+from rptcal.errors import (
     BundleError,
     ComputationError,
     ConfigError,
@@ -50,7 +43,21 @@ _API = {
 }
 
 
+def _installed_version() -> str:
+    """The installed distribution's version (importlib.metadata is read only when asked: it
+    costs some 20 ms, which ``rptcal emulate`` need not pay)."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("rptcal")
+    except PackageNotFoundError:  # running from a source tree that is not installed
+        return "0.1.0"
+
+
 def __getattr__(name: str):
+    if name == "__version__":
+        value = globals()["__version__"] = _installed_version()
+        return value
     target = _API.get(name)
     if target is None:
         raise AttributeError(f"module 'rptcal' has no attribute {name!r}")
@@ -61,7 +68,7 @@ def __getattr__(name: str):
 
 
 def __dir__() -> list[str]:
-    return sorted([*globals(), *_API])
+    return sorted({*globals(), *_API, "__version__"})
 
 
 __all__ = [

@@ -6,6 +6,7 @@ reference rig) advances its state with :func:`rk4_step`, so that no two copies o
 
 from __future__ import annotations
 
+import threading
 from collections.abc import Callable
 
 import numpy as np
@@ -69,84 +70,175 @@ def integrate(f: Derivative, x0: np.ndarray, t: np.ndarray) -> np.ndarray:
 # The emulator runtime (rptcal.runtime) runs its per-step models as *kernels*: plain functions on
 # floats and flat buffers, compiled with numba when it is installed and run as plain Python when it
 # is not (or when the environment variable RPTCAL_JIT is "0"). One code path either way.
+#
+# A kernel is compiled when it is first called, not when its module is imported: importing numba
+# and readying its compiler costs some 0.5 s, which a process that finds its kernels ahead-of-time
+# compiled (``rptcal warmup``, :mod:`rptcal.kernel_cache`) never pays.
 
 _JIT_STATE: dict[str, object] = {}
+_LOCK = threading.RLock()
+_CONFIG_LOCK = threading.Lock()
+
+
+def jit_enabled() -> bool:
+    """Whether kernels are compiled: numba is installed and ``RPTCAL_JIT`` is not ``"0"``.
+
+    Cheap: looks for numba without importing it.
+    """
+    if "jit" not in _JIT_STATE:
+        import os
+        from importlib.util import find_spec
+
+        off = os.environ.get("RPTCAL_JIT", "1").strip().lower() in ("0", "false", "no", "off")
+        _JIT_STATE["jit"] = not off and find_spec("numba") is not None
+    return bool(_JIT_STATE["jit"])
 
 
 def _numba_njit():
-    """numba's ``njit`` if numba is importable and not disabled by ``RPTCAL_JIT=0``, else None."""
+    """numba's ``njit`` if kernels are compiled (imports numba), else None."""
     if "njit" not in _JIT_STATE:
-        import os
-
         njit = None
-        if os.environ.get("RPTCAL_JIT", "1").strip().lower() not in ("0", "false", "no", "off"):
+        if jit_enabled():
             try:
                 from numba import njit
-            except ImportError:  # pragma: no cover - depends on the environment
+            except ImportError:  # pragma: no cover - a broken numba installation
                 njit = None
+                _JIT_STATE["jit"] = False
         _JIT_STATE["njit"] = njit
     return _JIT_STATE["njit"]
 
 
-def _kernel_cache_dir() -> str | None:
-    """The folder of the compiled kernels, named after a hash of every kernel source file.
+class Kernel:
+    """A compiled kernel as :func:`kernel` returns it: called like the function it wraps.
 
-    numba checks a cached function against its own source file only, so a kernel that inlines a
-    kernel of another module would silently keep the old code after that module changes. Caching
-    under a folder keyed by all kernel sources (every rptcal module that uses :func:`kernel`)
-    makes any change recompile everything. The folder is ``rptcal/__pycache__/numba-<hash>`` or,
-    if that is not writable, ``~/.cache/rptcal/numba-<hash>`` (under ``NUMBA_CACHE_DIR`` when the
-    user set one); folders of older hashes are removed.
+    On its first call the kernel binds to its implementation: the function of the ahead-of-time
+    compiled module (:func:`rptcal.kernel_cache.aot_function`) when that module is in the kernel
+    cache and exports it, else the numba dispatcher (``njit(cache=True, nogil=True)``, made then;
+    :attr:`dispatcher`). Later calls go straight to it. Other kernels that call this one are
+    compiled against the dispatcher (numba types the object by ``_numba_type_``), so the code is
+    the same whichever way a kernel is reached. Each kernel has its own subclass (that is where
+    the bound implementation lives).
+
+    Attributes
+    ----------
+    py_func : callable
+        The Python function.
     """
-    if "cache_dir" in _JIT_STATE:
-        return _JIT_STATE["cache_dir"]
-    import hashlib
-    import os
-    import shutil
-    from pathlib import Path
 
-    import numba
+    __slots__ = ()
+    py_func: Callable = None          # set on each kernel's own subclass
+    aot_name: str | None = None       # its name in the ahead-of-time module (None: not exported)
+    _reduce: tuple = ()
 
-    root = Path(__file__).resolve().parent
-    digest = hashlib.sha256(numba.__version__.encode())
-    sources = []
-    for folder, dirs, files in os.walk(root):
-        dirs[:] = [d for d in dirs if d != "__pycache__"]      # other processes prune it
-        sources += [Path(folder) / f for f in files if f.endswith(".py")]
-    for path in sorted(sources):
-        text = path.read_bytes()
-        if b"kernel" in text:
-            digest.update(str(path.relative_to(root)).encode() + b"\0" + text)
-    name = f"numba-{digest.hexdigest()[:16]}"
-    user = os.environ.get("NUMBA_CACHE_DIR", "")
-    parents = [Path(user) / "rptcal"] if user else \
-        [root / "__pycache__", Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache"))
-         / "rptcal"]
-    chosen = None
-    for parent in parents:
+    def __call__(self, *args):
+        return _bind(type(self))(*args)
+
+    @property
+    def dispatcher(self):
+        """The numba dispatcher (made, and numba imported, on first use)."""
+        return _dispatcher(type(self))
+
+    @property
+    def _numba_type_(self):
+        # what numba's typeof() returns for this object: the dispatcher's type
+        return self.dispatcher._numba_type_
+
+    def __reduce__(self):
+        return self._reduce
+
+    def __repr__(self) -> str:
+        return f"<kernel {self.py_func.__module__}.{self.py_func.__qualname__}>"
+
+
+# The lock only guards setting a kernel class's attributes, never a call into numba or an
+# import (numba types a kernel by _numba_type_ while it holds its own compiler lock): two threads
+# may each make a dispatcher or look up the module, and the first to finish is kept.
+
+def _dispatcher(cls):
+    found = cls.__dict__.get("_numba_dispatcher")
+    if found is None:
+        made = _jit(cls.py_func)
+        with _LOCK:
+            found = cls.__dict__.get("_numba_dispatcher")
+            if found is None:
+                cls._numba_dispatcher = found = made
+    return found
+
+
+def _bind(cls):
+    """The implementation of a kernel class, bound as its ``__call__`` from now on."""
+    impl = cls.__dict__.get("_impl")
+    if impl is None:
+        found = None
+        if cls.aot_name is not None:
+            from rptcal.kernel_cache import aot_function
+
+            found = aot_function(cls.aot_name)
+        if found is None:
+            found = _dispatcher(cls)
+        with _LOCK:
+            impl = cls.__dict__.get("_impl")
+            if impl is None:
+                cls._impl = impl = found
+                cls.__call__ = staticmethod(impl)
+    return impl
+
+
+def _jit(fn):
+    """``njit(cache=True, nogil=True)(fn)`` with the cache in the kernel folder (or ``fn``)."""
+    njit = _numba_njit()
+    if njit is None:
+        return fn
+    from numba.core import config
+
+    from rptcal.kernel_cache import kernel_cache_dir
+
+    cache_dir = kernel_cache_dir()
+    with _CONFIG_LOCK:                   # numba's config is global: one dispatcher at a time
+        saved = config.CACHE_DIR
+        if cache_dir is not None:
+            config.CACHE_DIR = cache_dir     # read once, when the dispatcher is made
         try:
-            (parent / name).mkdir(parents=True, exist_ok=True)
-            probe = parent / name / f".probe-{os.getpid()}"
-            probe.write_bytes(b"")
-            probe.unlink()
-        except OSError:
-            continue
-        chosen = str(parent / name)
-        for old in parent.glob("numba-*"):
-            if old.name != name and old.is_dir():
-                shutil.rmtree(old, ignore_errors=True)
-        break
-    _JIT_STATE["cache_dir"] = chosen
-    return chosen
+            # no writable cache folder: compile in memory (numba would refuse cache=True)
+            return njit(cache=cache_dir is not None, nogil=True)(fn)
+        finally:
+            config.CACHE_DIR = saved
+
+
+def _find_kernel(module: str, qualname: str):
+    from importlib import import_module
+
+    obj = import_module(module)
+    for part in qualname.split("."):
+        obj = getattr(obj, part)
+    return obj
+
+
+def _aot_name(fn) -> str | None:
+    """``runtime_simulate__closed_loop`` for a module-level kernel of rptcal, else None."""
+    module = getattr(fn, "__module__", "") or ""
+    if not module.startswith("rptcal.") or "." in fn.__qualname__:
+        return None
+    return module[len("rptcal."):].replace(".", "_") + "__" + fn.__qualname__
+
+
+def _make_kernel(fn, reduce: tuple, aot_name: str | None) -> Kernel:
+    cls = type(fn.__name__, (Kernel,), {
+        "__slots__": (), "__module__": fn.__module__, "__doc__": fn.__doc__,
+        "__wrapped__": staticmethod(fn), "py_func": staticmethod(fn), "aot_name": aot_name,
+        "_reduce": reduce})
+    return cls()
 
 
 def kernel(fn):
-    """Decorate a per-step kernel: numba ``njit(cache=True)`` when available, else ``fn`` itself.
+    """Decorate a per-step kernel: compiled with numba when available, else ``fn`` itself.
 
     A kernel works on Python floats, ints and flat float buffers (indexing only, no numpy calls),
     so the same source runs compiled or interpreted. Buffers must come from :func:`kernel_buffer`.
-    Compiled kernels are cached on disk (see :func:`_kernel_cache_dir`), so only the first run
-    after a change pays the compilation.
+    The kernel is compiled on its first call (or loaded: compiled kernels are cached on disk, see
+    :mod:`rptcal.kernel_cache`, so only the first run after a change pays the compilation, and
+    ``rptcal warmup`` pays it ahead), and a module-level kernel of rptcal that the ahead-of-time
+    module exports runs from there without numba being imported at all.
 
     Parameters
     ----------
@@ -155,30 +247,18 @@ def kernel(fn):
 
     Returns
     -------
-    callable
-        The compiled dispatcher or ``fn``.
+    Kernel or callable
+        The :class:`Kernel` (called like ``fn``) or ``fn`` when kernels run interpreted.
     """
-    njit = _numba_njit()
-    if njit is None:
+    if not jit_enabled():
         return fn
-    from numba.core import config
-
-    cache_dir = _kernel_cache_dir()
-    saved = config.CACHE_DIR
-    if cache_dir is not None:
-        config.CACHE_DIR = cache_dir     # read once, when the dispatcher is made
-    try:
-        # no writable cache folder: compile in memory (numba would refuse cache=True)
-        return njit(cache=cache_dir is not None, nogil=True)(fn)
-    finally:
-        config.CACHE_DIR = saved
+    return _make_kernel(fn, (_find_kernel, (fn.__module__, fn.__qualname__)), _aot_name(fn))
 
 
 def kernel_cache_cold(name: str) -> bool:
     """Whether the kernel ``name`` will be compiled on its first call (no cached machine code).
 
-    Cheap: looks for numba's index file of a function of that name in the kernel cache folder
-    (:func:`_kernel_cache_dir`). False when kernels run interpreted.
+    See :func:`rptcal.kernel_cache.kernel_cache_cold`.
 
     Parameters
     ----------
@@ -189,19 +269,14 @@ def kernel_cache_cold(name: str) -> bool:
     -------
     bool
     """
-    if _numba_njit() is None:
-        return False
-    from pathlib import Path
+    from rptcal.kernel_cache import kernel_cache_cold as cold
 
-    folder = _kernel_cache_dir()
-    if folder is None:
-        return True      # compiled in memory on every run
-    return not any(Path(folder).rglob(f"*.{name}-*.nbi"))
+    return cold(name)
 
 
 def kernel_backend() -> str:
     """``"numba"`` if kernels are compiled, ``"python"`` if they run interpreted."""
-    return "numba" if _numba_njit() is not None else "python"
+    return "numba" if jit_enabled() else "python"
 
 
 def kernel_buffer(values) -> np.ndarray | list:
@@ -219,7 +294,7 @@ def kernel_buffer(values) -> np.ndarray | list:
         indexing is several times faster than numpy scalar indexing in interpreted code).
     """
     arr = np.ascontiguousarray(np.asarray(values, dtype=float).ravel())
-    return arr if _numba_njit() is not None else arr.tolist()
+    return arr if jit_enabled() else arr.tolist()
 
 
 def rk4_kernel(f):
@@ -272,5 +347,8 @@ def rk4_kernel(f):
                 S[xo + i] = S[xo + i] + c * (S[k1 + i] + 2.0 * S[k2 + i] + 2.0 * S[k3 + i]
                                              + S[k4 + i])
 
-        _JIT_STATE[key] = kernel(step)
+        if not jit_enabled():
+            _JIT_STATE[key] = step
+        else:
+            _JIT_STATE[key] = _make_kernel(step, (rk4_kernel, (f,)), None)
     return _JIT_STATE[key]

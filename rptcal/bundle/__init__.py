@@ -20,7 +20,6 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-import h5py
 import numpy as np
 
 from rptcal.bundle.build import BuildResult
@@ -40,6 +39,7 @@ from rptcal.bundle.layout import (
     read_inertia,
     read_tables,
 )
+from rptcal.bundle.layout.labels import foreign_objects as _foreign_objects
 from rptcal.bundle.schema import (
     SCHEMA,
     SCHEMA_VERSION,
@@ -164,23 +164,6 @@ def _read(path: str | Path) -> tuple[Tree, list[str]]:
     tree = read_tree(path)
     tree.setdefault(ROOT, Node())
     return tree, check_root(tree[ROOT].attrs)
-
-
-def _foreign_objects(path: str | Path) -> list[str]:
-    """Objects in the file that the tree (and so the hash) does not cover."""
-    found: list[str] = []
-    with h5py.File(path, "r") as fh:
-        def visit(name: str, link: Any) -> None:
-            if isinstance(link, h5py.SoftLink | h5py.ExternalLink):
-                found.append(f"/{name}: a link ({type(link).__name__}) is not allowed in a bundle")
-                return
-            obj = fh.get(name)
-            if isinstance(obj, h5py.Dataset) and len(obj.attrs):
-                found.append(f"/{name}: dataset attributes are not part of a bundle")
-            elif isinstance(obj, h5py.Datatype):
-                found.append(f"/{name}: a named datatype is not part of a bundle")
-        fh.visititems_links(visit)
-    return found
 
 
 def load(path: str | Path, *, check: bool = True) -> Bundle:

@@ -25,7 +25,6 @@ import numpy as np
 import typer
 from typer.core import TyperGroup
 
-from rptcal import __version__
 from rptcal.console import clear_warnings, recorded_warnings, set_quiet
 from rptcal.errors import RptcalError
 
@@ -107,6 +106,8 @@ _state = {"debug": False, "process": False, "in_command": False}
 
 def _version(value: bool) -> None:
     if value:
+        from rptcal import __version__
+
         print(f"rptcal {__version__}")
         raise typer.Exit(0)
 

@@ -18,7 +18,7 @@ import numpy as np
 from rptcal.commands.outputs import check_outputs
 from rptcal.console import info, warn
 from rptcal.errors import InputError
-from rptcal.io.tables import HDF5_SUFFIXES, PARQUET_SUFFIXES
+from rptcal.io.suffixes import HDF5_SUFFIXES, PARQUET_SUFFIXES
 from rptcal.report.figure_file import write_figure
 
 __all__ = ["emulate", "delivered_torque", "RUN_SUFFIXES"]
@@ -161,7 +161,13 @@ def emulate(bundle: str | os.PathLike, *, scenario: str | os.PathLike,
 
     if kernel_cache_cold("closed_loop"):
         info("emulate: compiling the emulator kernels (first run after install or update, "
-             "about 20 s; later runs load them from the cache) …")
+             "about 20 s; later runs load them from the cache; `rptcal warmup` does this "
+             "ahead) …")
+        from rptcal.commands.warmup import EMULATE_ENTRIES, compile_entries
+        from rptcal.cores import usable_cores
+
+        # all of them now, the closed loop's in a helper process where there are two cores
+        compile_entries(EMULATE_ENTRIES, jobs=min(2, usable_cores()))
     run = simulate(sc, params, rig_plant, progress=progress)
     run.meta["bundle"] = str(bundle)
 
@@ -174,11 +180,12 @@ def emulate(bundle: str | os.PathLike, *, scenario: str | os.PathLike,
                                    f"({Path(sc.source).name})")
         figure_bytes = write_figure(fig, fmt=plot_fmt)
 
-    run.save(out_path, force=force, extras=True)
+    fidelity = run.fidelity()          # once, for the file and the summary
+    run.save(out_path, force=force, extras=True, fidelity=fidelity)
     if figure_bytes is not None:
         write_figure(figure_bytes, plot_path, force=force)
 
-    summary = run.summary()
+    summary = run.summary(fidelity=fidelity)
     summary["output"] = str(out_path)
     tr, tm = summary["tracking"], summary["timing"]
     info(f"wrote {out_path} ({len(run)} rows)" + (f" and {plot_path}" if plot_path else ""))

@@ -433,11 +433,20 @@ def fit_friction(logs: Logs, *, setup: str, output: str | os.PathLike | None = N
             info(f"{path}: {note}")
         runners = _runner_channels(log)
 
-        def plateaus_of(r: int, log: RigLog = log) -> FrictionPlateaus:
-            return friction_plateaus(log.t, log[f"omega{r}"], log[f"tau{r}"],
-                                     omega_min=omega_min, settle=settle,
-                                     min_duration=min_duration)[0]
-        for r, plats in zip(runners, _each_in_threads(plateaus_of, runners), strict=True):
+        # the sensor's zero from the standstills too, in the same worker: the AF-PMSM's
+        # cogging holds torque at rest, so not from a pmsm log
+        zero_wanted = offset_mode == "auto" and comp != "pmsm"
+
+        def plateaus_of(r: int, log: RigLog = log, zero_wanted: bool = zero_wanted
+                        ) -> tuple[FrictionPlateaus, tuple | None]:
+            plats = friction_plateaus(log.t, log[f"omega{r}"], log[f"tau{r}"],
+                                      omega_min=omega_min, settle=settle,
+                                      min_duration=min_duration)[0]
+            zero = standstill_zero(log.t, log[f"omega{r}"], log[f"tau{r}"]) \
+                if zero_wanted and len(plats) else None
+            return plats, zero
+        for r, (plats, zero) in zip(runners, _each_in_threads(plateaus_of, runners),
+                                    strict=True):
             what = f"runner{r}" + (f" {comp}" if comp else "")
             if len(plats) == 0:
                 raise ComputationError(f"{path}: {what}: no speed plateau found (channels "
@@ -454,10 +463,8 @@ def fit_friction(logs: Logs, *, setup: str, output: str | os.PathLike | None = N
                  f"{plats.omega.min():.4g}..{plats.omega.max():.4g} rad/s"
                  + (f" ({'; '.join(dropped)})" if dropped else ""))
             pooled.setdefault((r, comp), []).append(plats)
-            if offset_mode == "auto" and comp != "pmsm":  # the AF-PMSM's cogging holds torque
-                zero = standstill_zero(log.t, log[f"omega{r}"], log[f"tau{r}"])
-                if zero is not None:
-                    stills.setdefault((r, comp), []).append(zero)
+            if zero is not None:
+                stills.setdefault((r, comp), []).append(zero)
             sources.setdefault((r, comp), []).append(path.name)
             if comp is not None:
                 steps.setdefault((r, comp), []).append((log.t, log[f"omega{r}"], log[f"tau{r}"],

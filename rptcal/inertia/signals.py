@@ -5,7 +5,6 @@ from __future__ import annotations
 from collections.abc import Callable
 
 import numpy as np
-from scipy import ndimage
 
 from rptcal.plateaus import despike, resolution, running_median5
 
@@ -50,6 +49,8 @@ def smooth_speed(t, omega, window: float = 0.05) -> np.ndarray:
         idx = np.flatnonzero(~bad)
         w = np.interp(np.arange(w.size), idx, w[idx])
     w = despike(w, floor=3.0 * resolution(w))
+    from scipy import ndimage
+
     return ndimage.uniform_filter1d(w, size=_window_samples(t, window), mode="nearest")
 
 
@@ -60,6 +61,8 @@ def _smooth_abs(t: np.ndarray, x: np.ndarray, window: float) -> np.ndarray:
         x = np.where(bad, 0.0, x)
     if x.size >= 5:
         x = running_median5(x)
+    from scipy import ndimage
+
     return np.abs(ndimage.uniform_filter1d(x, size=_window_samples(t, window), mode="nearest"))
 
 

@@ -5,7 +5,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import ndimage
 
 from rptcal.inertia.signals import _noise_std
 from rptcal.plateaus import despike, window_ok
@@ -90,6 +89,8 @@ def torque_step_inertia(t, omega, torque, *, guard: float = 0.05, span: float = 
     dt = float(np.median(np.diff(t)))
     theta = np.concatenate(([0.0], np.cumsum(0.5 * (w[1:] + w[:-1]) * np.diff(t))))
     m = max(1, int(round(0.02 / dt)))
+    from scipy import ndimage
+
     xs = ndimage.uniform_filter1d(x, size=m, mode="nearest")
     d = np.zeros(n)
     d[m:n - m] = xs[2 * m:] - xs[:n - 2 * m]

@@ -9,7 +9,6 @@
 from __future__ import annotations
 
 import numpy as np
-from scipy.optimize import least_squares
 
 from rptcal.errors import ComputationError
 from rptcal.inertia.signals import FrictionModel
@@ -154,6 +153,8 @@ def _fit_unit(s_grid: np.ndarray, W: np.ndarray, t: np.ndarray, w: np.ndarray, T
 
     def residual(p: np.ndarray) -> np.ndarray:
         return _w_of_s(s_grid, W, p[1] + dt / p[0]) - w
+
+    from scipy.optimize import least_squares
 
     sol = least_squares(residual, np.array([J0, s0]), bounds=([1e-9, 0.0], [np.inf, s_grid[-1]]),
                         x_scale=np.array([J0, max(s0, 1e-3 * s_grid[-1])]), method="trf")

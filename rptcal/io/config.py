@@ -150,8 +150,10 @@ def parse_toml(text: str, source: str, wording: Wording = DEFAULT) -> dict[str, 
     ConfigError
         A syntax error: ``rig.toml: line 3, column 5: TOML syntax error: Invalid value``.
     """
+    from rptcal.io.toml_fast import loads  # tomllib's document, long numeric arrays faster
+
     try:
-        return tomllib.loads(text)
+        return loads(text)
     except tomllib.TOMLDecodeError as exc:
         position, message = _toml_error_parts(exc)
         raise ConfigError(wording.syntax.format(name=source, position=position,

@@ -12,6 +12,7 @@ from typing import Any
 
 import h5py
 import numpy as np
+from h5py import h5s
 
 from rptcal.errors import InputError
 from rptcal.io.atomic import atomic_write
@@ -111,27 +112,88 @@ def read_tree(path: str | Path) -> Tree:
     path = Path(path)
     if not path.exists():
         raise InputError(f"{path}: file not found")
-    tree: Tree = {}
     try:
         with h5py.File(path, "r") as fh:
-            def visit(name: str, obj: Any) -> None:
-                if isinstance(obj, h5py.Group):
-                    tree[norm_path(name)] = _read_group(obj)
-            tree["/"] = _read_group(fh)
-            fh.visititems(visit)
+            tree = _read_plain(fh) if _hard_links_only(fh) else None
+            if tree is None:
+                # soft, external or repeated links: a group's datasets as its members
+                tree = {}
+
+                def visit(name: str, obj: Any) -> None:
+                    if isinstance(obj, h5py.Group):
+                        tree[norm_path(name)] = _read_group(obj)
+                tree["/"] = _read_group(fh)
+                fh.visititems(visit)
     except OSError as exc:
         raise InputError(f"{path}: not a readable HDF5 file ({exc})") from None
     return tree
 
 
+def _hard_links_only(fh: h5py.File) -> bool:
+    """Whether every link in the file is a hard link (HDF5's link information, no objects
+    opened)."""
+    from h5py import h5l
+
+    kinds: set[int] = set()
+    fh.id.links.visit(lambda name, info: kinds.add(info.type), info=True)
+    return kinds <= {h5l.TYPE_HARD}
+
+
+class _Repeated(Exception):
+    """A dataset with more than one link: the one-pass reading would list it once only."""
+
+
+def _read_plain(fh: h5py.File) -> Tree | None:
+    """The tree of a file of hard links only, in one pass (each object opened once, a group's
+    datasets in the name order in which :func:`_read_group` lists them); None if a dataset has
+    several links."""
+    from h5py import h5o
+
+    tree: Tree = {"/": Node(attrs=_read_attrs(fh))}
+
+    def visit(name: str, obj: Any) -> None:
+        if isinstance(obj, h5py.Group):
+            tree[norm_path(name)] = Node(attrs=_read_attrs(obj))
+        elif isinstance(obj, h5py.Dataset):
+            if h5o.get_info(obj.id).rc > 1:
+                raise _Repeated(name)
+            parent, _, leaf = name.rpartition("/")
+            tree[norm_path(parent)].datasets[leaf] = _read_dataset(obj)
+    try:
+        fh.visititems(visit)
+    except _Repeated:
+        return None
+    return tree
+
+
+def _read_attrs(obj: h5py.HLObject) -> dict[str, Any]:
+    return {k: _read_attr(v) for k, v in obj.attrs.items()}
+
+
 def _read_group(grp: h5py.Group) -> Node:
-    node = Node(attrs={k: _read_attr(v) for k, v in grp.attrs.items()})
+    node = Node(attrs=_read_attrs(grp))
     for name, obj in grp.items():
         if isinstance(obj, h5py.Dataset):
-            data = obj[()]
-            if obj.dtype.kind in ("O", "S"):
-                data = np.array([v.decode("utf-8") if isinstance(v, bytes) else str(v)
-                                 for v in np.asarray(data).ravel()], dtype=object) \
-                    .reshape(np.shape(data))
-            node.datasets[name] = data
+            node.datasets[name] = _read_dataset(obj)
     return node
+
+
+def _read_dataset(obj: h5py.Dataset) -> Any:
+    """A dataset's value as ``obj[()]`` gives it (strings as ``str`` objects).
+
+    A non-empty plain numeric dataset is read straight into an array (h5py's selection
+    machinery costs more than the read for the small datasets of a bundle).
+    """
+    dt = obj.dtype
+    shape = obj.shape
+    if shape is not None and dt.kind in "fiu" and dt.fields is None and dt.metadata is None \
+            and dt.subdtype is None and obj.size:
+        arr = np.empty(shape, dtype=dt)
+        obj.id.read(h5s.ALL, h5s.ALL, arr)
+        return arr[()] if shape == () else arr
+    data = obj[()]
+    if dt.kind in ("O", "S"):
+        data = np.array([v.decode("utf-8") if isinstance(v, bytes) else str(v)
+                         for v in np.asarray(data).ravel()], dtype=object) \
+            .reshape(np.shape(data))
+    return data

@@ -31,10 +31,10 @@ from pathlib import Path
 import numpy as np
 
 from rptcal.errors import InputError
+from rptcal.io.suffixes import MDF_SUFFIXES
 
 __all__ = ["MDF_SUFFIXES", "MdfColumns", "read_mdf_columns"]
 
-MDF_SUFFIXES = (".mf4", ".mdf")
 
 #: asammdf logs through ``logging``; a library must not have Python's last-resort handler print
 #: its warnings on stderr (the command line prints one ``error: …`` line, nothing else).

@@ -177,13 +177,15 @@ def _to_si_in_place(values: np.ndarray, unit: Unit | None) -> None:
 def all_finite(x: np.ndarray) -> bool:
     """Whether every value of a float array is finite.
 
-    One BLAS pass: a NaN or ±inf makes ``x·x`` NaN or inf; only when it is not finite (which an
-    overflow of large finite values also gives) are the values tested one by one.
+    One pass: a NaN or ±inf makes the sum NaN or inf; only when it is not finite (which an
+    overflow of large finite values also gives) are the values tested one by one. numpy's own
+    sum, not BLAS: the readers call this from worker threads, and OpenBLAS's threads, started
+    by each of them, would spin against one another (twice the CPU time of the whole read).
     """
     if x.size == 0:
         return True
     with np.errstate(over="ignore", invalid="ignore"):
-        if np.isfinite(np.dot(x, x)):
+        if np.isfinite(np.add.reduce(x)):
             return True
     return bool(np.isfinite(x).all())
 

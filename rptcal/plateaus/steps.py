@@ -19,7 +19,6 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-import pandas as pd
 
 from rptcal.errors import InputError
 from rptcal.options.stages import DEFAULT_OMEGA_TOL, DEFAULT_SETTLE, DEFAULT_TAU_TOL
@@ -291,7 +290,10 @@ def steady_segments(t, omega, tau_set, tau, *, settle: float = DEFAULT_SETTLE,
         "gaps": int(gaps.size),
     }
 
-    # Robust statistics per segment (vectorised with pandas group-bys).
+    # Robust statistics per segment (vectorised with pandas group-bys; imported here, the
+    # emulator runtime imports this module for its tolerances only).
+    import pandas as pd
+
     ki = np.flatnonzero(keep)
     sk = seg[ki]
     inlier = np.ones(ki.size, dtype=bool)

@@ -179,6 +179,12 @@ def _design(J_b: float, dt: float, bandwidth: float, angle_quantum: float,
     Returns
     -------
     ObserverDesign
+
+    Notes
+    -----
+    The design is computed once per set of inputs and kept in the kernel cache folder
+    (:func:`rptcal.kernel_cache.stored_arrays`): its Riccati equation needs scipy.linalg, which
+    takes longer to import than a run takes to start.
     """
     for name, v in (("J_b", J_b), ("dt", dt), ("bandwidth", bandwidth),
                     ("angle_quantum", angle_quantum), ("shaft_noise", shaft_noise)):
@@ -186,6 +192,20 @@ def _design(J_b: float, dt: float, bandwidth: float, angle_quantum: float,
             raise InputError(f"load observer: {name} = {v!r} must be a finite number > 0")
     if J_im is not None and not (math.isfinite(J_im) and 0.0 < J_im <= J_b):
         raise InputError(f"load observer: J_im = {J_im!r} must be in (0, J_b = {J_b:g}] kg·m²")
+    from rptcal.kernel_cache import stored_arrays
+
+    key = repr((J_b, dt, bandwidth, angle_quantum, shaft_noise, J_im))
+    design = stored_arrays("observer", key, lambda: _computed(J_b, dt, bandwidth, angle_quantum,
+                                                               shaft_noise, J_im),
+                           depends=("scipy",))
+    for arr in design.values():
+        arr.setflags(write=False)      # the design is cached and shared
+    return ObserverDesign(**design)
+
+
+def _computed(J_b: float, dt: float, bandwidth: float, angle_quantum: float,
+              shaft_noise: float, J_im: float | None) -> dict[str, np.ndarray]:
+    """The arrays of :class:`ObserverDesign` (the arguments as for :func:`_design`)."""
     J = float(J_b)
     n = N_STATES
     F = np.zeros((n, n))
@@ -211,9 +231,7 @@ def _design(J_b: float, dt: float, bandwidth: float, angle_quantum: float,
     else:
         K2 = np.zeros((n, 2))
     poles = np.linalg.eigvals((np.eye(4) - K1[:4] @ C1) @ A[:4, :4])
-    for arr in (A, B, K1, K2, poles):
-        arr.setflags(write=False)      # the design is cached and shared
-    return ObserverDesign(A=A, B=B, K_angle=K1, K_shaft=K2, poles_angle=poles)
+    return {"A": A, "B": B, "K_angle": K1, "K_shaft": K2, "poles_angle": poles}
 
 
 def pack_observer_block(pack, design: ObserverDesign, *, J_b: float, J_im: float | None,

@@ -1,3 +1,5 @@
+# Over 600 lines: the two closed-loop models (emulator rig, hydraulic setup) share their buffer layout,
+# PI controllers, encoder model and integrator calls; split, the slots would leave the code that reads them.
 """Models for closed-loop tests: the emulator-rig plant and the hydraulic-setup reference.
 
 ``rptcal emulate`` (SPEC §6) runs a test case offline twice, under the same speed references and

@@ -28,13 +28,14 @@ import math
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import pandas as pd
 
 from rptcal.errors import InputError
-from rptcal.io.tables import read_table, write_table
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 __all__ = ["RUN_COLUMNS", "EXTRA_COLUMNS", "Run"]
 
@@ -137,16 +138,25 @@ class Run:
         extras : bool
             Also the columns of :data:`EXTRA_COLUMNS` present in the run.
         """
+        import pandas as pd
+
+        return pd.DataFrame(self._columns(extras, copy=True))
+
+    def _columns(self, extras: bool, *, copy: bool = False) -> dict[str, np.ndarray]:
+        """The columns of :meth:`to_frame` (``fault``, ``extrapolated`` as int64, the others as
+        float64), copies only with ``copy`` or where the type changes."""
         cols = list(RUN_COLUMNS)
         if extras:
             cols += [c for c in EXTRA_COLUMNS if c in self.data]
-        frame = {}
+        out = {}
         for c in cols:
             v = np.asarray(self.data[c])
-            frame[c] = v.astype(np.int64) if c in _INTEGER_COLUMNS else v.astype(float)
-        return pd.DataFrame(frame)
+            kind = np.int64 if c in _INTEGER_COLUMNS else np.float64
+            out[c] = v.astype(kind, copy=copy)
+        return out
 
-    def save(self, path: str | os.PathLike, *, force: bool = False, extras: bool = False) -> Path:
+    def save(self, path: str | os.PathLike, *, force: bool = False, extras: bool = False,
+             fidelity: dict[str, Any] | None = None) -> Path:
         """Write the run atomically as CSV, Parquet or HDF5, chosen by the suffix.
 
         Parameters
@@ -157,6 +167,9 @@ class Run:
             Replace an existing file.
         extras : bool
             Also write :data:`EXTRA_COLUMNS`.
+        fidelity : dict, optional
+            :meth:`fidelity` of this run when the caller has it already (it is stored with the
+            run; computed when not given).
 
         Returns
         -------
@@ -164,10 +177,12 @@ class Run:
         """
         import json
 
+        from rptcal.io.arrays import write_columns
+
         meta = {"meta": self.meta, "release_at": self.release_at,
-                "fidelity": self.fidelity()}
+                "fidelity": self.fidelity() if fidelity is None else fidelity}
         text = json.dumps(meta, default=_plain_json, allow_nan=True)
-        return write_table(self.to_frame(extras=extras), path, force=force, metadata=text)
+        return write_columns(self._columns(extras), path, force=force, metadata=text)
 
     def plot(self, **kwargs):
         """The run's figure (Fig. 10 analogue, :func:`rptcal.report.emulate_plot.plot_emulation`).
@@ -200,7 +215,7 @@ class Run:
         """
         import json
 
-        from rptcal.io.tables import read_table_metadata
+        from rptcal.io.tables import read_table, read_table_metadata
 
         df = read_table(path, required=RUN_COLUMNS)
         data = {c: np.asarray(df[c].to_numpy(), dtype=float) for c in df.columns
@@ -468,11 +483,19 @@ class Run:
             "first_fault": None if fault is None else {"t": fault[0], "code": fault[1]},
         }
 
-    def summary(self) -> dict[str, Any]:
+    def summary(self, fidelity: dict[str, Any] | None = None) -> dict[str, Any]:
         """The ``--json`` summary of ``rptcal emulate``: ``steady, tracking, inertia, fidelity,
-        timing`` and, for a trip or a start from standstill, ``transient``."""
+        timing`` and, for a trip or a start from standstill, ``transient``.
+
+        Parameters
+        ----------
+        fidelity : dict, optional
+            :meth:`fidelity` of this run when the caller has it already (computed when not
+            given).
+        """
         out = {"steady": self.steady(), "tracking": self.tracking(), "inertia": self.inertia(),
-               "fidelity": self.fidelity(), "timing": self.timing()}
+               "fidelity": self.fidelity() if fidelity is None else fidelity,
+               "timing": self.timing()}
         tr = self.transient()
         if tr is not None:
             out["transient"] = tr

@@ -31,7 +31,6 @@ import numpy as np
 from rptcal.console import Progress
 from rptcal.errors import ComputationError
 from rptcal.integrator import kernel, kernel_backend, kernel_buffer
-from rptcal.runtime.conduit import HydraulicSystem
 from rptcal.runtime.correction import friction_table_torque, linear_friction
 from rptcal.runtime.lookup import Pack
 from rptcal.runtime.params import EmulatorParams
@@ -102,7 +101,7 @@ from rptcal.runtime.plant import (
     reference_control,
     reference_measure,
 )
-from rptcal.runtime.rpt import operating_point
+from rptcal.runtime.rpt import _flow_limits, operating_point
 from rptcal.runtime.run import RUN_COLUMNS, Run
 from rptcal.runtime.scenario import Scenario
 from rptcal.runtime.step import (
@@ -317,16 +316,6 @@ def simulate(scenario: Scenario, params: EmulatorParams, plant: EmulatorRig, *,
                                f"{scenario.mode} mode at {scenario.fallhead:g} m")
     scenario.check_rig(params.rig)
     w10, w20 = scenario.profile[0].omega1, scenario.profile[0].omega2
-    hyd = HydraulicSystem(params.rig, params.mode, params.fallhead, params.tables)
-    try:
-        hyd.steady_flow(w10, w20)
-    except ComputationError:
-        lo, hi = hyd.flow_limits(w10, w20)
-        raise ComputationError(
-            f"{scenario.source}: 'profile[1]' (omega1 = {w10:g}, omega2 = {w20:g} rad/s) has no "
-            f"steady flow inside the stability limits at fallhead {scenario.fallhead:g} m in "
-            f"{scenario.mode} mode (flow range inside the limits {lo:.4g} to {hi:.4g} m³/s); "
-            "choose other speeds or another fallhead") from None
 
     ppr = plant.encoder_ppr if plant.encoder_ppr is not None else scenario.plant.encoder_ppr
     options = scenario.emulator_options(ppr)
@@ -340,7 +329,15 @@ def simulate(scenario: Scenario, params: EmulatorParams, plant: EmulatorRig, *,
     pack_reference(pack, hydraulic)
     P = pack.buffer()
     S = kernel_buffer(np.zeros(STATE_SIZE))
-    reset_emulator_state(P, S, w10, w20, bumpless=True)
+    # the start check: the emulator's own steady flow (its buffer holds the hydraulic block of
+    # HydraulicSystem, so the check and the run see one model)
+    if not reset_emulator_state(P, S, w10, w20, bumpless=True):
+        lo, hi = _flow_limits(P, float(w10), float(w20))
+        raise ComputationError(
+            f"{scenario.source}: 'profile[1]' (omega1 = {w10:g}, omega2 = {w20:g} rad/s) has no "
+            f"steady flow inside the stability limits at fallhead {scenario.fallhead:g} m in "
+            f"{scenario.mode} mode (flow range inside the limits {float(lo):.4g} to "
+            f"{float(hi):.4g} m³/s); choose other speeds or another fallhead")
     closed_loop_init(P, S, float(w10), float(w20))
 
     n = scenario.n_steps

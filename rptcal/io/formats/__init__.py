@@ -9,13 +9,15 @@ conversion, common to them all, are :mod:`rptcal.io.columns`; the facade is
 
 from __future__ import annotations
 
-from rptcal.io.formats.hdf5 import HDF5_SUFFIXES
-from rptcal.io.formats.mat import MAT_SUFFIXES
-from rptcal.io.formats.mdf import MDF_SUFFIXES
-from rptcal.io.formats.parquet import PARQUET_SUFFIXES
-from rptcal.io.formats.text import TEXT_SUFFIXES
+# the suffixes without importing the readers (and pandas, h5py): rptcal.io.suffixes
+from rptcal.io.suffixes import (
+    ALL_SUFFIXES,
+    HDF5_SUFFIXES,
+    MAT_SUFFIXES,
+    MDF_SUFFIXES,
+    PARQUET_SUFFIXES,
+    TEXT_SUFFIXES,
+)
 
 __all__ = ["TEXT_SUFFIXES", "PARQUET_SUFFIXES", "HDF5_SUFFIXES", "MAT_SUFFIXES", "MDF_SUFFIXES",
            "ALL_SUFFIXES"]
-
-ALL_SUFFIXES = TEXT_SUFFIXES + PARQUET_SUFFIXES + HDF5_SUFFIXES + MAT_SUFFIXES + MDF_SUFFIXES

@@ -18,12 +18,12 @@ import pandas as pd
 
 from rptcal.errors import InputError
 from rptcal.io.columns import decode, is_blank
+from rptcal.io.suffixes import HDF5_SUFFIXES
 from rptcal.io.units import split_unit
 
 __all__ = ["HDF5_SUFFIXES", "HDF5_SIGNATURE", "open_hdf5", "read_hdf5", "attr_str",
            "select_group", "short_error", "write_hdf5", "read_hdf5_metadata"]
 
-HDF5_SUFFIXES = (".h5", ".hdf5", ".hdf")
 HDF5_SIGNATURE = b"\x89HDF\r\n\x1a\n"
 
 

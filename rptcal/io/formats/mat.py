@@ -15,10 +15,10 @@ import pandas as pd
 
 from rptcal.errors import InputError
 from rptcal.io.formats.hdf5 import HDF5_SIGNATURE, attr_str, open_hdf5, select_group, short_error
+from rptcal.io.suffixes import MAT_SUFFIXES
 
 __all__ = ["MAT_SUFFIXES", "read_mat"]
 
-MAT_SUFFIXES = (".mat",)
 
 
 def read_mat(source: Path, group: str | None, skipped: list[str]) -> dict[str, object]:

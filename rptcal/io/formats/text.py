@@ -17,11 +17,11 @@ from pathlib import Path
 import pandas as pd
 
 from rptcal.errors import InputError
+from rptcal.io.suffixes import TEXT_SUFFIXES
 from rptcal.io.units import is_known_unit, lookup_unit, split_unit
 
 __all__ = ["TEXT_SUFFIXES", "read_text_table"]
 
-TEXT_SUFFIXES = (".csv", ".txt", ".tsv")
 
 
 def read_text_table(source: Path) -> pd.DataFrame:

@@ -1,0 +1,233 @@
+"""``rptcal warmup``, the kernel cache and the ahead-of-time kernels (issue 18, item 2).
+
+The warm-up must compile (or find) every kernel that Python code calls with the argument types
+of those calls (:data:`rptcal.commands.warmup.ENTRY_POINTS`): checked by running the emulator's
+closed loop and step API in a fresh process and asking numba whether it compiled anything. The
+ahead-of-time module must give the just-in-time kernels' bits, and a run with it must not
+import numba. Tests that need numba skip without it; those that need the ahead-of-time module
+skip when it could not be built here (no C compiler).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from rptcal.integrator import kernel_backend
+
+TESTS = Path(__file__).resolve().parent
+ROOT = TESTS.parent
+compiled = pytest.mark.skipif(kernel_backend() != "numba", reason="kernels run interpreted")
+
+
+def _run(args: list[str], *, env: dict | None = None, cwd: Path | None = None,
+         timeout: float = 900) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, *args], capture_output=True, text=True,
+                          env={**os.environ, **(env or {})}, cwd=cwd, timeout=timeout)
+
+
+def _warmup_json(*extra: str) -> tuple[dict, str]:
+    res = _run(["-m", "rptcal", "warmup", "--json", *extra])
+    assert res.returncode == 0, res.stderr
+    return json.loads(res.stdout), res.stderr
+
+
+@pytest.fixture(scope="module")
+def warmed() -> tuple[dict, str, dict, str]:
+    """Two ``rptcal warmup --json`` calls in a row (the first may compile everything)."""
+    if kernel_backend() != "numba":
+        pytest.skip("kernels run interpreted")
+    first = _warmup_json()
+    second = _warmup_json()
+    return (*first, *second)
+
+
+@compiled
+def test_warmup_reports_every_kernel_then_finds_them_cached(warmed):
+    from rptcal.commands.warmup import ENTRY_POINTS
+
+    first, first_err, second, second_err = warmed
+    labels = [e.label for e in ENTRY_POINTS]
+    assert [k["name"] for k in first["kernels"]] == labels
+    assert {k["status"] for k in first["kernels"]} <= {"compiled", "cached"}
+    assert first["backend"] == "numba" and Path(first["cache"]).is_dir()
+    for e in ENTRY_POINTS:       # one progress line per kernel, with its time
+        assert f"{e.label} " in first_err
+    assert f"warmup: {len(labels)} kernels (" in first_err
+    # the second call compiles nothing and says so
+    assert [k["status"] for k in second["kernels"]] == ["cached"] * len(labels)
+    assert "(0 compiled" in second_err
+    if first["aot"]["status"] in ("built", "cached"):
+        assert second["aot"]["status"] == "cached"
+        assert "ahead-of-time module cached" in second_err
+    else:   # no C compiler here: a warning says so, and runs use the JIT cache
+        assert first["aot"]["status"] == "failed" and "warning:" in first_err
+
+
+_DRIVER = r"""
+import json, sys, hashlib
+sys.path.insert(0, {tests!r})
+import numpy as np
+from pathlib import Path
+from rptcal.bundle import load
+from rptcal.runtime.emulator import Emulator, EmulatorParams
+from rptcal.runtime.conduit import HydraulicSystem
+from rptcal.runtime.plant_file import load_plant
+from rptcal.runtime.scenario import load_scenario
+import rptcal.runtime.simulate
+simulate = sys.modules["rptcal.runtime.simulate"].simulate
+from rptcal.integrator import Kernel
+bundle, scenario, plant, record = sys.argv[1:5]
+calls = set()
+if record == "1":           # every call from Python code: (module, name, argument types)
+    import numba
+
+    def recorder(cls):
+        def call(self, *args):
+            calls.add((cls.py_func.__module__, cls.py_func.__name__,
+                       tuple(str(numba.typeof(a)) for a in args)))
+            return cls._numba_dispatcher(*args)
+        return call
+    for mod in list(sys.modules.values()):
+        for obj in list(getattr(mod, "__dict__", {{}}).values()):
+            if isinstance(obj, Kernel) and "_impl" not in type(obj).__dict__:
+                type(obj)._numba_dispatcher = obj.dispatcher
+                type(obj).__call__ = recorder(type(obj))
+sc = load_scenario(scenario)
+b = load(bundle)
+params = EmulatorParams.from_bundle(b, sc.mode, sc.fallhead)
+run = simulate(sc, params, load_plant(plant), progress=False)
+digest = hashlib.sha256()
+for name in sorted(run.data):
+    digest.update(name.encode() + np.ascontiguousarray(run.data[name]).tobytes())
+# the step API, with and without the measured inputs, and the hydraulic system's methods
+emu = Emulator.from_bundle(bundle, mode=sc.mode, fallhead=sc.fallhead)
+steps = []
+for k in range(50):
+    steps.append(emu.step(120.0, 114.0)[:2])
+    steps.append(emu.step(120.0, 114.0, tau_shaft1=-100.0, tau_shaft2=-80.0, theta1=0.01 * k,
+                          theta2=0.01 * k)[:2])
+digest.update(np.asarray(steps).tobytes())
+hyd = HydraulicSystem(params.rig, sc.mode, sc.fallhead, params.tables)
+q = hyd.steady_flow(120.0, 114.0)
+values = [q, hyd.head_loss(q), hyd.balance(q, 120.0, 114.0), *hyd.flow_limits(120.0, 114.0),
+          *hyd.operating_point(q, 120.0, 114.0).values()]
+digest.update(np.asarray(values, dtype=float).tobytes())
+compiled = []
+for mod in list(sys.modules.values()):
+    for obj in list(getattr(mod, "__dict__", {{}}).values()):
+        if isinstance(obj, Kernel):
+            d = type(obj).__dict__.get("_numba_dispatcher")
+            if d is not None and sum(d._cache_misses.values()):
+                compiled.append(obj.py_func.__qualname__)
+print(json.dumps({{"digest": digest.hexdigest(), "numba": "numba" in sys.modules,
+                  "compiled": sorted(set(compiled)), "calls": sorted(calls)}}))
+"""
+
+
+@pytest.fixture(scope="module")
+def bundle_case(tmp_path_factory, truth, warmed):
+    """A bundle of the truth, a 1.5 s scenario and the synthetic rig's plant file."""
+    from test_runtime_helpers import scenario_text, truth_bundle
+
+    tmp = tmp_path_factory.mktemp("warm")
+    bundle = truth_bundle(tmp / "b", truth)
+    scenario = tmp / "pump.toml"
+    scenario.write_text(scenario_text("pump", duration=1.5, release_at=1.2, ppr=1024))
+    return bundle, scenario, ROOT / "datasets" / "plant.toml", tmp
+
+
+def _drive(case, record: bool = False, **env) -> dict:
+    bundle, scenario, plant, tmp = case
+    res = _run(["-c", _DRIVER.format(tests=str(TESTS)), str(bundle), str(scenario), str(plant),
+                "1" if record else "0"], env=env, cwd=tmp)
+    assert res.returncode == 0, res.stderr
+    return json.loads(res.stdout.strip().splitlines()[-1])
+
+
+@compiled
+def test_every_kernel_call_from_python_is_an_entry_point(bundle_case):
+    """The closed loop, the step API and HydraulicSystem call kernels only with the argument
+    types ENTRY_POINTS lists (so warmup compiles them and the AOT module exports them), and
+    after warmup they compile nothing."""
+    from rptcal.commands.warmup import ENTRY_POINTS, _argtypes
+
+    jit = _drive(bundle_case, record=True, RPTCAL_AOT="0")
+    assert jit["numba"] and jit["compiled"] == []
+    listed = {(e.module, e.name, tuple(str(t) for t in _argtypes(e.args))) for e in ENTRY_POINTS
+              if e.aot}
+    calls = {tuple(c[:2]) + (tuple(c[2]),) for c in jit["calls"]}
+    assert calls, "no kernel calls recorded"
+    assert calls <= listed, sorted(calls - listed)
+
+
+@compiled
+def test_ahead_of_time_kernels_give_the_jit_bits_without_numba(bundle_case, warmed):
+    if warmed[2]["aot"]["status"] != "cached":
+        pytest.skip(f"no ahead-of-time module here: {warmed[0]['aot'].get('error', '')}")
+    jit = _drive(bundle_case, RPTCAL_AOT="0")
+    aot = _drive(bundle_case)
+    assert not aot["numba"]                   # a run with it never imports numba
+    assert aot["digest"] == jit["digest"]     # the same bits as the JIT kernels
+
+
+@compiled
+def test_a_cold_cache_is_reported_and_a_warm_one_is_not(tmp_path, warmed):
+    code = ("from rptcal.integrator import kernel_cache_cold; "
+            "print(kernel_cache_cold('closed_loop'))")
+    cold = _run(["-c", code], env={"NUMBA_CACHE_DIR": str(tmp_path)}, cwd=tmp_path)
+    warm = _run(["-c", code], cwd=tmp_path)
+    assert (cold.stdout.strip(), warm.stdout.strip()) == ("True", "False"), cold.stderr
+
+
+def test_interpreted_kernels_need_no_warmup(tmp_path):
+    res = _run(["-m", "rptcal", "warmup", "--json"], env={"RPTCAL_JIT": "0"}, cwd=tmp_path)
+    assert res.returncode == 0, res.stderr
+    out = json.loads(res.stdout)
+    assert out["backend"] == "python" and out["kernels"] == []
+    assert "nothing to compile" in res.stderr
+
+
+# --- results kept beside the kernels --------------------------------------------------------
+
+def test_stored_arrays_are_computed_once_and_read_back_bit_for_bit(tmp_path, monkeypatch):
+    import rptcal.kernel_cache as kc
+
+    monkeypatch.setitem(kc._STATE, "cache_dir", str(tmp_path))
+    calls = []
+
+    def compute():
+        calls.append(1)
+        rng = np.random.default_rng(7)
+        return {"a": rng.normal(size=(5, 5)), "poles": np.linalg.eigvals(rng.normal(size=(4, 4)))}
+
+    first = kc.stored_arrays("probe", "key-1", compute)
+    again = kc.stored_arrays("probe", "key-1", compute)
+    other = kc.stored_arrays("probe", "key-2", compute)
+    assert len(calls) == 2                     # key-1 once, key-2 once
+    for name in first:
+        assert again[name].dtype == first[name].dtype
+        assert again[name].tobytes() == first[name].tobytes()
+    assert other["a"].tobytes() == first["a"].tobytes()
+    stored = next((tmp_path / "stored").glob("probe-*.npz"))
+    stored.write_bytes(b"not an npz")          # a damaged file is computed again
+    kc.stored_arrays("probe", "key-1", compute)
+    assert len(calls) == 3
+
+
+def test_the_observer_design_from_the_cache_is_the_computed_one():
+    """The stored design equals scipy's solution computed afresh (ground truth: _computed)."""
+    from rptcal.runtime import observer
+
+    args = (0.9, 1e-3, 25.0, 2 * np.pi / 4096, 0.2, 0.5)
+    observer._design.cache_clear()
+    stored = observer._design(*args)             # from the kernel cache folder (or stored now)
+    fresh = observer._computed(*args)
+    for name, value in fresh.items():
+        assert getattr(stored, name).tobytes() == value.tobytes(), name
