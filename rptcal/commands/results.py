@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import math
 import os
+from abc import abstractmethod
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -75,7 +76,9 @@ class SummaryResult(Mapping):
         return f"{type(self).__name__}({', '.join(map(str, self.summary))})"
 
     def _rows(self) -> list[dict[str, Any]]:
-        raise NotImplementedError
+        """The rows of :meth:`to_frame`; each stage's result defines them (the bundle results
+        override :meth:`to_frame` itself)."""
+        raise TypeError(f"{type(self).__name__} has no table of parameters")
 
     def to_frame(self, long: bool = False):
         """The result as a pandas DataFrame.
@@ -208,15 +211,17 @@ class StageResult(SummaryResult):
     # -- the figure --------------------------------------------------------------------------
 
     @property
+    @abstractmethod
     def panels(self) -> int:
         """How many axes :meth:`plot` draws into (``ax=``)."""
-        raise NotImplementedError
 
+    @abstractmethod
     def _figure(self):
-        raise NotImplementedError
+        """A new figure of the stage, the one ``--plot`` writes."""
 
+    @abstractmethod
     def _draw(self, axes: list) -> None:
-        raise NotImplementedError
+        """Draw the stage's panels into ``axes`` (:attr:`panels` of them)."""
 
     def plot(self, ax=None):
         """The stage's figure (the one ``plot=`` / ``--plot`` writes).
