@@ -108,8 +108,8 @@ def labelled(frags):
 
 @pytest.fixture
 def loader_with_labels(monkeypatch):
-    """The loader with the label-aware check of foreign objects (the change this item needs in
-    rptcal/bundle/__init__.py; a no-op once it is there)."""
+    """The loader with the label-aware check of foreign objects (the loader's own check now:
+    kept so that these tests state what they rely on)."""
     monkeypatch.setattr(B, "_foreign_objects", labels.foreign_objects)
 
 

@@ -205,4 +205,7 @@ def test_foreign_objects_are_found_as_before(tmp_path):
                 before.append(f"/{name}: a named datatype is not part of a bundle")
         fh.visititems_links(visit)
     assert len(before) == 5
-    assert _foreign_objects(path) == before
+    found = _foreign_objects(path)
+    # the same objects in the same order; an attribute's line now also names it
+    assert len(found) == len(before)
+    assert all(f.startswith(b) for f, b in zip(found, before, strict=True)), found

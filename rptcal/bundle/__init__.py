@@ -170,30 +170,12 @@ def _foreign_objects(path: str | Path) -> list[str]:
     """Objects in the file that the tree (and so the hash) does not cover.
 
     Every link, in the order of ``visititems_links``, through HDF5's link and object
-    information (without opening the objects, some ten times faster than through h5py's
-    objects): soft and external links, dataset attributes, named datatypes.
+    information: soft and external links, named datatypes, and dataset attributes other than the
+    derived table labels (:func:`rptcal.bundle.layout.labels.foreign_objects`).
     """
-    from h5py import h5l, h5o
+    from rptcal.bundle.layout.labels import foreign_objects
 
-    found: list[str] = []
-    links: list[tuple[bytes, int]] = []
-    with h5py.File(path, "r") as fh:
-        fh.id.links.visit(lambda name, info: links.append((name, info.type)), info=True)
-        for raw, kind in links:
-            name = raw.decode("utf-8", "surrogateescape")
-            if kind in (h5l.TYPE_SOFT, h5l.TYPE_EXTERNAL):
-                what = "SoftLink" if kind == h5l.TYPE_SOFT else "ExternalLink"
-                found.append(f"/{name}: a link ({what}) is not allowed in a bundle")
-                continue
-            if kind != h5l.TYPE_HARD:
-                found.append(f"/{name}: a link of an unknown type is not allowed in a bundle")
-                continue
-            info = h5o.get_info(fh.id, raw)
-            if info.type == h5o.TYPE_DATASET and info.num_attrs:
-                found.append(f"/{name}: dataset attributes are not part of a bundle")
-            elif info.type == h5o.TYPE_NAMED_DATATYPE:
-                found.append(f"/{name}: a named datatype is not part of a bundle")
-    return found
+    return foreign_objects(path)
 
 
 def load(path: str | Path, *, check: bool = True) -> Bundle:

@@ -335,18 +335,18 @@ def foreign_objects(path: str | os.PathLike | Any) -> list[str]:
     with h5py.File(path, "r") as fh:
         links: list[tuple[bytes, int]] = []
         fh.id.links.visit(lambda n, info: links.append((n, info.type)), info=True)
-        for n, kind in links:
-            if kind != h5l.TYPE_HARD:
-                found.append(f"/{n.decode('utf-8', 'replace')}: a link "
-                             f"({_LINK_NAMES.get(kind, 'link')}) is not allowed in a bundle")
-        objects: list[tuple[bytes, int, int]] = []
-        h5o.visit(fh.id, lambda n, info: objects.append((n, info.type, info.num_attrs)),
-                  info=True)
         checker = _Checker(fh)
-        for n, kind, n_attrs in objects:
-            name = n.decode("utf-8", "replace")
-            if kind == h5o.TYPE_DATASET and n_attrs:
+        # every link in visit order (as h5py's visititems_links): a dataset reached by two hard
+        # links is checked under both names, as the loader always did
+        for raw, kind in links:
+            name = raw.decode("utf-8", "surrogateescape")
+            if kind != h5l.TYPE_HARD:
+                found.append(f"/{name}: a link ({_LINK_NAMES.get(kind, 'of an unknown type')}) "
+                             "is not allowed in a bundle")
+                continue
+            info = h5o.get_info(fh.id, raw)
+            if info.type == h5o.TYPE_DATASET and info.num_attrs:
                 found.extend(checker.problems(name))
-            elif kind == h5o.TYPE_NAMED_DATATYPE:
+            elif info.type == h5o.TYPE_NAMED_DATATYPE:
                 found.append(f"/{name}: a named datatype is not part of a bundle")
     return found
