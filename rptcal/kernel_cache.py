@@ -89,7 +89,10 @@ def kernel_cache_dir() -> str | None:
         sources += [Path(folder) / f for f in files if f.endswith(".py")]
     for path in sorted(sources):
         text = path.read_bytes()
-        if path.name in _ALWAYS or (path.name not in _NEVER and _KERNEL_SOURCE.search(text)):
+        # every pattern of _KERNEL_SOURCE contains one of the two words: the cheap test first
+        if path.name in _ALWAYS or (path.name not in _NEVER
+                                    and (b"kernel" in text or b"numba.extending" in text)
+                                    and _KERNEL_SOURCE.search(text)):
             digest.update(str(path.relative_to(root)).encode() + b"\0" + text)
     name = f"numba-{digest.hexdigest()[:16]}"
     user = os.environ.get("NUMBA_CACHE_DIR", "")

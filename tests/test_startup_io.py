@@ -82,6 +82,19 @@ def test_generated_documents_read_as_tomllib_reads_them(entries, header):
         assert _outcome(toml_fast.loads, doc) == _outcome(tomllib.loads, doc)
 
 
+def test_a_table_of_rows_and_what_follows_it_read_as_tomllib_reads_them():
+    """A 2-D table (the scanner skips it whole) followed by strings and comments that look
+    like arrays, an array that is not numeric and an unclosed one."""
+    rows = ",\n ".join("[" + ", ".join(f"{(i * 7 + j) * 0.125 - 3:.6g}" for j in range(40)) + "]"
+                        for i in range(30))
+    text = (f"error = [{rows}]\nnote = \"b = [1.5, 2.5] # x\"  # c = [3.5]\n"
+            f"[t]\nnames = ['a = [1]', \"b\"]\nx = [{', '.join(['2.5'] * 40)}]\n"
+            f"y = [[{', '.join(['1e-3'] * 40)}], [2.0]]\n")
+    assert _outcome(toml_fast.loads, text) == _outcome(tomllib.loads, text)
+    assert _outcome(toml_fast.loads, text + "z = [1.5, [2.5,\n") == \
+        _outcome(tomllib.loads, text + "z = [1.5, [2.5,\n")
+
+
 def test_a_syntax_error_keeps_its_line_and_column():
     text = "a = [" + ", ".join(["1.5"] * 40) + "]\nb = [1.5, 2.5,, 3]\n"
     with pytest.raises(tomllib.TOMLDecodeError) as fast:
@@ -209,3 +222,99 @@ def test_foreign_objects_are_found_as_before(tmp_path):
     # the same objects in the same order; an attribute's line now also names it
     assert len(found) == len(before)
     assert all(f.startswith(b) for f, b in zip(found, before, strict=True)), found
+
+
+# --- the run file without dictionary pages (issue 18, item 2) --------------------------------
+
+@pytest.mark.parametrize("metadata", [None, '{"meta": {"scenario": "pump"}, "release_at": 15.0}'])
+def test_plain_encoded_columns_are_written_as_pandas_writes_them(tmp_path, metadata):
+    cols = _columns(5003)
+    ours, theirs = tmp_path / "ours.parquet", tmp_path / "theirs.parquet"
+    write_parquet_columns(cols, ours, metadata, dictionary=False)
+    write_parquet(pd.DataFrame(cols), theirs, metadata, dictionary=False)
+    assert ours.read_bytes() == theirs.read_bytes()
+
+
+def test_a_run_file_without_dictionary_holds_the_same_table(tmp_path):
+    """The run writer's plain encoding changes the bytes, not the table: the columns, their
+    values bit for bit (NaN as null, as before), dtypes and the schema metadata."""
+    import pyarrow.parquet as pq
+
+    from rptcal.io.arrays import write_columns
+
+    cols = _columns(20_011)
+    meta = '{"meta": {"scenario": "pump"}, "release_at": 15.0}'
+    plain = write_columns(cols, tmp_path / "plain.parquet", metadata=meta)
+    encoded = write_columns(cols, tmp_path / "dict.parquet", metadata=meta, dictionary=True)
+    chunk = pq.ParquetFile(plain).metadata.row_group(0).column(1)
+    assert "RLE_DICTIONARY" not in chunk.encodings and not chunk.has_dictionary_page
+    assert "RLE_DICTIONARY" in pq.ParquetFile(encoded).metadata.row_group(0).column(1).encodings
+    assert pq.read_schema(plain).equals(pq.read_schema(encoded), check_metadata=True)
+    frame = pd.read_parquet(plain)
+    assert list(frame.columns) == list(cols)
+    for name, values in cols.items():      # the input arrays are the ground truth
+        got = frame[name].to_numpy()
+        assert got.dtype == values.dtype
+        assert np.array_equal(got.view(np.uint8), values.view(np.uint8)) if name != "x" \
+            else np.array_equal(got, values, equal_nan=True)
+
+
+# --- the command line's lean parameter coercion (issue 18, item 2) ---------------------------
+
+def _cli_outcome(args):
+    from typer.testing import CliRunner
+
+    from rptcal.cli import app
+
+    res = CliRunner().invoke(app, args)
+    return res.exit_code, res.output
+
+
+@pytest.mark.parametrize("args", [
+    ["synth", "OUT", "--seed", "abc"], ["synth", "OUT", "--seed", "-1"],
+    ["synth", "OUT", "--seed", "1.5"], ["synth", "OUT", "--seed", ""],
+    ["sweep", "S.toml", "-o", "s.parquet", "--jobs", "0"],
+    ["sweep", "S.toml", "-o", "s.parquet", "--jobs", "x"],
+    ["sweep", "S.toml", "-o", "s.parquet", "--jobs", "2"],
+    ["fit-friction", "L.parquet", "--setup", "hydraulic", "-o", "f.h5", "--settle", "abc"],
+    ["fit-friction", "L.parquet", "--setup", "hydraulic", "-o", "f.h5", "--settle", "-1"],
+    ["fit-friction", "L.parquet", "--setup", "hydraulic", "-o", "f.h5", "--settle", "1e400"],
+    ["fit-friction", "L.parquet", "M.parquet", "--setup", "hydraulic", "-o", "f.h5",
+     "--settle", ".5", "--min-duration", "2", "--component", "im", "--component", "pmsm"],
+    ["emulate", "B.h5", "--scenario", "S.toml", "-o", "r.parquet", "--plot", "r.png"],
+    ["emulate", "B.h5", "-o", "r.parquet"],
+    ["emulate", "--help"],
+], ids=lambda a: " ".join(a))
+def test_the_lean_coercion_parses_as_typer_does(tmp_path, monkeypatch, args):
+    """Each command line gives the same exit code and output (values, errors, messages) with
+    the lean coercion as with Typer's own pydantic-based one (the ground truth)."""
+    import typer.core as tc
+    from typer import _coercion
+
+    monkeypatch.chdir(tmp_path)
+    lean = _cli_outcome(args)
+
+    def typers_own(self):
+        if self._runtime_param is None:
+            self._runtime_param = _coercion.build_runtime_param(self.type_descriptor)
+        return self._runtime_param
+
+    monkeypatch.setattr(tc._TyperParameter, "get_runtime_param", typers_own)
+    assert lean == _cli_outcome(args)
+
+
+def test_a_command_line_is_parsed_without_pydantic(tmp_path):
+    """... and the process still ends as before: the exit code, the error line, the ``atexit``
+    handlers (the objects left are only frozen out of the last garbage collection)."""
+    code = ("import atexit, sys; import rptcal.cli as cli\n"
+            "atexit.register(lambda: print('atexit ran', flush=True))\n"
+            "sys.argv = ['rptcal', 'fit-friction', 'nolog.parquet', '--setup', 'hydraulic', "
+            "'-o', 'f.h5', '--settle', '0.5', '--rate', '100']\n"
+            "try:\n    cli.main()\nexcept SystemExit as exc:\n    code = exc.code\n"
+            "print(code, 'pydantic' in sys.modules)\n"
+            "cli.main()")
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         cwd=tmp_path)
+    assert res.stdout.split() == ["1", "False", "atexit", "ran"], res.stdout + res.stderr
+    assert res.returncode == 1
+    assert res.stderr.startswith("error: ") and res.stderr.count("error: ") == 2

@@ -18,6 +18,7 @@ import re
 import signal
 import sys
 import traceback
+import typing
 from pathlib import Path
 from typing import Annotated, Any
 
@@ -88,6 +89,138 @@ def _uniform_help() -> None:
 
 
 _uniform_help()
+
+
+class _Slow(Exception):
+    """A value the lean coercion leaves to Typer's own (see :func:`_lean_coercion`)."""
+
+
+_INT = re.compile(r"-?(?:0|[1-9][0-9]*)")
+_FLOAT = re.compile(r"-?(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][+-]?[0-9]+)?")
+
+
+def _lean_coercion() -> None:
+    """Coerce the commands' plain parameter values without building pydantic adapters.
+
+    Typer (from 0.2x) coerces every parameter of the command being run, given or not, through
+    a pydantic ``TypeAdapter``: importing pydantic and building a schema per parameter took
+    some 0.15 s of every command's start (``rptcal emulate`` of a minute is about 1 s). The
+    commands' parameters are bool, str, int, float, ``Path`` or lists of them, so these are
+    coerced here as Typer does: a ``Path`` through Typer's own path check, a number only when
+    it is a plain decimal within the option's range, a string or a bool as given. Anything
+    else — another type, a choice, a clamp, or a value that is not plainly valid
+    (``--seed x``, ``--jobs 0``) — goes to Typer's coercion, which gives its own result and
+    error message (``tests/test_startup_io.py`` compares both on the commands). With a Typer
+    without this machinery (older, click-based) nothing is changed.
+    """
+    try:
+        from typer import _coercion, _param_types
+        from typer.core import _TyperParameter
+    except ImportError:  # pragma: no cover - an older Typer
+        return
+    if not (hasattr(_TyperParameter, "get_runtime_param")
+            and hasattr(_coercion, "build_runtime_param")
+            and hasattr(_param_types, "coerce_cli_path")):
+        return  # pragma: no cover - a Typer whose internals differ
+
+    def in_range(v, info):
+        if (info.min is not None and v < info.min) or (info.max is not None and v > info.max):
+            raise _Slow
+        return v
+
+    def as_int(value, info, param, ctx):
+        if isinstance(value, int) and not isinstance(value, bool):
+            return in_range(value, info)
+        if isinstance(value, str) and _INT.fullmatch(value):
+            return in_range(int(value), info)
+        raise _Slow
+
+    def as_float(value, info, param, ctx):
+        if isinstance(value, float):
+            return in_range(value, info)
+        if isinstance(value, int) and not isinstance(value, bool):
+            return in_range(float(value), info)
+        if isinstance(value, str) and _FLOAT.fullmatch(value):
+            return in_range(float(value), info)
+        raise _Slow
+
+    def as_bool(value, info, param, ctx):
+        if isinstance(value, bool):
+            return value
+        raise _Slow
+
+    def as_str(value, info, param, ctx):
+        if isinstance(value, str):
+            return value
+        raise _Slow
+
+    def as_path(value, info, param, ctx):
+        if isinstance(value, (str, Path)):
+            return _param_types.coerce_cli_path(Path(value), info, path_type=Path, param=param,
+                                                ctx=ctx)
+        raise _Slow
+
+    def leaf_of(annotation, info):
+        if info.parser is not None or getattr(info, "click_type", None) is not None:
+            return None
+        if annotation is int:
+            return None if info.clamp else as_int
+        if annotation is float:
+            return None if info.clamp else as_float
+        if annotation is str:
+            return as_str
+        if annotation is bool:
+            return as_bool
+        if annotation is Path and info.path_type is None:
+            return as_path
+        return None
+
+    class Lean(_coercion.RuntimeParam):
+        """A parameter coerced by ``leaf`` (each item of a list), else by Typer."""
+
+        def __init__(self, descriptor, leaf, many: bool) -> None:
+            super().__init__(parameter_info=descriptor.parameter_info,
+                             annotation=descriptor.annotation)
+            object.__setattr__(self, "descriptor", descriptor)
+            object.__setattr__(self, "leaf", leaf)
+            object.__setattr__(self, "many", many)
+
+        def _coerce_value(self, value, param, ctx):
+            info = self.parameter_info
+            try:
+                if not self.many:
+                    return self.leaf(value, info, param, ctx)
+                if isinstance(value, (list, tuple)):
+                    return [self.leaf(v, info, param, ctx) for v in value]
+                raise _Slow
+            except _Slow:
+                full = _coercion.build_runtime_param(self.descriptor)
+                param._runtime_param = full
+                return full._coerce_value(value, param=param, ctx=ctx)
+
+    def lean_param(descriptor):
+        if descriptor.file_annotation is not None or descriptor.choices is not None:
+            return None
+        annotation = descriptor.annotation
+        many = typing.get_origin(annotation) is list
+        if many:
+            args = typing.get_args(annotation)
+            if len(args) != 1:
+                return None
+            annotation = args[0]
+        leaf = leaf_of(annotation, descriptor.parameter_info)
+        return None if leaf is None else Lean(descriptor, leaf, many)
+
+    def get_runtime_param(self):
+        if self._runtime_param is None:
+            self._runtime_param = (lean_param(self.type_descriptor)
+                                   or _coercion.build_runtime_param(self.type_descriptor))
+        return self._runtime_param
+
+    _TyperParameter.get_runtime_param = get_runtime_param
+
+
+_lean_coercion()
 
 
 app = typer.Typer(
@@ -271,6 +404,8 @@ def main() -> None:
 
     Here the process ends with the command, so SIGINT stays ignored after the work (see
     :func:`guarded`); an interrupt outside any command's work exits 130, never by the signal.
+    The objects the command leaves are frozen out of the interpreter's last garbage collection
+    (:func:`_spare_final_collection`).
     """
     _state["process"] = True
     try:
@@ -279,4 +414,23 @@ def main() -> None:
         _ignore_sigint()
         print("error: interrupted", file=sys.stderr)
         sys.exit(130)
+    finally:
+        _spare_final_collection()
+
+
+def _spare_final_collection() -> None:
+    """Leave the objects of the finished command out of the garbage collection at exit.
+
+    The interpreter's shutdown ends with a full collection that traverses every object still
+    alive (the modules of numpy, h5py, pyarrow, the run's arrays): some 35 ms of a 1-s
+    ``rptcal emulate``, 50–90 ms on a busy machine. :func:`gc.freeze` moves them to the
+    permanent generation, which no collection visits; everything else of the shutdown runs as
+    before (``atexit`` handlers, the joining of threads, the modules' teardown). Only a
+    reference cycle among them is not broken, and the process's end frees its memory; the
+    command's outputs are complete and closed by then (every file is written through
+    :func:`rptcal.io.atomic.atomic_write` and closed before the command returns).
+    """
+    import gc
+
+    gc.freeze()
 

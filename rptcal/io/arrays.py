@@ -1,9 +1,11 @@
 """A table given as named 1-D arrays, written without building a DataFrame where it can be.
 
 :func:`write_columns` is :func:`rptcal.io.tables.write_table` for columns in a dict: the same
-formats, checks and bytes, but a Parquet file of numeric columns is written with pyarrow alone
+formats, checks and values, but a Parquet file of numeric columns is written with pyarrow alone
 (:func:`rptcal.io.formats.parquet.write_parquet_columns`), so that a run of ``rptcal emulate``
-does not import pandas (some 0.3 s).
+does not import pandas (some 0.3 s), and plain-encoded by default (``dictionary=False``: the
+columns of a run hardly repeat a value, and dictionary-encoding them took three quarters of
+the writing time).
 """
 
 from __future__ import annotations
@@ -21,7 +23,8 @@ __all__ = ["write_columns"]
 
 
 def write_columns(columns: Mapping[str, np.ndarray], path: str | os.PathLike, *,
-                  force: bool = False, metadata: str | None = None) -> Path:
+                  force: bool = False, metadata: str | None = None,
+                  dictionary: bool = False) -> Path:
     """Write a table of columns atomically, format by suffix (as :func:`write_table`).
 
     Parameters
@@ -34,6 +37,9 @@ def write_columns(columns: Mapping[str, np.ndarray], path: str | os.PathLike, *,
         Replace an existing file.
     metadata : str, optional
         Text (JSON) stored with the table (see :func:`rptcal.io.tables.write_table`).
+    dictionary : bool
+        Parquet: dictionary-encode the columns (as :func:`~rptcal.io.tables.write_table`
+        does); by default they are plain-encoded (the same values, written faster).
 
     Returns
     -------
@@ -63,7 +69,7 @@ def write_columns(columns: Mapping[str, np.ndarray], path: str | os.PathLike, *,
         from rptcal.io.atomic import atomic_write
 
         with atomic_write(target, force=force) as tmp:
-            write_parquet_columns(arrays, tmp, metadata)
+            write_parquet_columns(arrays, tmp, metadata, dictionary=dictionary)
         return target
     import pandas as pd
 
@@ -73,4 +79,4 @@ def write_columns(columns: Mapping[str, np.ndarray], path: str | os.PathLike, *,
         frame = pd.DataFrame(arrays)
     except ValueError as exc:
         raise InputError(f"{target}: the columns cannot form a table ({exc})") from None
-    return write_table(frame, target, force=force, metadata=metadata)
+    return write_table(frame, target, force=force, metadata=metadata, dictionary=dictionary)

@@ -223,7 +223,7 @@ def read_table(path: str | os.PathLike, *, channels: Mapping[str, str] | str | o
 
 
 def write_table(df: pd.DataFrame, path: str | os.PathLike, *, force: bool = False,
-                metadata: str | None = None) -> Path:
+                metadata: str | None = None, dictionary: bool = True) -> Path:
     """Write a table atomically, format by suffix.
 
     ``.csv`` (comma, full float precision), ``.parquet``/``.pq`` (zstd), ``.h5``/``.hdf5``/``.hdf``
@@ -241,6 +241,9 @@ def write_table(df: pd.DataFrame, path: str | os.PathLike, *, force: bool = Fals
     metadata : str, optional
         Text (JSON) stored with the table: the Parquet schema's key ``rptcal``, the HDF5 root
         attribute ``rptcal``; a CSV has no place for it (see :func:`read_table_metadata`).
+    dictionary : bool
+        Parquet only: dictionary-encode the columns (pyarrow's default); false writes them
+        plain-encoded, faster for values that hardly repeat (a run of ``rptcal emulate``).
 
     Returns
     -------
@@ -268,7 +271,7 @@ def write_table(df: pd.DataFrame, path: str | os.PathLike, *, force: bool = Fals
         if suffix == ".csv":
             plain.to_csv(tmp, index=False, lineterminator="\n")
         elif suffix in PARQUET_SUFFIXES:
-            write_parquet(plain, tmp, metadata)
+            write_parquet(plain, tmp, metadata, dictionary=dictionary)
         else:
             write_hdf5(plain, tmp, metadata)
     return target

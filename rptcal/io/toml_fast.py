@@ -28,7 +28,6 @@ _TOKEN = re.compile(r'"(?:[^"\\\n]|\\.)*"|\'[^\'\n]*\'|#[^\n]*|=[ \t]*\[')
 #: The longest run of characters that an array of plain decimal numbers consists of.
 _NUMERIC = re.compile(r"[0-9eE+\-., \t\r\n\[\]]*")
 _BARE_CR = re.compile(r"\r(?!\n)")
-_BRACKET = re.compile(r"[\[\]]")
 _TRAILING_COMMA = re.compile(r",(\s*)\]")
 _LEADING_COMMA = re.compile(r"\[\s*,")
 #: Arrays shorter than this are left to tomllib (nothing to gain).
@@ -36,13 +35,25 @@ _MIN_LENGTH = 64
 
 
 def _array_end(run: str) -> int | None:
-    """End of the bracket-balanced array at the start of ``run`` (None if it does not close)."""
+    """End of the bracket-balanced array at the start of ``run`` (None if it does not close).
+
+    The brackets are found with :meth:`str.find` (a 2-D table of 130 kB has some sixty): the
+    opening brackets before each closing one go deeper, the closing one comes back up.
+    """
     depth = 0
-    for m in _BRACKET.finditer(run):
-        depth += 1 if m.group() == "[" else -1
+    opening = run.find("[")
+    pos = 0
+    while True:
+        closing = run.find("]", pos)
+        if closing < 0:
+            return None
+        while 0 <= opening < closing:
+            depth += 1
+            opening = run.find("[", opening + 1)
+        depth -= 1
+        pos = closing + 1
         if depth == 0:
-            return m.end()
-    return None
+            return pos
 
 
 def _restore(obj: Any, token: str, arrays: list) -> Any:
@@ -79,8 +90,10 @@ def loads(text: str) -> dict[str, Any]:
     parts: list[str] = []
     arrays: list = []
     pos = 0
-    for m in _TOKEN.finditer(text):
-        if m.start() < pos or m.group()[0] != "=":
+    scan = 0        # the scanner goes on after the array it took, not through it
+    while (m := _TOKEN.search(text, scan)) is not None:
+        scan = m.end()
+        if m.group()[0] != "=":
             continue
         start = m.end() - 1                       # the "["
         run = _NUMERIC.match(text, start).group()
@@ -96,7 +109,7 @@ def loads(text: str) -> dict[str, Any]:
             continue
         parts += [text[pos:start], f'"{token}{len(arrays)}"']
         arrays.append(value)
-        pos = start + end
+        pos = scan = start + end
     if not arrays:
         return tomllib.loads(text)
     parts.append(text[pos:])
