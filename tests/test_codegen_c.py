@@ -491,3 +491,43 @@ def test_cli_export_refuses_to_overwrite_and_replaces_only_an_export(bundle, tmp
     res = runner.invoke(app, ["bundle", "export", str(bundle.path), "--format", "cpp", "-o",
                               str(tmp_path / "x")])
     assert res.exit_code == 2
+
+
+def test_unshared_axes_and_undescribed_nodes_agree(bundle, runs, tmp_path):
+    """The paths of the four-quadrant lookup the shipped tables do not take: runners on different
+    breakpoints (each locates its own cell; shipped runners share them, so x and ψ are located
+    once) and a table with undescribed (NaN) nodes (the checked lookup; shipped tables are
+    finite), with the water column and with the quasi-static flow."""
+    from types import SimpleNamespace
+
+    sc, run, _ = runs["pump-trip.toml"]
+    trip = _scenario_inputs("pump-trip.toml", sc, run)
+    n = 6000
+    short = Inputs(trip.w1[:n], trip.w2[:n], tuple(s[:n] for s in trip.shaft),
+                   tuple(t[:n] for t in trip.theta), {0: trip.events[0]})
+    p = EmulatorParams.from_bundle(bundle, "pump", sc.fallhead)
+    fq = p.tables.four_quadrant
+    r1, r2 = fq.runner1, fq.runner2
+    wb = np.array(r1.WB, dtype=float)
+    j = np.flatnonzero((r1.psi > -2.6) & (r1.psi < -2.0))
+    wb[np.ix_(j, np.arange(0, r1.x.size, 3))] = math.nan         # undescribed nodes
+    x2 = np.concatenate([r2.x[:1], r2.x[1:-1] + 0.003, r2.x[-1:]])
+    p2 = np.concatenate([r2.psi[:1], r2.psi[1:-1] - 0.004, r2.psi[-1:]])
+    ns = SimpleNamespace(
+        runner1=SimpleNamespace(x=r1.x, psi=r1.psi, WH=r1.WH, WB=wb, source=r1.source),
+        runner2=SimpleNamespace(x=x2, psi=p2, WH=r2.WH, WB=r2.WB, source=r2.source))
+    odd = dataclasses.replace(p, tables=dataclasses.replace(p.tables, four_quadrant=ns))
+    quasi = dataclasses.replace(odd.rig, conduit=dataclasses.replace(odd.rig.conduit,
+                                                                     water_inertia=False))
+    described = []
+    for tag, params in (("odd4q", odd), ("odd4q-quasi", dataclasses.replace(odd, rig=quasi))):
+        lib = _library(tmp_path, {"pump": params}, EmulatorOptions(), tag)
+        py = Emulator(params, EmulatorOptions())
+        c = CEmulator(lib, "pump", sc.fallhead)
+        a, b = _replay(py, c, short)
+        assert _agree(a, b, tag) <= TOL
+        assert np.array_equal(a, b, equal_nan=True), f"{tag}: not bit for bit"
+        _states_agree(py, c, tag)
+        described.append(a[:, 18])
+    # the undescribed nodes are met: some samples are not described
+    assert any(np.any(d == 0) for d in described)

@@ -265,3 +265,99 @@ def test_friction_tables_of_the_truth_are_consistent(truth):
     im, pm, dt_ = (friction_tables(truth, c) for c in ("im", "pmsm", "drivetrain"))
     for i in (0, 1):
         np.testing.assert_allclose(dt_[i].tau, im[i].tau + pm[i].tau, rtol=1e-12)
+
+
+# --- the per-step speed context (issue #17/#18: speed-only parts once per step) ------------------
+
+def _bilinear_tables(x, psi, a, b, undescribed=()):
+    """A four-quadrant table with WH = a0 + a1·x + a2·ψ + a3·x·ψ (and WB likewise with b): the
+    bilinear interpolation of its nodes is the function itself, the ground truth."""
+    xx, pp = np.meshgrid(x, psi)
+    wh = a[0] + a[1] * xx + a[2] * pp + a[3] * xx * pp
+    wb = b[0] + b[1] * xx + b[2] * pp + b[3] * xx * pp
+    for j, i in undescribed:
+        wh[j, i] = math.nan
+    from types import SimpleNamespace
+    return SimpleNamespace(x=x, psi=psi, WH=wh, WB=wb, source=np.zeros_like(wh))
+
+
+@pytest.mark.parametrize("shared", [True, False])
+def test_four_quadrant_heads_and_torques_with_the_speed_context_are_the_bilinear_truth(
+        tables, shared):
+    from types import SimpleNamespace
+
+    from rptcal.runtime.rpt import R_FQ1, R_FQ2, RPT_BASE, operating_point, speed_context
+    from rptcal.runtime.rpt import heads as rpt_heads
+    from rptcal.runtime.rpt4q import Q_AP, Q_AX, Q_FINITE
+
+    x1 = np.linspace(-0.5 * math.pi, 0.5 * math.pi, 41)
+    p1 = np.linspace(-math.pi, math.pi, 73)
+    x2 = x1 if shared else np.concatenate([x1[:1], x1[1:-1] + 0.01, x1[-1:]])
+    p2 = p1 if shared else np.concatenate([p1[:1], p1[1:-1] - 0.02, p1[-1:]])
+    a1, b1 = (0.3, -0.2, 0.05, 0.01), (0.1, 0.04, -0.03, 0.02)
+    a2, b2 = (-0.1, 0.5, 0.02, -0.03), (0.2, -0.06, 0.01, 0.05)
+    fq = SimpleNamespace(runner1=_bilinear_tables(x1, p1, a1, b1),
+                         runner2=_bilinear_tables(x2, p2, a2, b2, undescribed=[(0, 0)]))
+    mt = SimpleNamespace(runner1=tables["pump"].runner1, runner2=tables["pump"].runner2,
+                         four_quadrant=fq)
+    hs = HydraulicSystem(Rig(), "pump", 5.0, mt)
+    P = hs.P
+    o1, o2 = int(P[RPT_BASE + R_FQ1]), int(P[RPT_BASE + R_FQ2])
+    assert (P[o2 + Q_AX] == P[o1 + Q_AX]) == shared and (P[o2 + Q_AP] == P[o1 + Q_AP]) == shared
+    assert P[o1 + Q_FINITE] == 1.0 and P[o2 + Q_FINITE] == 0.0      # runner 2 has a NaN node
+    m = Rig().machine
+    R, A, rho, g = m.runner_radius, m.runner_area, m.rho, m.g
+    rng = np.random.default_rng(7)
+    described = 0
+    # reverse flow: outside the C_h tables' limits, so always from the four-quadrant tables
+    for w1, w2, Q in zip(rng.uniform(-150, 150, 40), rng.uniform(-150, 150, 40),
+                         rng.uniform(-0.3, -0.01, 40), strict=True):
+        c, u1, u2 = Q / A, R * w1, R * w2
+        n2 = c * c + u1 * u1 + u2 * u2
+        x, psi = math.atan2(c, math.hypot(u1, u2)), math.atan2(w2, w1)
+        truth = [(k[0] + k[1] * x + k[2] * psi + k[3] * x * psi) for k in (a1, a2, b1, b2)]
+        op = operating_point(P, Q, w1, w2)
+        h1, h2, ok = rpt_heads(P, Q, w1, w2)
+        if op[11]:          # described (not at runner 2's NaN node)
+            described += 1
+            assert op[7] == pytest.approx(n2 * truth[0] / (2 * g), rel=1e-12, abs=1e-12)
+            assert op[8] == pytest.approx(n2 * truth[1] / (2 * g), rel=1e-12, abs=1e-12)
+            assert op[9] == pytest.approx(rho * A * R * n2 * truth[2], rel=1e-12, abs=1e-9)
+            assert op[10] == pytest.approx(rho * A * R * n2 * truth[3], rel=1e-12, abs=1e-9)
+        assert (h1, h2, ok) == (op[7], op[8], op[11])       # the heads-only path, same bits
+        sc = speed_context(P, w1, w2)
+        assert sc[5][2] == psi and sc[5][1] == pytest.approx(math.hypot(u1, u2), rel=1e-15)
+    assert described >= 35
+    # the NaN node of runner 2 (ψ = −π, x = −π/2): not described there
+    _, _, ok = rpt_heads(P, -1e3, -100.0, -1e-9)
+    assert not ok
+
+
+def test_speed_context_in_the_state_is_reused_for_the_same_bits_only(tables):
+    from types import SimpleNamespace
+
+    from rptcal.runtime.rpt import (
+        SC_PSI,
+        SC_SIZE,
+        SC_W2,
+        speed_context,
+        speed_context_in,
+        store_speed_context,
+    )
+
+    x = np.linspace(-0.5 * math.pi, 0.5 * math.pi, 11)
+    p = np.linspace(-math.pi, math.pi, 13)
+    fq = SimpleNamespace(runner1=_bilinear_tables(x, p, (1, 0, 0, 0), (1, 0, 0, 0)),
+                         runner2=_bilinear_tables(x, p, (1, 0, 0, 0), (1, 0, 0, 0)))
+    mt = SimpleNamespace(runner1=tables["pump"].runner1, runner2=tables["pump"].runner2,
+                         four_quadrant=fq)
+    P = HydraulicSystem(Rig(), "pump", 5.0, mt).P
+    S = np.zeros(3 + SC_SIZE)
+    store_speed_context(S, 3, speed_context(P, -50.0, 0.0))
+    assert S[3 + SC_PSI] == math.pi and math.copysign(1.0, S[3 + SC_W2]) == 1.0
+    S[3 + SC_PSI] = 1.25                                   # marks the kept context
+    assert speed_context_in(P, S, 3, -50.0, 0.0)[5][2] == 1.25          # the same bits: kept
+    sc = speed_context_in(P, S, 3, -50.0, -0.0)            # −0.0 is another speed to atan2
+    assert sc[5][2] == -math.pi and S[3 + SC_PSI] == -math.pi
+    assert math.copysign(1.0, S[3 + SC_W2]) == -1.0
+    assert speed_context_in(P, S, 3, math.nan, 0.0)[0] != speed_context_in(P, S, 3, 1.0, 0.0)[0]

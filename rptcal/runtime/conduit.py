@@ -24,6 +24,9 @@ Two flow models (``rig.conduit.water_inertia``):
 
 The per-step functions are kernels (:func:`rptcal.integrator.kernel`); :class:`HydraulicSystem` is
 the Python object that packs the RPT model and the conduit into a parameter buffer and calls them.
+Each kernel at fixed speeds has an ``*_at`` variant that takes the speed context of
+:func:`rptcal.runtime.rpt.speed_context` instead of the speeds (computed once for all the
+evaluations of a step); the plain kernel computes the context and calls it.
 """
 
 from __future__ import annotations
@@ -43,11 +46,14 @@ from rptcal.runtime.rpt import (
     RPT_BASE,
     RPT_SIZE,
     _flow_limits,
+    _flow_limits_at,
+    _speeds_only,
     has_four_quadrant,
-    heads,
+    heads_at,
     operating_point,
     pack_rpt,
     usable_range,
+    with_four_quadrant_parts,
 )
 
 __all__ = [
@@ -59,8 +65,15 @@ __all__ = [
     "head_loss",
     "colebrook_white_factor",
     "flow_balance",
+    "flow_balance_at",
     "water_column_derivative",
+    "water_column_derivative_at",
     "quasi_static_flow",
+    "quasi_static_flow_at",
+    "limited_flow",
+    "limited_flow_at",
+    "four_quadrant_flow",
+    "four_quadrant_flow_at",
     "HydraulicSystem",
 ]
 
@@ -236,7 +249,14 @@ def flow_balance(P, Q, omega1, omega2):
     (float, bool)
         The head balance [m] and whether both runners are inside their stability limits.
     """
-    h1, h2, inside = heads(P, Q, omega1, omega2)
+    return flow_balance_at(P, Q, _speeds_only(P, omega1, omega2))
+
+
+@kernel
+def flow_balance_at(P, Q, sc):
+    """:func:`flow_balance` with the speed context ``sc`` of the speeds
+    (:func:`rptcal.runtime.rpt.speed_context`)."""
+    h1, h2, inside = heads_at(P, Q, sc)
     dh = P[CON_BASE + C_FALLHEAD]
     if P[RPT_BASE + R_TURBINE] > 0.5:
         drive = dh - h1 - h2
@@ -252,7 +272,14 @@ def water_column_derivative(t, S, xo, P, do):
     ``dQ/dt = (H_drive − h_loss)/(Σ L_j/(g·A_j))`` (SPEC §2); ``dω/dt = 0`` (zero-order hold of the
     measured speeds). The derivative signature of :func:`rptcal.integrator.rk4_kernel`.
     """
-    bal, inside = flow_balance(P, S[xo], S[xo + 1], S[xo + 2])
+    water_column_derivative_at(S, xo, P, do, _speeds_only(P, S[xo + 1], S[xo + 2]))
+
+
+@kernel
+def water_column_derivative_at(S, xo, P, do, sc):
+    """:func:`water_column_derivative` with the speed context ``sc`` of the state's speeds
+    ``S[xo + 1]``, ``S[xo + 2]`` (bit for bit, :func:`rptcal.runtime.rpt.speed_context_in`)."""
+    bal, inside = flow_balance_at(P, S[xo], sc)
     S[do] = bal / P[CON_BASE + C_INERTANCE]
     S[do + 1] = 0.0
     S[do + 2] = 0.0
@@ -279,10 +306,17 @@ def quasi_static_flow(P, omega1, omega2, q_guess):
     (float, bool)
         Q [m³/s] (always finite) and whether it is a root at a described point.
     """
-    q, ok = limited_flow(P, omega1, omega2, q_guess)
+    return quasi_static_flow_at(P, _speeds_only(P, omega1, omega2), q_guess)
+
+
+@kernel
+def quasi_static_flow_at(P, sc, q_guess):
+    """:func:`quasi_static_flow` with the speed context ``sc`` of the speeds
+    (:func:`rptcal.runtime.rpt.speed_context`)."""
+    q, ok = limited_flow_at(P, sc, q_guess)
     if ok or not has_four_quadrant(P):
         return q, ok
-    return four_quadrant_flow(P, omega1, omega2, q_guess)
+    return four_quadrant_flow_at(P, with_four_quadrant_parts(P, sc), q_guess)
 
 
 @kernel
@@ -309,7 +343,16 @@ def limited_flow(P, omega1, omega2, q_guess):
     (float, bool)
         Q [m³/s] (always finite and > 0) and whether it is a root inside the limits.
     """
-    q_lo, q_hi = _flow_limits(P, omega1, omega2)
+    return limited_flow_at(P, _speeds_only(P, omega1, omega2), q_guess)
+
+
+@kernel
+def limited_flow_at(P, sc, q_guess):
+    """:func:`limited_flow` with the speed context ``sc`` of the speeds
+    (:func:`rptcal.runtime.rpt.speed_context`)."""
+    omega1 = sc[0]
+    omega2 = sc[1]
+    q_lo, q_hi = _flow_limits_at(P, sc)
     if not q_lo <= q_hi:
         # the two runners' ranges do not overlap at this ζ: use runner 1's range alone
         w1 = omega1 if abs(omega1) > 1e-3 else 1e-3
@@ -320,8 +363,8 @@ def limited_flow(P, omega1, omega2, q_guess):
         if not (q_lo > 0.0 and q_lo <= q_hi and q_hi < math.inf):
             q = q_guess if (q_guess > 0.0 and q_guess < math.inf) else 1e-6
             return q, False
-    f_lo, i_lo = flow_balance(P, q_lo, omega1, omega2)
-    f_hi, i_hi = flow_balance(P, q_hi, omega1, omega2)
+    f_lo, i_lo = flow_balance_at(P, q_lo, sc)
+    f_hi, i_hi = flow_balance_at(P, q_hi, sc)
     if f_lo == 0.0:
         return q_lo, True
     if f_hi == 0.0:
@@ -335,8 +378,8 @@ def limited_flow(P, omega1, omega2, q_guess):
         d = 1e-3 * q_guess
         g0 = q_guess - d if q_guess - d > q_lo else q_lo
         g1 = q_guess + d if q_guess + d < q_hi else q_hi
-        f0, i0 = flow_balance(P, g0, omega1, omega2)
-        f1, i1 = flow_balance(P, g1, omega1, omega2)
+        f0, i0 = flow_balance_at(P, g0, sc)
+        f1, i1 = flow_balance_at(P, g1, sc)
         if f0 * f1 <= 0.0:
             a, fa, c, fc = g0, f0, g1, f1
         elif f0 * fa > 0.0:
@@ -347,13 +390,13 @@ def limited_flow(P, omega1, omega2, q_guess):
             return a, True
         if fc == 0.0:
             return c, True
-    return _illinois(P, a, fa, c, fc, omega1, omega2), True
+    return _illinois(P, a, fa, c, fc, sc), True
 
 
 @kernel
-def _illinois(P, a, fa, c, fc, omega1, omega2):
+def _illinois(P, a, fa, c, fc, sc):
     """The root of the flow balance in [a, c], f(a)·f(c) < 0 (a < c), by the Illinois variant of
-    regula falsi; returns the last iterate [m³/s]."""
+    regula falsi at the speed context ``sc``; returns the last iterate [m³/s]."""
     side = 0
     x = 0.5 * (a + c)
     for _ in range(_MAX_SOLVE):
@@ -361,7 +404,7 @@ def _illinois(P, a, fa, c, fc, omega1, omega2):
         x = (a * fc - c * fa) / (fc - fa)
         if not (x > a and x < c):
             x = 0.5 * (a + c)
-        fx, ix = flow_balance(P, x, omega1, omega2)
+        fx, ix = flow_balance_at(P, x, sc)
         if fx == 0.0:
             return x
         if fx * fc > 0.0:
@@ -392,8 +435,18 @@ def four_quadrant_flow(P, omega1, omega2, q_guess):
     (float, bool)
         Q [m³/s] and whether a root was bracketed at a described point.
     """
+    return four_quadrant_flow_at(P, with_four_quadrant_parts(P, _speeds_only(P, omega1, omega2)),
+                                 q_guess)
+
+
+@kernel
+def four_quadrant_flow_at(P, sc, q_guess):
+    """:func:`four_quadrant_flow` with the speed context ``sc`` of the speeds
+    (:func:`rptcal.runtime.rpt.speed_context`)."""
+    omega1 = sc[0]
+    omega2 = sc[1]
     q0 = q_guess if math.isfinite(q_guess) else 0.0
-    f0, ok0 = flow_balance(P, q0, omega1, omega2)
+    f0, ok0 = flow_balance_at(P, q0, sc)
     if f0 == 0.0 or not math.isfinite(f0):
         return q0, ok0 and math.isfinite(f0)
     b = RPT_BASE
@@ -409,15 +462,15 @@ def four_quadrant_flow(P, omega1, omega2, q_guess):
         c = a + sign * step
         if abs(c) > q_cap:
             return q0, False
-        fc, okc = flow_balance(P, c, omega1, omega2)
+        fc, okc = flow_balance_at(P, c, sc)
         if not math.isfinite(fc):
             return a, False
         if fc == 0.0:
             return c, okc
         if fc * fa < 0.0:
             if c < a:
-                return _illinois(P, c, fc, a, fa, omega1, omega2), okc
-            return _illinois(P, a, fa, c, fc, omega1, omega2), okc
+                return _illinois(P, c, fc, a, fa, sc), okc
+            return _illinois(P, a, fa, c, fc, sc), okc
         a, fa = c, fc
         step = 2.0 * step
     return a, False

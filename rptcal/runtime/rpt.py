@@ -25,6 +25,18 @@ carry zero weight, so the values there are exactly the table's.
 The per-step functions are kernels (:func:`rptcal.integrator.kernel`) on the flat parameter buffer
 of :mod:`rptcal.runtime.lookup`; :class:`rptcal.runtime.conduit.HydraulicSystem` is the
 Python-level object that packs and calls them.
+
+Speed context
+-------------
+Within one emulator step the model is evaluated several times at the same (held) speeds. What
+depends on the speeds alone — ζ, both runners' usable λ range, the four-quadrant U and ψ with ψ's
+cell, whether the point is inside at the floored flow — is the *speed context*
+(:func:`speed_context`), computed once per step; the ``*_at`` kernels (:func:`operating_point_at`,
+:func:`heads_at`, and the flow kernels of :mod:`rptcal.runtime.conduit`) take it in place of the
+speeds, and the plain kernels (same signatures and results as ever) compute it and call them:
+one implementation, the same operations in the same order, so the same bits. The emulator keeps
+the step's context in its state buffer (:func:`store_speed_context`, :func:`speed_context_in`),
+where the RK4 stages of the water column read it.
 """
 
 from __future__ import annotations
@@ -37,7 +49,12 @@ from rptcal.conventions import MODES
 from rptcal.errors import InputError
 from rptcal.integrator import kernel
 from rptcal.runtime.lookup import A_INV, A_N, A_XS, Pack, locate, pack_axis
-from rptcal.runtime.rpt4q import four_quadrant_point, pack_four_quadrant_table
+from rptcal.runtime.rpt4q import (
+    four_quadrant_heads_at,
+    four_quadrant_point_at,
+    four_quadrant_speeds,
+    pack_four_quadrant_table,
+)
 from rptcal.tables.fill import empty_line, fill_lines
 
 __all__ = [
@@ -49,6 +66,13 @@ __all__ = [
     "usable_range",
     "heads",
     "operating_point",
+    "operating_point_at",
+    "heads_at",
+    "speed_context",
+    "speed_context_near",
+    "with_four_quadrant_parts",
+    "store_speed_context",
+    "speed_context_in",
     "hydraulic_torque",
     "has_four_quadrant",
 ]
@@ -85,6 +109,27 @@ T_LO = 4
 T_HI = 5
 T_NL = 6
 T_SIZE = 7
+
+# --- the speed context (speed_context) as kept in a state buffer (store_speed_context) ------------
+SC_W1 = 0          # ω1 [rad/s]: the speeds the context is for
+SC_W2 = 1          # ω2 [rad/s]
+SC_ZETA = 2        # ζ = ω2/floored ω1 [-]
+SC_RUNNER = 3      # runner 1's usable_range at ζ (SCR_*); runner 2's follows at + SCR_SIZE
+SCR_LO = 0         # lo [-]
+SCR_HI = 1         # hi [-]
+SCR_J = 2          # the ζ line j
+SCR_W = 3          # the weight of line j + 1 [-]
+SCR_ZOK = 4        # 1.0: ζ in the table's range (and the lines' ranges overlap)
+SCR_SIZE = 5
+SC_FQ = 13         # 1.0: the four-quadrant parts below are there (the buffer has 4Q tables)
+SC_US = 14         # U = √(U1² + U2²) [m/s]
+SC_PSI = 15        # ψ = atan2(ω2, ω1) [rad]
+SC_JP1 = 16        # ψ's interval and weight on runner 1's four-quadrant table
+SC_V1 = 17
+SC_JP2 = 18        # and on runner 2's
+SC_V2 = 19
+SC_INQ = 20        # 1.0: inside both runners' limits at the floored flow Q_FLOOR (Q ≤ Q_FLOOR)
+SC_SIZE = 21
 
 
 def pack_runner_table(pack: Pack, runner_tables, name: str = "runner") -> int:
@@ -158,10 +203,14 @@ def pack_rpt(pack: Pack, machine, mode: str, mode_tables) -> None:
     pack.set(b + R_TAB1, pack_runner_table(pack, mode_tables.runner1, f"{mode} runner1"))
     pack.set(b + R_TAB2, pack_runner_table(pack, mode_tables.runner2, f"{mode} runner2"))
     fq = getattr(mode_tables, "four_quadrant", None)
-    pack.set(b + R_FQ1, -1.0 if fq is None else
-             pack_four_quadrant_table(pack, fq.runner1, f"{mode} runner1"))
-    pack.set(b + R_FQ2, -1.0 if fq is None else
-             pack_four_quadrant_table(pack, fq.runner2, f"{mode} runner2"))
+    if fq is None:
+        pack.set(b + R_FQ1, -1.0)
+        pack.set(b + R_FQ2, -1.0)
+    else:
+        o1 = pack_four_quadrant_table(pack, fq.runner1, f"{mode} runner1")
+        pack.set(b + R_FQ1, o1)
+        pack.set(b + R_FQ2, pack_four_quadrant_table(pack, fq.runner2, f"{mode} runner2",
+                                                     like=(o1, fq.runner1)))
 
 
 @kernel
@@ -235,7 +284,17 @@ def runner_coefficients(P, ot, lam, zeta):
     (float, float, bool)
         C_h [-], η [-], and whether (λ, ζ) lies inside the stability limits.
     """
-    lo, hi, j, w, inside = usable_range(P, ot, zeta)
+    r = usable_range(P, ot, zeta)
+    lc, inside = _runner_inside(r, lam)
+    ch, eta = _runner_lookup(P, ot, r, lc)
+    return ch, eta, inside
+
+
+@kernel
+def _runner_inside(r, lam):
+    """The range part of :func:`runner_coefficients`: λ clamped to the usable range ``r`` (the
+    tuple of :func:`usable_range`) and whether (λ, ζ) is inside the stability limits."""
+    lo, hi, j, w, inside = r
     lc = lam
     if not lc >= lo:
         lc = lo
@@ -243,19 +302,46 @@ def runner_coefficients(P, ot, lam, zeta):
     elif lc > hi:
         lc = hi
         inside = False
-    al = int(P[ot + T_AXIS_L])
-    k = locate(P, al, lc)
+    return lc, inside
+
+
+@kernel
+def _runner_ch(P, ot, r, lc):
+    """C_h [-] of the lookup part of :func:`runner_coefficients` (``r`` from
+    :func:`usable_range`, ``lc`` from :func:`_runner_inside`)."""
+    al = int(P[ot + T_AXIS_L])      # λ's interval k and its weight u (written out: a kernel
+    k = locate(P, al, lc)            # call that passes P costs more than these lines)
     u = (lc - P[int(P[al + A_XS]) + k]) * P[int(P[al + A_INV]) + k]
+    j = r[2]
+    w = r[3]
+    nl = int(P[ot + T_NL])
+    c = int(P[ot + T_CH]) + j * nl + k
+    c0 = P[c] + u * (P[c + 1] - P[c])
+    if w == 0.0:
+        return c0
+    c1 = P[c + nl] + u * (P[c + nl + 1] - P[c + nl])
+    return c0 + w * (c1 - c0)
+
+
+@kernel
+def _runner_lookup(P, ot, r, lc):
+    """C_h, η [-]: the lookup part of :func:`runner_coefficients` (``r`` from
+    :func:`usable_range`, ``lc`` from :func:`_runner_inside`)."""
+    al = int(P[ot + T_AXIS_L])      # λ's interval k and its weight u (written out: a kernel
+    k = locate(P, al, lc)            # call that passes P costs more than these lines)
+    u = (lc - P[int(P[al + A_XS]) + k]) * P[int(P[al + A_INV]) + k]
+    j = r[2]
+    w = r[3]
     nl = int(P[ot + T_NL])
     c = int(P[ot + T_CH]) + j * nl + k
     e = int(P[ot + T_ETA]) + j * nl + k
     c0 = P[c] + u * (P[c + 1] - P[c])
     e0 = P[e] + u * (P[e + 1] - P[e])
     if w == 0.0:
-        return c0, e0, inside
+        return c0, e0
     c1 = P[c + nl] + u * (P[c + nl + 1] - P[c + nl])
     e1 = P[e + nl] + u * (P[e + nl + 1] - P[e + nl])
-    return c0 + w * (c1 - c0), e0 + w * (e1 - e0), inside
+    return c0 + w * (c1 - c0), e0 + w * (e1 - e0)
 
 
 @kernel
@@ -269,20 +355,181 @@ def _floored_speed(P, omega):
 
 
 @kernel
-def _coefficients(P, Q, omega1, omega2):
-    """Eq. (2) and the tables at (Q, ω1, ω2), the common part of :func:`heads` and
-    :func:`operating_point`: ``(q, c_m, λ1, λ2, ζ, C_h1, C_h2, η1, η2, inside)`` with q the
-    floored flow [m³/s] and c_m = q/A [m/s]."""
+def speed_context(P, omega1, omega2):
+    """The parts of the model that depend on the speeds alone, for one pair of speeds.
+
+    Within one emulator step the model is evaluated several times at the same (held) speeds: the
+    four RK4 stages of the water column, the iterations of the quasi-static solve, the operating
+    point. The ``*_at`` kernels (:func:`operating_point_at`, :func:`heads_at`,
+    :func:`rptcal.runtime.conduit.flow_balance_at` …) take this context instead of the speeds;
+    the plain ones compute it and call them. The same expressions on the same values, so the
+    results are the same bits either way.
+
+    Parameters
+    ----------
+    P : buffer
+        Parameter buffer.
+    omega1, omega2 : float
+        Runner speeds [rad/s].
+
+    Returns
+    -------
+    tuple
+        ``(ω1, ω2, ζ, range1, range2, fq, inside_floor)``: the speeds, ζ = ω2/ω1 (ω1
+        floored), each runner's :func:`usable_range` at ζ,
+        :func:`rptcal.runtime.rpt4q.four_quadrant_speeds` when the buffer has four-quadrant
+        tables (else ``(False, 0.0, 0.0, 0, 0.0, 0, 0.0)``: a context without them, see
+        :func:`speed_context_near`), and whether the point is inside
+        both runners' limits at every Q ≤ Q_FLOOR (eq. 2 floors Q there, so that is a
+        speed-only fact, the ``inside`` of :func:`_coefficients_at`).
+    """
+    return _context(P, omega1, omega2, True)
+
+
+@kernel
+def speed_context_near(P, omega1, omega2, Q):
+    """:func:`speed_context`, with the four-quadrant parts only when the point is surely outside
+    the stability limits at the flow ``Q`` [m³/s] (:func:`_maybe_inside`; the emulator's
+    previous flow: where the step's evaluations will most likely be). An evaluation that needs
+    the parts and finds them missing computes them (:func:`_four_quadrant_parts`), so the
+    results do not depend on the guess."""
+    sc = _context(P, omega1, omega2, False)
+    if has_four_quadrant(P) and not _maybe_inside(Q, P[RPT_BASE + R_Q_MIN], sc):
+        return with_four_quadrant_parts(P, sc)
+    return sc
+
+
+@kernel
+def _context(P, omega1, omega2, four_quadrant):
+    """:func:`speed_context`; its four-quadrant parts only if ``four_quadrant``."""
+    b = RPT_BASE
+    zeta = omega2 / _floored_speed(P, omega1)
+    r1 = usable_range(P, int(P[b + R_TAB1]), zeta)
+    r2 = usable_range(P, int(P[b + R_TAB2]), zeta)
+    if four_quadrant and has_four_quadrant(P):
+        fq = four_quadrant_speeds(P, int(P[b + R_FQ1]), int(P[b + R_FQ2]), omega1, omega2,
+                                  P[b + R_RADIUS])
+    else:
+        fq = (False, 0.0, 0.0, 0, 0.0, 0, 0.0)
+    # _coefficients_at at the floored flow (its expressions, on q = Q_FLOOR)
+    q = P[b + R_Q_MIN]
+    cm = q / P[b + R_AREA]
+    rc = P[b + R_RADIUS] / cm
+    lc1, in1 = _runner_inside(r1, rc * omega1)
+    lc2, in2 = _runner_inside(r2, rc * omega2)
+    return omega1, omega2, zeta, r1, r2, fq, in1 and in2
+
+
+@kernel
+def _speeds_only(P, omega1, omega2):
+    """The context of the plain kernels (one evaluation at these speeds): :func:`speed_context`
+    without the parts a point inside the limits does not need — the four-quadrant parts are
+    computed where they are used (:func:`_four_quadrant_parts`), and the point is taken as maybe
+    inside at the floored flow (eq. 2 then decides)."""
+    b = RPT_BASE
+    zeta = omega2 / _floored_speed(P, omega1)
+    r1 = usable_range(P, int(P[b + R_TAB1]), zeta)
+    r2 = usable_range(P, int(P[b + R_TAB2]), zeta)
+    return omega1, omega2, zeta, r1, r2, (False, 0.0, 0.0, 0, 0.0, 0, 0.0), True
+
+
+@kernel
+def _four_quadrant_parts(P, sc):
+    """The four-quadrant parts of the context ``sc``: its own, or computed now (a context of
+    :func:`_speeds_only`)."""
+    if sc[5][0]:
+        return sc[5]
+    b = RPT_BASE
+    return four_quadrant_speeds(P, int(P[b + R_FQ1]), int(P[b + R_FQ2]), sc[0], sc[1],
+                                P[b + R_RADIUS])
+
+
+@kernel
+def with_four_quadrant_parts(P, sc):
+    """``sc`` with its four-quadrant parts (computed once for the many evaluations of a solve)."""
+    if sc[5][0] or not has_four_quadrant(P):
+        return sc
+    return sc[0], sc[1], sc[2], sc[3], sc[4], _four_quadrant_parts(P, sc), sc[6]
+
+
+@kernel
+def store_speed_context(S, o, sc):
+    """Keep a :func:`speed_context` in ``S[o:o + SC_SIZE]`` (slots ``SC_*``)."""
+    S[o + SC_W1] = sc[0]
+    S[o + SC_W2] = sc[1]
+    S[o + SC_ZETA] = sc[2]
+    for i in range(2):
+        r = sc[3] if i == 0 else sc[4]
+        q = o + SC_RUNNER + i * SCR_SIZE
+        S[q + SCR_LO] = r[0]
+        S[q + SCR_HI] = r[1]
+        S[q + SCR_J] = float(r[2])
+        S[q + SCR_W] = r[3]
+        S[q + SCR_ZOK] = 1.0 if r[4] else 0.0
+    fq = sc[5]
+    S[o + SC_FQ] = 1.0 if fq[0] else 0.0
+    S[o + SC_US] = fq[1]
+    S[o + SC_PSI] = fq[2]
+    S[o + SC_JP1] = float(fq[3])
+    S[o + SC_V1] = fq[4]
+    S[o + SC_JP2] = float(fq[5])
+    S[o + SC_V2] = fq[6]
+    S[o + SC_INQ] = 1.0 if sc[6] else 0.0
+
+
+@kernel
+def _same_speed(a, b):
+    """a and b are the same speed bit for bit as far as the model can tell (−0.0 ≠ +0.0, which
+    atan2 tells apart; NaN is never the same)."""
+    return a == b and math.copysign(1.0, a) == math.copysign(1.0, b)
+
+
+@kernel
+def speed_context_in(P, S, o, omega1, omega2):
+    """The :func:`speed_context` of (ω1, ω2), from ``S[o:o + SC_SIZE]`` when it holds that of
+    these very speeds, else computed and kept there.
+
+    The caller keeps the slots valid: it stores a context (:func:`store_speed_context`) before
+    the first use, so that zeroed slots are never taken for the context of zero speeds.
+    """
+    if _same_speed(S[o + SC_W1], omega1) and _same_speed(S[o + SC_W2], omega2):
+        fq = (S[o + SC_FQ] > 0.5, S[o + SC_US], S[o + SC_PSI], int(S[o + SC_JP1]),
+              S[o + SC_V1], int(S[o + SC_JP2]), S[o + SC_V2])
+        a = o + SC_RUNNER
+        c = a + SCR_SIZE
+        r1 = (S[a + SCR_LO], S[a + SCR_HI], int(S[a + SCR_J]), S[a + SCR_W], S[a + SCR_ZOK] > 0.5)
+        r2 = (S[c + SCR_LO], S[c + SCR_HI], int(S[c + SCR_J]), S[c + SCR_W], S[c + SCR_ZOK] > 0.5)
+        return S[o + SC_W1], S[o + SC_W2], S[o + SC_ZETA], r1, r2, fq, S[o + SC_INQ] > 0.5
+    sc = speed_context(P, omega1, omega2)
+    store_speed_context(S, o, sc)
+    return sc
+
+
+@kernel
+def _maybe_inside(Q, q_min, sc):
+    """False when the point is outside the stability limits whatever eq. (2) gives at Q: ζ
+    outside a runner's table, or Q at or below the floor ``q_min`` and outside there (the context
+    says); then ``inside`` of :func:`_coefficients_at` is False and its values are not needed."""
+    if not (sc[3][4] and sc[4][4]):
+        return False
+    return Q > q_min or sc[6]
+
+
+@kernel
+def _coefficients_at(P, Q, sc):
+    """Eq. (2) at (Q, ω1, ω2) with the speed context ``sc``, the common part of
+    :func:`heads_at` and :func:`operating_point_at`: ``(q, c_m, λ1, λ2, λc1, λc2, inside)``
+    with q the floored flow [m³/s], c_m = q/A [m/s] and λc the λ clamped to each runner's
+    usable range (the C_h, η lookups follow where they are used)."""
     b = RPT_BASE
     q = Q if Q > P[b + R_Q_MIN] else P[b + R_Q_MIN]
     cm = q / P[b + R_AREA]
-    zeta = omega2 / _floored_speed(P, omega1)
     rc = P[b + R_RADIUS] / cm
-    lam1 = rc * omega1
-    lam2 = rc * omega2
-    ch1, eta1, in1 = runner_coefficients(P, int(P[b + R_TAB1]), lam1, zeta)
-    ch2, eta2, in2 = runner_coefficients(P, int(P[b + R_TAB2]), lam2, zeta)
-    return q, cm, lam1, lam2, zeta, ch1, ch2, eta1, eta2, in1 and in2
+    lam1 = rc * sc[0]
+    lam2 = rc * sc[1]
+    lc1, in1 = _runner_inside(sc[3], lam1)
+    lc2, in2 = _runner_inside(sc[4], lam2)
+    return q, cm, lam1, lam2, lc1, lc2, in1 and in2
 
 
 @kernel
@@ -323,11 +570,12 @@ def has_four_quadrant(P):
 
 
 @kernel
-def _four_quadrant(P, Q, omega1, omega2):
+def _four_quadrant_at(P, Q, sc):
     """h1, h2 [m], τ_h1, τ_h2 [N·m], extrapolated, described from the four-quadrant tables."""
     b = RPT_BASE
-    return four_quadrant_point(P, int(P[b + R_FQ1]), int(P[b + R_FQ2]), Q, omega1, omega2,
-                               P[b + R_RADIUS], P[b + R_AREA], P[b + R_RHO], P[b + R_G])
+    return four_quadrant_point_at(P, int(P[b + R_FQ1]), int(P[b + R_FQ2]), Q,
+                                  _four_quadrant_parts(P, sc), P[b + R_RADIUS], P[b + R_AREA],
+                                  P[b + R_RHO], P[b + R_G])
 
 
 @kernel
@@ -349,12 +597,23 @@ def heads(P, Q, omega1, omega2):
         h1, h2 [m] and whether the point is described: inside both runners' stability limits,
         or covered by the four-quadrant tables.
     """
-    q, cm, lam1, lam2, zeta, ch1, ch2, eta1, eta2, inside = _coefficients(P, Q, omega1, omega2)
-    if inside or not has_four_quadrant(P):
-        dyn = 0.5 * cm * cm / P[RPT_BASE + R_G]
-        return ch1 * dyn, ch2 * dyn, inside
-    h1, h2, t1, t2, ext, ok = _four_quadrant(P, Q, omega1, omega2)
-    return h1, h2, ok
+    return heads_at(P, Q, _speeds_only(P, omega1, omega2))
+
+
+@kernel
+def heads_at(P, Q, sc):
+    """:func:`heads` with the :func:`speed_context` ``sc`` of the speeds."""
+    if _maybe_inside(Q, P[RPT_BASE + R_Q_MIN], sc) or not has_four_quadrant(P):
+        q, cm, lam1, lam2, lc1, lc2, inside = _coefficients_at(P, Q, sc)
+        if inside or not has_four_quadrant(P):
+            b = RPT_BASE
+            ch1 = _runner_ch(P, int(P[b + R_TAB1]), sc[3], lc1)
+            ch2 = _runner_ch(P, int(P[b + R_TAB2]), sc[4], lc2)
+            dyn = 0.5 * cm * cm / P[b + R_G]
+            return ch1 * dyn, ch2 * dyn, inside
+    b = RPT_BASE
+    return four_quadrant_heads_at(P, int(P[b + R_FQ1]), int(P[b + R_FQ2]), Q,
+                                  _four_quadrant_parts(P, sc), P[b + R_AREA], P[b + R_G])
 
 
 @kernel
@@ -392,16 +651,27 @@ def operating_point(P, Q, omega1, omega2):
         whether the point is described (inside both runners' stability limits, or covered by
         the four-quadrant tables) and whether the four-quadrant lookup used an extension node.
     """
-    q, cm, lam1, lam2, zeta, ch1, ch2, eta1, eta2, inside = _coefficients(P, Q, omega1, omega2)
+    return operating_point_at(P, Q, _speeds_only(P, omega1, omega2))
+
+
+@kernel
+def operating_point_at(P, Q, sc):
+    """:func:`operating_point` with the :func:`speed_context` ``sc`` of the speeds."""
     b = RPT_BASE
-    if inside or not has_four_quadrant(P):
-        dyn = 0.5 * cm * cm / P[b + R_G]
-        h1 = ch1 * dyn
-        h2 = ch2 * dyn
-        t1 = hydraulic_torque(P, q, h1, eta1, omega1)
-        t2 = hydraulic_torque(P, q, h2, eta2, omega2)
-        return lam1, lam2, zeta, ch1, ch2, eta1, eta2, h1, h2, t1, t2, inside, False
-    h1, h2, t1, t2, ext, ok = _four_quadrant(P, Q, omega1, omega2)
+    omega1 = sc[0]
+    omega2 = sc[1]
+    if _maybe_inside(Q, P[RPT_BASE + R_Q_MIN], sc) or not has_four_quadrant(P):
+        q, cm, lam1, lam2, lc1, lc2, inside = _coefficients_at(P, Q, sc)
+        if inside or not has_four_quadrant(P):
+            ch1, eta1 = _runner_lookup(P, int(P[b + R_TAB1]), sc[3], lc1)
+            ch2, eta2 = _runner_lookup(P, int(P[b + R_TAB2]), sc[4], lc2)
+            dyn = 0.5 * cm * cm / P[b + R_G]
+            h1 = ch1 * dyn
+            h2 = ch2 * dyn
+            t1 = hydraulic_torque(P, q, h1, eta1, omega1)
+            t2 = hydraulic_torque(P, q, h2, eta2, omega2)
+            return lam1, lam2, sc[2], ch1, ch2, eta1, eta2, h1, h2, t1, t2, inside, False
+    h1, h2, t1, t2, ext, ok = _four_quadrant_at(P, Q, sc)
     c = Q / P[b + R_AREA]
     R = P[b + R_RADIUS]
     dyn = 0.5 * c * c / P[b + R_G]
@@ -420,14 +690,21 @@ def operating_point(P, Q, omega1, omega2):
 def _flow_limits(P, omega1, omega2):
     """The flow range ``(Q_low, Q_high)`` [m³/s] in which both runners are inside their
     stability limits at these speeds; NaN, NaN when the two runners' ranges do not overlap."""
+    return _flow_limits_at(P, _speeds_only(P, omega1, omega2))
+
+
+@kernel
+def _flow_limits_at(P, sc):
+    """:func:`_flow_limits` with the :func:`speed_context` ``sc`` of the speeds."""
     b = RPT_BASE
-    zeta = omega2 / _floored_speed(P, omega1)
-    lo1, hi1, j1, v1, ok1 = usable_range(P, int(P[b + R_TAB1]), zeta)
-    lo2, hi2, j2, v2, ok2 = usable_range(P, int(P[b + R_TAB2]), zeta)
+    hi1 = sc[3][1]
+    lo1 = sc[3][0]
+    hi2 = sc[4][1]
+    lo2 = sc[4][0]
     ar = P[b + R_AREA] * P[b + R_RADIUS]
     # λ_i = A·R·ω_i/Q, so λ_max gives the lowest flow
-    q_lo = max(ar * omega1 / hi1, ar * omega2 / hi2)
-    q_hi = min(ar * omega1 / lo1, ar * omega2 / lo2)
+    q_lo = max(ar * sc[0] / hi1, ar * sc[1] / hi2)
+    q_hi = min(ar * sc[0] / lo1, ar * sc[1] / lo2)
     if not q_lo <= q_hi:
         return math.nan, math.nan
     return q_lo, q_hi

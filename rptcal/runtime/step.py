@@ -18,9 +18,10 @@ Buffers
 -------
 ``P`` (parameters) holds the hydraulic blocks, then the emulator block at :data:`EMU_BASE`: shared
 slots ``E_*`` and one block per drivetrain at ``EMU_BASE + E_RUNNER + i·ER_SIZE`` with the slots
-``ER_*``. ``S`` (state) holds shared slots ``S_*``, the last valid outputs at ``S_OUT`` (``OUT_*``)
-and one block per drivetrain at ``S_RUNNER + i·SR_SIZE`` (``SR_*``). The code of a drivetrain is
-written once and called with its index.
+``ER_*``. ``S`` (state) holds shared slots ``S_*``, the last valid outputs at ``S_OUT`` (``OUT_*``),
+one block per drivetrain at ``S_RUNNER + i·SR_SIZE`` (``SR_*``) and the step's speed context at
+``S_CTX`` (:func:`rptcal.runtime.rpt.speed_context`, slots ``SC_*``: scratch, rewritten every
+step). The code of a drivetrain is written once and called with its index.
 """
 
 from __future__ import annotations
@@ -36,7 +37,8 @@ from rptcal.runtime.conduit import (
     HYDRAULIC_SIZE,
     pack_hydraulics,
     quasi_static_flow,
-    water_column_derivative,
+    quasi_static_flow_at,
+    water_column_derivative_at,
 )
 from rptcal.runtime.correction import (
     calibrated_setpoint,
@@ -64,7 +66,17 @@ from rptcal.runtime.options import (
     EmulatorOptions,
     observer_drive_lag,
 )
-from rptcal.runtime.rpt import R_Q_MIN, RPT_BASE, has_four_quadrant, operating_point
+from rptcal.runtime.rpt import (
+    R_Q_MIN,
+    RPT_BASE,
+    SC_SIZE,
+    has_four_quadrant,
+    operating_point,
+    operating_point_at,
+    speed_context_in,
+    speed_context_near,
+    store_speed_context,
+)
 from rptcal.runtime.safety import (
     FAULT_LAMBDA,
     FAULT_NONFINITE,
@@ -79,7 +91,6 @@ __all__ = [
     "pack_emulator", "reset_emulator_state", "emulator_step", "emulator_step_measured",
 ]
 
-_water_column_step = rk4_kernel(water_column_derivative)
 
 # --- the emulator block of the parameter buffer (after the hydraulic blocks) ----------------------
 EMU_BASE = HYDRAULIC_SIZE
@@ -138,7 +149,8 @@ SR_TH = 11           # measured angle (unwrapped, or the running sum of ω·Δt)
 SR_TI = 12           # previous angle input [rad]
 SR_THS = 13          # 1: an angle input has been seen
 SR_SIZE = 16
-ES_SIZE = S_RUNNER + 2 * SR_SIZE
+S_CTX = S_RUNNER + 2 * SR_SIZE   # the speed context of the step (rpt.SC_*, SC_SIZE slots)
+ES_SIZE = S_CTX + SC_SIZE
 
 #: Bits of ``have`` in :func:`emulator_step_measured`: which optional measurements are given.
 HAVE_SHAFT1 = 1
@@ -147,6 +159,18 @@ HAVE_THETA1 = 4
 HAVE_THETA2 = 8
 #: Above this angle the observer's angle and the measured angle are shifted back together [rad].
 _THETA_REBASE = 1.0e4
+
+
+@kernel
+def _held_water_column(t, S, xo, P, do):
+    """The emulator's water column (:func:`rptcal.runtime.conduit.water_column_derivative`) with
+    the speed context of the step kept at ``S[S_CTX]``: the speeds are held over the step, so
+    every RK4 stage reuses it (recomputed only where a stage's speeds differ from it bit for bit:
+    a held −0.0 becomes +0.0 in the stage states)."""
+    water_column_derivative_at(S, xo, P, do, speed_context_in(P, S, S_CTX, S[xo + 1], S[xo + 2]))
+
+
+_water_column_step = rk4_kernel(_held_water_column)
 
 
 def _friction_table(pack: Pack, table, name: str) -> int:
@@ -449,15 +473,18 @@ def emulator_step_measured(P, S, omega1, omega2, tau_shaft1, tau_shaft2, theta1,
         # 2. the inertia term: filtered dω/dt, or the load observers
         wq1, d1, f1 = _estimate(P, S, 0, omega1, tau_shaft1, theta1, use_s1, use_t1, observer)
         wq2, d2, f2 = _estimate(P, S, 1, omega2, tau_shaft2, theta2, use_s2, use_t2, observer)
-        # 3. flow rate
+        # 3. flow rate (sc: the model's parts that depend on the held speeds alone, computed
+        # once for the RK4 stages or the solve's iterations and the operating point)
         q_old = S[S_Q]
+        sc = speed_context_near(P, wq1, wq2, q_old)
+        store_speed_context(S, S_CTX, sc)
         if P[CON_BASE + C_WATER_INERTIA] > 0.5:
             S[S_Q + 1] = wq1
             S[S_Q + 2] = wq2
             _water_column_step(0.0, dt, P, S, S_Q, 3, S_SCR)
             q = S[S_Q]
         else:
-            q, ok = quasi_static_flow(P, wq1, wq2, q_old)
+            q, ok = quasi_static_flow_at(P, sc, q_old)
         qmin = P[RPT_BASE + R_Q_MIN]
         if not math.isfinite(q):
             q = q_old
@@ -467,7 +494,7 @@ def emulator_step_measured(P, S, omega1, omega2, tau_shaft1, tau_shaft2, theta1,
         S[S_Q] = q
         # 4. QSS RPT model
         (lam1, lam2, zeta, ch1, ch2, eta1, eta2, h1, h2, th1, th2,
-         inside, extrap) = operating_point(P, q, wq1, wq2)
+         inside, extrap) = operating_point_at(P, q, sc)
         released = S[S_RELEASED] > 0.5
         if released:
             extrap = False

@@ -359,8 +359,9 @@ static void step_measured(const double *P, double *S, double omega1, double omeg
         estimate(P, S, 0, omega1, tau_shaft1, theta1, use_s1, use_t1, observer, &wq1, &d1, &f1);
         estimate(P, S, 1, omega2, tau_shaft2, theta2, use_s2, use_t2, observer, &wq2, &d2, &f2);
         /* 3. flow rate (sp: the model's speed-only parts at wq1, wq2, see rc_speeds) */
-        rc_speeds_at(P, wq1, wq2, &sp);
         q_old = S[S_Q];
+        rc_speeds_near(P, wq1, wq2, q_old, &sp);
+        rc_speeds_store(S, S_CTX, &sp);
         if (P[CON_BASE + C_WATER_INERTIA] > 0.5) {
             S[S_Q + 1] = wq1;
             S[S_Q + 2] = wq2;

@@ -96,8 +96,8 @@ double rc_lookup2d_odd(const double *P, int o, double x, double y)
  * rptcal/runtime/rpt4q.py
  * ------------------------------------------------------------------------------------------ */
 
-/* four_quadrant_lookup, the part of psi (a speed-only part, see rc_speeds): psi's interval j
- * and its weight v, clamped to [0, 1]. */
+/* four_quadrant_psi: psi's interval j and its weight v, clamped to [0, 1] (the speed-only part
+ * of four_quadrant_lookup, see rc_speeds). */
 static void four_quadrant_psi(const double *P, int o, double psi, int *j, double *v)
 {
     int ap = IX(P[o + Q_AP]);
@@ -131,22 +131,48 @@ static inline double corner(const double *P, int oh, int ob, int os_, int d, dou
     return w * a;
 }
 
-/* four_quadrant_lookup: WH, WB of one runner at the direction (x, psi), bilinear; psi's interval
- * j and weight v from four_quadrant_psi. The sums are h0 + h1 + h2 + h3 as in Python. */
-static void four_quadrant_lookup(const double *P, int o, double x, int j, double v,
-                                 double *wh, double *wb, int *ext, int *ok)
+/* _share: w*a of a node with weight w > 0, else 0.0 (corner of a finite node). */
+static inline double share(double w, double a)
 {
-    int ax = IX(P[o + Q_AX]);
-    int i = locate(P, ax, x);
-    double u = (x - P[IX(P[ax + A_XS]) + i]) * P[IX(P[ax + A_INV]) + i];
+    return w > 0.0 ? w * a : 0.0;
+}
+
+/* _x_cell: x's interval i on the x axis block at ax and its weight u, clamped to [0, 1]. */
+static inline void x_cell(const double *P, int ax, double x, int *i, double *u)
+{
+    int ii = locate(P, ax, x);
+    double uu = (x - P[IX(P[ax + A_XS]) + ii]) * P[IX(P[ax + A_INV]) + ii];
+    *i = ii;
+    *u = rc_min(rc_max(uu, 0.0), 1.0);
+}
+
+/* _four_quadrant_nodes: WH, WB of one runner in the cell (i, j) with the weights (u, v) (the
+ * bilinear part of four_quadrant_lookup). The sums are h0 + h1 + h2 + h3 as in Python. */
+static void four_quadrant_nodes(const double *P, int o, int i, double u, int j, double v,
+                                double *wh, double *wb, int *ext, int *ok)
+{
     int nx, k, oh, ob, os_, e = 0, d = 1;
-    double h0, b0, h1, b1, h2, b2, h3, b3;
-    u = rc_min(rc_max(u, 0.0), 1.0);
+    double h0, b0, h1, b1, h2, b2, h3, b3, w0, w1, w2, w3;
     nx = IX(P[o + Q_NX]);
     k = j * nx + i;
     oh = IX(P[o + Q_WH]) + k;
     ob = IX(P[o + Q_WB]) + k;
     os_ = IX(P[o + Q_SRC]) + k;
+    if (P[o + Q_FINITE] > 0.5) {
+        /* every node is described: the shares of corner without its checks, the same sums */
+        w0 = (1.0 - u) * (1.0 - v);
+        w1 = u * (1.0 - v);
+        w2 = (1.0 - u) * v;
+        w3 = u * v;
+        *wh = share(w0, P[oh]) + share(w1, P[oh + 1]) + share(w2, P[oh + nx])
+              + share(w3, P[oh + nx + 1]);
+        *wb = share(w0, P[ob]) + share(w1, P[ob + 1]) + share(w2, P[ob + nx])
+              + share(w3, P[ob + nx + 1]);
+        *ext = (w0 > 0.0 && P[os_] > 0.5) || (w1 > 0.0 && P[os_ + 1] > 0.5)
+               || (w2 > 0.0 && P[os_ + nx] > 0.5) || (w3 > 0.0 && P[os_ + nx + 1] > 0.5);
+        *ok = 1;
+        return;
+    }
     h0 = corner(P, oh, ob, os_, 0, (1.0 - u) * (1.0 - v), &b0, &e, &d);
     h1 = corner(P, oh, ob, os_, 1, u * (1.0 - v), &b1, &e, &d);
     h2 = corner(P, oh, ob, os_, nx, (1.0 - u) * v, &b2, &e, &d);
@@ -157,7 +183,68 @@ static void four_quadrant_lookup(const double *P, int o, double x, int j, double
     *ok = d;
 }
 
-/* four_quadrant_point: heads and hydraulic torques of both runners from the 4Q tables, with
+/* _four_quadrant_heads_nodes: WH and whether described, without what the heads do not need
+ * (in a finite table nothing but the four WH nodes). */
+static double four_quadrant_heads_nodes(const double *P, int o, int i, double u, int j,
+                                        double v, int *ok)
+{
+    int nx, oh, ext;
+    double w0, w1, w2, w3, wh, wb;
+    if (P[o + Q_FINITE] > 0.5) {
+        nx = IX(P[o + Q_NX]);
+        oh = IX(P[o + Q_WH]) + j * nx + i;
+        w0 = (1.0 - u) * (1.0 - v);
+        w1 = u * (1.0 - v);
+        w2 = (1.0 - u) * v;
+        w3 = u * v;
+        *ok = 1;
+        return share(w0, P[oh]) + share(w1, P[oh + 1]) + share(w2, P[oh + nx])
+               + share(w3, P[oh + nx + 1]);
+    }
+    four_quadrant_nodes(P, o, i, u, j, v, &wh, &wb, &ext, ok);
+    return wh;
+}
+
+/* _x_cells: x's cell on both runners' x axes (located once when they share the axis). */
+static inline void x_cells(const double *P, int o1, int o2, double x, int *i1, double *u1,
+                           int *i2, double *u2)
+{
+    int ax = IX(P[o1 + Q_AX]);
+    x_cell(P, ax, x, i1, u1);
+    if (IX(P[o2 + Q_AX]) == ax) {       /* the runners share the x axis */
+        *i2 = *i1;
+        *u2 = *u1;
+    } else {
+        x_cell(P, IX(P[o2 + Q_AX]), x, i2, u2);
+    }
+}
+
+/* four_quadrant_heads_at: the heads of four_quadrant_point_at (the same bits, no torques);
+ * returns whether described. */
+static int four_quadrant_heads(const double *P, int o1, int o2, double Q, const rc_speeds *sp,
+                               double A, double g, double *h1, double *h2)
+{
+    double c = Q / A;
+    double us = sp->us;
+    double n2 = c * c + us * us;
+    double x, u1, u2, wh1, wh2, hs;
+    int i1, i2, k1, k2;
+    if (n2 == 0.0) {
+        *h1 = 0.0;
+        *h2 = 0.0;
+        return 1;
+    }
+    x = atan2(c, us);
+    x_cells(P, o1, o2, x, &i1, &u1, &i2, &u2);
+    wh1 = four_quadrant_heads_nodes(P, o1, i1, u1, sp->jp[0], sp->v[0], &k1);
+    wh2 = four_quadrant_heads_nodes(P, o2, i2, u2, sp->jp[1], sp->v[1], &k2);
+    hs = n2 / (2.0 * g);
+    *h1 = wh1 * hs;
+    *h2 = wh2 * hs;
+    return k1 && k2;
+}
+
+/* four_quadrant_point_at: heads and hydraulic torques of both runners from the 4Q tables, with
  * U = sqrt(U1^2 + U2^2) and psi's parts from the speed context. */
 static void four_quadrant_point(const double *P, int o1, int o2, double Q, rc_speeds *sp,
                                 double R, double A, double rho, double g, double *h1,
@@ -166,15 +253,16 @@ static void four_quadrant_point(const double *P, int o1, int o2, double Q, rc_sp
     double c = Q / A;
     double us = sp->us;
     double n2 = c * c + us * us;
-    double x, wh1, wb1, wh2, wb2, hs, ts;
-    int e1, k1, e2, k2;
+    double x, u1, u2, wh1, wb1, wh2, wb2, hs, ts;
+    int i1, i2, e1, k1, e2, k2;
     if (n2 == 0.0) {
         *h1 = 0.0; *h2 = 0.0; *t1 = 0.0; *t2 = 0.0; *ext = 0; *ok = 1;
         return;
     }
     x = atan2(c, us);
-    four_quadrant_lookup(P, o1, x, sp->jp[0], sp->v[0], &wh1, &wb1, &e1, &k1);
-    four_quadrant_lookup(P, o2, x, sp->jp[1], sp->v[1], &wh2, &wb2, &e2, &k2);
+    x_cells(P, o1, o2, x, &i1, &u1, &i2, &u2);
+    four_quadrant_nodes(P, o1, i1, u1, sp->jp[0], sp->v[0], &wh1, &wb1, &e1, &k1);
+    four_quadrant_nodes(P, o2, i2, u2, sp->jp[1], sp->v[1], &wh2, &wb2, &e2, &k2);
     hs = n2 / (2.0 * g);
     ts = rho * A * R * n2;
     *h1 = wh1 * hs; *h2 = wh2 * hs; *t1 = wb1 * ts; *t2 = wb2 * ts;
@@ -244,11 +332,40 @@ int rc_has_four_quadrant(const double *P)
     return P[RPT_BASE + R_FQ1] >= 0.0;
 }
 
-/* The speed-only parts of _coefficients (zeta, and usable_range inside runner_coefficients),
- * of _flow_limits (the same) and of the four-quadrant lookup (U, psi and its intervals). */
-void rc_speeds_at(const double *P, double omega1, double omega2, rc_speeds *sp)
+static int runner_inside(const rc_speeds *sp, int r, double lam, double *lc);
+static int maybe_inside(const double *P, double Q, const rc_speeds *sp);
+
+/* The four-quadrant parts of a context (rpt._four_quadrant_parts / four_quadrant_speeds):
+ * U = sqrt(U1^2 + U2^2) with R = P[R_RADIUS] as _four_quadrant_at passes it, psi =
+ * atan2(omega2, omega1) and its interval on each runner's table. */
+static void four_quadrant_parts(const double *P, rc_speeds *sp)
 {
-    int b = RPT_BASE;
+    int b = RPT_BASE, o1, o2;
+    double R = P[b + R_RADIUS];
+    double u1 = R * sp->omega1;
+    double u2 = R * sp->omega2;
+    sp->us = sqrt(u1 * u1 + u2 * u2);
+    sp->psi = atan2(sp->omega2, sp->omega1);
+    o1 = IX(P[b + R_FQ1]);
+    o2 = IX(P[b + R_FQ2]);
+    four_quadrant_psi(P, o1, sp->psi, &sp->jp[0], &sp->v[0]);
+    if (P[o2 + Q_AP] == P[o1 + Q_AP]) {     /* the runners share the psi axis */
+        sp->jp[1] = sp->jp[0];
+        sp->v[1] = sp->v[0];
+    } else {
+        four_quadrant_psi(P, o2, sp->psi, &sp->jp[1], &sp->v[1]);
+    }
+    sp->fq_ready = 1;
+}
+
+/* rpt._context: the speed-only parts of _coefficients_at (zeta, and usable_range of
+ * runner_coefficients), of _flow_limits_at (the same), whether the point is inside at the
+ * floored flow, and (if four_quadrant) those of the four-quadrant lookup. */
+static void context(const double *P, double omega1, double omega2, int four_quadrant,
+                    rc_speeds *sp)
+{
+    int b = RPT_BASE, in1, in2;
+    double q, cm, rc, lc;
     sp->omega1 = omega1;
     sp->omega2 = omega2;
     sp->zeta = omega2 / floored_speed(P, omega1);
@@ -257,23 +374,64 @@ void rc_speeds_at(const double *P, double omega1, double omega2, rc_speeds *sp)
     usable_range(P, IX(P[b + R_TAB2]), sp->zeta, &sp->lo[1], &sp->hi[1], &sp->j[1], &sp->w[1],
                  &sp->z_ok[1]);
     sp->four_quadrant = rc_has_four_quadrant(P);
-    sp->psi_ready = 0;
+    sp->fq_ready = 0;
+    sp->us = 0.0;
+    sp->psi = 0.0;
+    sp->jp[0] = 0;
+    sp->v[0] = 0.0;
+    sp->jp[1] = 0;
+    sp->v[1] = 0.0;
+    if (four_quadrant && sp->four_quadrant) {
+        four_quadrant_parts(P, sp);
+    }
+    /* _coefficients_at at the floored flow (its expressions, on q = Q_FLOOR) */
+    q = P[b + R_Q_MIN];
+    cm = q / P[b + R_AREA];
+    rc = P[b + R_RADIUS] / cm;
+    in1 = runner_inside(sp, 0, rc * omega1, &lc);
+    in2 = runner_inside(sp, 1, rc * omega2, &lc);
+    sp->inside_floor = in1 && in2;
 }
 
-/* The four-quadrant part of a speed context, computed when the lookup first needs it:
- * four_quadrant_point's U = sqrt(U1^2 + U2^2) (R = P[R_RADIUS] as _four_quadrant passes it) and
- * psi = atan2(omega2, omega1), and four_quadrant_lookup's interval of psi for each runner. */
-static void four_quadrant_speeds(const double *P, rc_speeds *sp)
+/* speed_context: every part (the four-quadrant ones with 4Q tables). */
+void rc_speeds_at(const double *P, double omega1, double omega2, rc_speeds *sp)
 {
-    int b = RPT_BASE;
-    double R = P[b + R_RADIUS];
-    double u1 = R * sp->omega1;
-    double u2 = R * sp->omega2;
-    sp->us = sqrt(u1 * u1 + u2 * u2);
-    sp->psi = atan2(sp->omega2, sp->omega1);
-    four_quadrant_psi(P, IX(P[b + R_FQ1]), sp->psi, &sp->jp[0], &sp->v[0]);
-    four_quadrant_psi(P, IX(P[b + R_FQ2]), sp->psi, &sp->jp[1], &sp->v[1]);
-    sp->psi_ready = 1;
+    context(P, omega1, omega2, 1, sp);
+}
+
+/* speed_context_near: the four-quadrant parts only where the point is surely outside the
+ * limits at Q (maybe_inside; they are computed on first use otherwise). */
+void rc_speeds_near(const double *P, double omega1, double omega2, double Q, rc_speeds *sp)
+{
+    context(P, omega1, omega2, 0, sp);
+    if (sp->four_quadrant && !maybe_inside(P, Q, sp)) {
+        four_quadrant_parts(P, sp);
+    }
+}
+
+/* store_speed_context: the context in S[o:o + SC_SIZE] (the SC_* slots). */
+void rc_speeds_store(double *S, int o, const rc_speeds *sp)
+{
+    int r, q;
+    S[o + SC_W1] = sp->omega1;
+    S[o + SC_W2] = sp->omega2;
+    S[o + SC_ZETA] = sp->zeta;
+    for (r = 0; r < 2; r++) {
+        q = o + SC_RUNNER + r * SCR_SIZE;
+        S[q + SCR_LO] = sp->lo[r];
+        S[q + SCR_HI] = sp->hi[r];
+        S[q + SCR_J] = (double)sp->j[r];
+        S[q + SCR_W] = sp->w[r];
+        S[q + SCR_ZOK] = sp->z_ok[r] ? 1.0 : 0.0;
+    }
+    S[o + SC_FQ] = sp->fq_ready ? 1.0 : 0.0;
+    S[o + SC_US] = sp->us;
+    S[o + SC_PSI] = sp->psi;
+    S[o + SC_JP1] = (double)sp->jp[0];
+    S[o + SC_V1] = sp->v[0];
+    S[o + SC_JP2] = (double)sp->jp[1];
+    S[o + SC_V2] = sp->v[1];
+    S[o + SC_INQ] = sp->inside_floor ? 1.0 : 0.0;
 }
 
 static int same_speed(double a, double b)
@@ -292,7 +450,7 @@ rc_speeds *rc_speeds_for(const double *P, rc_speeds *sp, double omega1, double o
 
 /* runner_coefficients, its range part: whether lambda of runner r is inside the stability limits
  * at zeta, and lambda clamped to the usable range. */
-static int runner_inside(rc_speeds *sp, int r, double lam, double *lc)
+static int runner_inside(const rc_speeds *sp, int r, double lam, double *lc)
 {
     int inside = sp->z_ok[r];
     double l = lam;
@@ -340,14 +498,14 @@ static void runner_lookup(const double *P, int ot, rc_speeds *sp, int r, double 
     }
 }
 
-/* _coefficients: eq. (2) at (Q, omega1, omega2) and whether both runners are inside; the table
- * values follow from runner_lookup where they are used. */
+/* _coefficients_at: eq. (2) at (Q, omega1, omega2) and whether both runners are inside; the
+ * table values follow from runner_lookup where they are used. */
 typedef struct {
     double q, cm, lam1, lam2, lc1, lc2;
     int inside;
 } coefficients_t;
 
-static void coefficients(const double *P, double Q, rc_speeds *sp, coefficients_t *r)
+static void coefficients(const double *P, double Q, const rc_speeds *sp, coefficients_t *r)
 {
     int b = RPT_BASE;
     int in1, in2;
@@ -360,6 +518,16 @@ static void coefficients(const double *P, double Q, rc_speeds *sp, coefficients_
     in1 = runner_inside(sp, 0, r->lam1, &r->lc1);
     in2 = runner_inside(sp, 1, r->lam2, &r->lc2);
     r->inside = in1 && in2;
+}
+
+/* _maybe_inside: 0 when the point is outside the stability limits whatever eq. (2) gives at Q
+ * (zeta outside a runner's table, or Q at or below the floor and outside there). */
+static int maybe_inside(const double *P, double Q, const rc_speeds *sp)
+{
+    if (!(sp->z_ok[0] && sp->z_ok[1])) {
+        return 0;
+    }
+    return Q > P[RPT_BASE + R_Q_MIN] || sp->inside_floor;
 }
 
 /* hydraulic_torque: eq. (3) with the signs of SPEC section 1, guarded against omega, eta -> 0. */
@@ -381,8 +549,8 @@ static void four_quadrant(const double *P, double Q, rc_speeds *sp, double *h1,
                           double *h2, double *t1, double *t2, int *ext, int *ok)
 {
     int b = RPT_BASE;
-    if (!sp->psi_ready) {
-        four_quadrant_speeds(P, sp);
+    if (!sp->fq_ready) {
+        four_quadrant_parts(P, sp);
     }
     four_quadrant_point(P, IX(P[b + R_FQ1]), IX(P[b + R_FQ2]), Q, sp, P[b + R_RADIUS],
                         P[b + R_AREA], P[b + R_RHO], P[b + R_G], h1, h2, t1, t2, ext, ok);
@@ -392,19 +560,23 @@ static void four_quadrant(const double *P, double Q, rc_speeds *sp, double *h1,
 static int heads(const double *P, double Q, rc_speeds *sp, double *h1, double *h2)
 {
     coefficients_t r;
-    double dyn, ch1, ch2, t1, t2;
-    int ext, ok;
-    coefficients(P, Q, sp, &r);
-    if (r.inside || !sp->four_quadrant) {
-        runner_lookup(P, IX(P[RPT_BASE + R_TAB1]), sp, 0, r.lc1, &ch1, NULL);
-        runner_lookup(P, IX(P[RPT_BASE + R_TAB2]), sp, 1, r.lc2, &ch2, NULL);
-        dyn = 0.5 * r.cm * r.cm / P[RPT_BASE + R_G];
-        *h1 = ch1 * dyn;
-        *h2 = ch2 * dyn;
-        return r.inside;
+    double dyn, ch1, ch2;
+    if (maybe_inside(P, Q, sp) || !sp->four_quadrant) {
+        coefficients(P, Q, sp, &r);
+        if (r.inside || !sp->four_quadrant) {
+            runner_lookup(P, IX(P[RPT_BASE + R_TAB1]), sp, 0, r.lc1, &ch1, NULL);
+            runner_lookup(P, IX(P[RPT_BASE + R_TAB2]), sp, 1, r.lc2, &ch2, NULL);
+            dyn = 0.5 * r.cm * r.cm / P[RPT_BASE + R_G];
+            *h1 = ch1 * dyn;
+            *h2 = ch2 * dyn;
+            return r.inside;
+        }
     }
-    four_quadrant(P, Q, sp, h1, h2, &t1, &t2, &ext, &ok);
-    return ok;
+    if (!sp->fq_ready) {
+        four_quadrant_parts(P, sp);
+    }
+    return four_quadrant_heads(P, IX(P[RPT_BASE + R_FQ1]), IX(P[RPT_BASE + R_FQ2]), Q, sp,
+                               P[RPT_BASE + R_AREA], P[RPT_BASE + R_G], h1, h2);
 }
 
 /* _ratio: a/b, NaN when b = 0. */
@@ -424,23 +596,25 @@ void rc_operating_point(const double *P, double Q, rc_speeds *sp, rc_point *op)
     double omega1 = sp->omega1, omega2 = sp->omega2;
     double dyn, h1, h2, t1, t2, c, R, power;
     int ext, ok;
-    coefficients(P, Q, sp, &r);
-    if (r.inside || !sp->four_quadrant) {
-        runner_lookup(P, IX(P[b + R_TAB1]), sp, 0, r.lc1, &op->ch1, &op->eta1);
-        runner_lookup(P, IX(P[b + R_TAB2]), sp, 1, r.lc2, &op->ch2, &op->eta2);
-        dyn = 0.5 * r.cm * r.cm / P[b + R_G];
-        h1 = op->ch1 * dyn;
-        h2 = op->ch2 * dyn;
-        op->lambda1 = r.lam1;
-        op->lambda2 = r.lam2;
-        op->zeta = sp->zeta;
-        op->h1 = h1;
-        op->h2 = h2;
-        op->tau_h1 = hydraulic_torque(P, r.q, h1, op->eta1, omega1);
-        op->tau_h2 = hydraulic_torque(P, r.q, h2, op->eta2, omega2);
-        op->described = r.inside;
-        op->extrapolated = 0;
-        return;
+    if (maybe_inside(P, Q, sp) || !sp->four_quadrant) {
+        coefficients(P, Q, sp, &r);
+        if (r.inside || !sp->four_quadrant) {
+            runner_lookup(P, IX(P[b + R_TAB1]), sp, 0, r.lc1, &op->ch1, &op->eta1);
+            runner_lookup(P, IX(P[b + R_TAB2]), sp, 1, r.lc2, &op->ch2, &op->eta2);
+            dyn = 0.5 * r.cm * r.cm / P[b + R_G];
+            h1 = op->ch1 * dyn;
+            h2 = op->ch2 * dyn;
+            op->lambda1 = r.lam1;
+            op->lambda2 = r.lam2;
+            op->zeta = sp->zeta;
+            op->h1 = h1;
+            op->h2 = h2;
+            op->tau_h1 = hydraulic_torque(P, r.q, h1, op->eta1, omega1);
+            op->tau_h2 = hydraulic_torque(P, r.q, h2, op->eta2, omega2);
+            op->described = r.inside;
+            op->extrapolated = 0;
+            return;
+        }
     }
     four_quadrant(P, Q, sp, &h1, &h2, &t1, &t2, &ext, &ok);
     c = Q / P[b + R_AREA];
@@ -547,12 +721,19 @@ static double flow_balance(const double *P, double Q, rc_speeds *sp, int *inside
     return drive - head_loss(P, Q);
 }
 
-/* water_column_derivative: rigid water column, state [Q, omega1, omega2], speeds held. */
+/* step._held_water_column (water_column_derivative_at with speed_context_in): rigid water
+ * column, state [Q, omega1, omega2], speeds held; the context recomputed, and kept in S[S_CTX],
+ * when the stage's speeds are not those of sp. */
 static void water_column_derivative(double t, double *S, int xo, const double *P, int d_o,
                                     rc_speeds *sp)
 {
     int inside;
-    double bal = flow_balance(P, S[xo], rc_speeds_for(P, sp, S[xo + 1], S[xo + 2]), &inside);
+    double bal;
+    if (!(same_speed(sp->omega1, S[xo + 1]) && same_speed(sp->omega2, S[xo + 2]))) {
+        rc_speeds_at(P, S[xo + 1], S[xo + 2], sp);
+        rc_speeds_store(S, S_CTX, sp);
+    }
+    bal = flow_balance(P, S[xo], sp, &inside);
     (void)t;
     S[d_o] = bal / P[CON_BASE + C_INERTANCE];
     S[d_o + 1] = 0.0;

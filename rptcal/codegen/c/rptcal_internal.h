@@ -16,25 +16,33 @@
 double rc_lookup1d(const double *P, int o, double x);
 double rc_lookup2d_odd(const double *P, int o, double x, double y);
 
-/* The parts of the QSS model that depend on the speeds alone. Within one step the model is
- * evaluated several times at the same (held) speeds - the four RK4 stages of the water column,
- * the iterations of the quasi-static solve, the operating point - so these are computed once
- * per pair of speeds (rc_speeds_at): the expressions of the Python functions on the same values,
- * hence the same bits. A context is valid for exactly the speeds it holds (compared bit for bit,
- * so that -0.0 and +0.0 are different speeds, as they are to atan2). */
+/* The parts of the QSS model that depend on the speeds alone (rpt.speed_context). Within one
+ * step the model is evaluated several times at the same (held) speeds - the four RK4 stages of the
+ * water column, the iterations of the quasi-static solve, the operating point - so these are
+ * computed once per pair of speeds (rc_speeds_at): the expressions of the Python functions on the
+ * same values, hence the same bits. The step keeps a copy in S[S_CTX] (rc_speeds_store, the SC_*
+ * slots of rpt.store_speed_context) where and when the Python step does. A context is valid for
+ * exactly the speeds it holds (compared bit for bit, so that -0.0 and +0.0 are different speeds,
+ * as they are to atan2). */
 typedef struct {
     double omega1, omega2;          /* the speeds [rad/s] */
-    double zeta;                    /* omega2 / floored omega1 (rpt._coefficients) */
+    double zeta;                    /* omega2 / floored omega1 (rpt._coefficients_at) */
     double lo[2], hi[2], w[2];      /* usable_range of each runner's C_h table at zeta */
     int j[2], z_ok[2];
     int four_quadrant;              /* has_four_quadrant(P) */
-    int psi_ready;                  /* the four-quadrant parts below are computed (on first use) */
-    double us, psi;                 /* rpt4q.four_quadrant_point: sqrt(U1^2 + U2^2), psi */
-    int jp[2];                      /* rpt4q.four_quadrant_lookup: psi's interval, clamped */
-    double v[2];                    /* and its weight, per runner */
+    int fq_ready;                   /* the four-quadrant parts below are there (speed_context:
+                                     * yes with 4Q tables; speed_context_near: where the point
+                                     * is outside the limits at the previous flow, else on
+                                     * first use, see four_quadrant_parts) */
+    double us, psi;                 /* rpt4q.four_quadrant_speeds: sqrt(U1^2 + U2^2), psi */
+    int jp[2];                      /* rpt4q.four_quadrant_psi: psi's interval, clamped */
+    double v[2];                    /* and its weight, per runner (all 0 without 4Q tables) */
+    int inside_floor;               /* inside both runners' limits at Q <= Q_FLOOR */
 } rc_speeds;
 void rc_speeds_at(const double *P, double omega1, double omega2, rc_speeds *sp);
+void rc_speeds_near(const double *P, double omega1, double omega2, double Q, rc_speeds *sp);
 rc_speeds *rc_speeds_for(const double *P, rc_speeds *sp, double omega1, double omega2);
+void rc_speeds_store(double *S, int o, const rc_speeds *sp);
 
 /* rptcal/runtime/rpt.py: the QSS model */
 int rc_has_four_quadrant(const double *P);
@@ -44,7 +52,8 @@ typedef struct {
 } rc_point;
 void rc_operating_point(const double *P, double Q, rc_speeds *sp, rc_point *op);
 
-/* rptcal/runtime/conduit.py: the flow (sp: a context, recomputed when the speeds differ) */
+/* rptcal/runtime/conduit.py: the flow (sp: the context of the step's speeds; the RK4 stages
+ * recompute it, and keep it in S[S_CTX], where a stage's speeds differ from it) */
 void rc_water_column_step(double t, double dt, const double *P, double *S, int xo, int n, int wo,
                           rc_speeds *sp);
 double rc_quasi_static_flow(const double *P, rc_speeds *sp, double q_guess, int *ok);
