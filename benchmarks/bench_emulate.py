@@ -4,7 +4,7 @@ Targets:
 
 * the offline closed loop (emulator + emulator-rig plant + hydraulic-setup reference model, the
   work of ``rptcal emulate``) at least 100× real time at Δt = 1 ms on one core, i.e. ≤ 10 µs per
-  simulated step in total;
+  simulated step in total (issue 7), and issue 18's ≥ 1000× real time, i.e. ≤ 1 µs per step;
 * the step API (:meth:`rptcal.runtime.Emulator.step`, one call per sample of a real loop):
   median ≤ 5 µs and 99.9th percentile ≤ 50 µs per call, with the load observer (the default)
   fed the speeds alone and fed speeds, shaft torques and angles (SPEC §7.1); the filtered-dω/dt
@@ -41,7 +41,8 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 TRUTH = ROOT / "datasets" / "truth.json"
 SCENARIO = ROOT / "datasets" / "scenarios" / "pump.toml"
-LOOP_TARGET_US = 10.0          # closed loop, per simulated step
+LOOP_TARGET_US = 10.0          # closed loop, per simulated step (issue 7)
+LOOP_TARGET_18_US = 1.0        # closed loop, per simulated step (issue 18: ≥ 1000× real time)
 STEP_MEDIAN_TARGET_US = 5.0    # step API (issue 12: not slower than before the observer)
 STEP_P999_TARGET_US = 50.0
 
@@ -282,7 +283,9 @@ def _verdicts(res: dict) -> list[tuple[str, bool]]:
     cl = res["closed_loop"]
     out = [(f"closed loop {cl['us_per_step']:.2f} µs/step ≤ {LOOP_TARGET_US:g} µs "
             f"({cl['realtime_factor']:.0f}× real time ≥ 100×)",
-            cl["us_per_step"] <= LOOP_TARGET_US)]
+            cl["us_per_step"] <= LOOP_TARGET_US),
+           (f"closed loop {cl['us_per_step']:.2f} µs/step ≤ {LOOP_TARGET_18_US:g} µs "
+            f"(issue 18: ≥ 1000× real time per core)", cl["us_per_step"] <= LOOP_TARGET_18_US)]
     for key, what in (("step_api", "speeds"), ("step_api_measured", "speeds + shaft + angle")):
         sa = res[key]
         out += [(f"step API ({what}) median {sa['median_us']:.2f} µs ≤ "

@@ -11,11 +11,16 @@ The grid is ``pmsm1.kp`` × ``pmsm1.ki`` × ``pmsm2.kp`` (10 × 10 × 10 for 100
 count ``--runs N`` takes the first N grid points and extrapolates to 1000 by the time per run).
 Each time is the whole :func:`rptcal.sweep.run_sweep` call: the pool's includes starting its
 worker processes, Dask's the workers' first imports (the cluster itself is started before, as a
-running cluster would be). The bundle is built from the synthetic rig's ground truth
-(``tests/test_runtime_helpers.py``) in a temporary folder.
+running cluster would be). The runs go to the workers in chunks (:func:`rptcal.sweep.execute.
+chunks`); ``--unchunked`` also times one task per run (the submission before chunking) in the same
+session, for the ratio chunked/unchunked, and ``--unbatched`` the pool's chunks with each run on
+its own (no batched closed loop). Pool and Dask are timed alternately ``--repeat`` times
+and the medians compared (the machine is shared: one pair of timings is noisy). Every variant's
+rows must be the same (``timing.*`` aside). The bundle is built from the synthetic rig's ground
+truth (``tests/test_runtime_helpers.py``) in a temporary folder.
 
-Usage: ``python benchmarks/bench_sweep.py [--runs N] [--jobs J] [--json] [--check]``;
-``--check`` exits with status 1 when a target is missed.
+Usage: ``python benchmarks/bench_sweep.py [--runs N] [--jobs J] [--repeat K] [--unchunked]
+[--unbatched] [--json] [--check]``; ``--check`` exits with status 1 when a target is missed.
 """
 
 from __future__ import annotations
@@ -61,64 +66,158 @@ def make_sweep(folder: Path, runs: int) -> Path:
     return path
 
 
+def sources_stamp() -> str:
+    """A hash of rptcal's Python sources: when another session edits them during the benchmark,
+    processes started later compile other kernels (and the cache folder of the old ones goes), so
+    the timings and even the rows of the variants are not comparable."""
+    import hashlib
+
+    digest = hashlib.sha256()
+    for path in sorted((ROOT / "rptcal").rglob("*.py")):
+        digest.update(path.read_bytes())
+    return digest.hexdigest()[:16]
+
+
+def _same(a, b) -> bool:
+    cols = [c for c in a.columns if not c.startswith("timing.") or c == "timing.steps"]
+    return list(a.columns) == list(b.columns) and a[cols].equals(b[cols])
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--runs", type=int, default=TOTAL_RUNS,
                     help="runs to make (≤ 1000, rounded up to a sub-grid; the rest is "
                     "extrapolated)")
     ap.add_argument("--jobs", type=int, default=2, help="pool processes and Dask workers")
+    ap.add_argument("--repeat", type=int, default=3, help="timings of each variant (medians)")
+    ap.add_argument("--unchunked", action="store_true",
+                    help="also time one task per run (no chunks), for the ratio")
+    ap.add_argument("--unbatched", action="store_true",
+                    help="also time the chunks with every run on its own (no batched closed loop)")
     ap.add_argument("--json", action="store_true", help="print the numbers as JSON")
     ap.add_argument("--check", action="store_true", help="exit 1 when a target is missed")
     args = ap.parse_args()
     runs = max(1, min(TOTAL_RUNS, args.runs))
 
+    from statistics import median
+
     from distributed import LocalCluster
 
-    from rptcal.sweep import load_sweep, rows_frame, run_sweep
+    from rptcal.sweep import execute, load_sweep, rows_frame, run_sweep
 
+    def unchunked(fn):
+        saved = execute.MAX_CHUNK, execute.CHUNKS_PER_WORKER
+        execute.MAX_CHUNK, execute.CHUNKS_PER_WORKER = 1, 10**9      # one run per task
+        try:
+            return fn()
+        finally:
+            execute.MAX_CHUNK, execute.CHUNKS_PER_WORKER = saved
+
+    def unbatched(fn):
+        saved = execute.BATCH_RUNS
+        execute.BATCH_RUNS = 1                                         # the workers do as told
+        try:
+            return fn()
+        finally:
+            execute.BATCH_RUNS = saved
+
+    times: dict[str, list[float]] = {}
+    frames: dict[str, object] = {}
+    kernels: dict[str, list[float]] = {}     # per timing: the median kernel wall time per run [s]
+
+    def timed(name, fn):
+        start = time.perf_counter()
+        rows = fn()
+        times.setdefault(name, []).append(time.perf_counter() - start)
+        frame = rows_frame(rows)
+        frames.setdefault(name, frame)
+        kernels.setdefault(name, []).append(float(frame["timing.wall_time"].median()))
+
+    stamp = sources_stamp()
     with tempfile.TemporaryDirectory(prefix="bench_sweep_") as tmp:
         sw = load_sweep(make_sweep(Path(tmp), runs))
         n = sw.n_runs
         # warm the kernel cache once (a cold cache would time the compiler in every worker)
         run_sweep(load_sweep(make_sweep(Path(tmp) / "warm", 1)), jobs=1, progress=False)
 
-        start = time.perf_counter()
-        pool_rows = run_sweep(sw, jobs=args.jobs, progress=False)
-        pool_s = time.perf_counter() - start
+        def cluster():
+            # a fresh cluster per timing: its workers pay their first imports, as the pool's
+            return LocalCluster(n_workers=args.jobs, threads_per_worker=1, processes=True,
+                                host="127.0.0.1", dashboard_address=None)
 
-        with LocalCluster(n_workers=args.jobs, threads_per_worker=1, processes=True,
-                          host="127.0.0.1", dashboard_address=None) as cluster:
-            start = time.perf_counter()
-            dask_rows = run_sweep(sw, scheduler=cluster.scheduler_address, progress=False)
-            dask_s = time.perf_counter() - start
+        for _ in range(max(1, args.repeat)):
+            timed("pool", lambda: run_sweep(sw, jobs=args.jobs, progress=False))
+            with cluster() as c:
+                timed("dask", lambda: run_sweep(sw, scheduler=c.scheduler_address,
+                                                progress=False))
+            if args.unbatched:
+                timed("pool_unbatched", lambda: unbatched(
+                    lambda: run_sweep(sw, jobs=args.jobs, progress=False)))
+            if args.unchunked:
+                timed("pool_unchunked", lambda: unchunked(
+                    lambda: run_sweep(sw, jobs=args.jobs, progress=False)))
+                with cluster() as c:
+                    timed("dask_unchunked", lambda: unchunked(
+                        lambda: run_sweep(sw, scheduler=c.scheduler_address, progress=False)))
 
-    a, b = rows_frame(pool_rows), rows_frame(dask_rows)
-    cols = [c for c in a.columns if not c.startswith("timing.")]
-    same = a[cols].equals(b[cols])
+    changed = sources_stamp() != stamp
+    a = frames["pool"]
+    same = all(_same(a, f) for f in frames.values())
     failed = int((a["status"] != "ok").sum())
-    us = float(a["timing.us_per_step"].median())
+    steps = int(a["timing.steps"].iloc[0]) if "timing.steps" in a.columns else 0
+    kernel_pool = median(kernels["pool"])
+    us = kernel_pool / steps * 1e6 if steps else float("nan")
     scale = TOTAL_RUNS / n
+    med = {k: median(v) for k, v in times.items()}
+    pool_s, dask_s = med["pool"], med["dask"]
     out = {"runs": n, "failed": failed, "jobs": args.jobs, "scenario_s": 20.0,
+           "repeat": max(1, args.repeat), "times_s": times,
            "pool_s": pool_s, "dask_s": dask_s, "pool_s_per_run": pool_s / n,
            "pool_s_1000": pool_s * scale, "dask_s_1000": dask_s * scale,
-           "ratio_dask_pool": dask_s / pool_s, "same_rows": bool(same),
-           "kernel_us_per_step_median": us,
+           "ratio_dask_pool": dask_s / pool_s,
+           "ratio_dask_pool_each": [d / p for p, d in zip(times["pool"], times["dask"],
+                                                          strict=True)],
+           "same_rows": bool(same), "sources_changed": changed, "kernel_us_per_step_median": us,
+           "kernel_s_per_run_median": kernel_pool,
+           "kernel_s_per_run_median_each": {k: median(v) for k, v in kernels.items()},
            "targets": {"pool_s_1000": POOL_TARGET_S, "ratio_dask_pool": DASK_RATIO_TARGET}}
+    if args.unbatched:
+        out["pool_unbatched_s"] = med["pool_unbatched"]
+        out["ratio_batched_unbatched_pool"] = pool_s / med["pool_unbatched"]
+    if args.unchunked:
+        out["pool_unchunked_s"] = med["pool_unchunked"]
+        out["dask_unchunked_s"] = med["dask_unchunked"]
+        out["ratio_dask_pool_unchunked"] = med["dask_unchunked"] / med["pool_unchunked"]
     ok = (out["pool_s_1000"] <= POOL_TARGET_S and out["ratio_dask_pool"] <= DASK_RATIO_TARGET
           and same and not failed)
     if args.json:
         print(json.dumps(out))
     else:
+        extra = "" if n == TOTAL_RUNS else " extrapolated"
         print(f"sweep of {n} runs of 20 s on {args.jobs} cores ({failed} failed; rows "
-              f"{'identical' if same else 'DIFFERENT'} on the pool and on Dask)")
-        print(f"  local pool: {pool_s:8.2f} s  ({pool_s / n * 1e3:.1f} ms per run"
-              + (f"; {out['pool_s_1000']:.1f} s for 1000 runs, extrapolated" if n != TOTAL_RUNS
-                 else "") + f")  target ≤ {POOL_TARGET_S:g} s for 1000")
-        print(f"  Dask      : {dask_s:8.2f} s  ({dask_s / n * 1e3:.1f} ms per run"
-              + (f"; {out['dask_s_1000']:.1f} s for 1000 runs, extrapolated" if n != TOTAL_RUNS
-                 else "") + ")")
-        print(f"  ratio Dask/pool: {out['ratio_dask_pool']:.3f}  target ≤ {DASK_RATIO_TARGET:g}")
-        print(f"  closed-loop kernel: {us:.2f} µs per step (median over the runs)")
+              f"{'identical' if same else 'DIFFERENT'} in every variant); medians of "
+              f"{out['repeat']}")
+        for name in times:
+            t = med[name]
+            kern = median(kernels[name]) * 1e3
+            print(f"  {name:15s}: {t:8.2f} s  ({t / n * 1e3:.1f} ms per run; {t * scale:.1f} s "
+                  f"for 1000 runs{extra}; kernel {kern:.1f} ms per run)  all: "
+                  f"{' '.join(f'{x:.2f}' for x in times[name])}")
+        print(f"  target: pool ≤ {POOL_TARGET_S:g} s for 1000")
+        if changed:
+            print("  warning: rptcal's sources changed during the benchmark (workers recompiled; "
+                  "timings and rows not comparable)")
+        print(f"  ratio Dask/pool: {out['ratio_dask_pool']:.3f} (each: "
+              f"{' '.join(f'{r:.3f}' for r in out['ratio_dask_pool_each'])})  target ≤ "
+              f"{DASK_RATIO_TARGET:g}")
+        if args.unbatched:
+            print(f"  batched/unbatched pool {out['ratio_batched_unbatched_pool']:.3f}")
+        if args.unchunked:
+            print(f"  unchunked (one task per run): ratio Dask/pool "
+                  f"{out['ratio_dask_pool_unchunked']:.3f}; chunked/unchunked pool "
+                  f"{pool_s / med['pool_unchunked']:.3f}, Dask {dask_s / med['dask_unchunked']:.3f}")
+        print(f"  closed-loop kernel: {us:.2f} µs per step, {out['kernel_s_per_run_median'] * 1e3:.1f}"
+              " ms per run (medians over the runs)")
     return 0 if ok or not args.check else 1
 
 

@@ -206,3 +206,64 @@ def test_bad_scheduler_address(bundle, scenario, tmp_path):
     res = invoke("sweep", sweep, "-o", tmp_path / "t.parquet", "--scheduler", "localhost")
     assert res.exit_code == 1 and "tcp://HOST:PORT" in res.stderr
     assert not (tmp_path / "t.parquet").exists()
+
+
+# --- chunks and batches (issue #18: several runs per task, runs of a chunk advanced together) ---
+
+def test_chunks_are_balanced_and_in_run_order():
+    from rptcal.sweep.execute import MAX_CHUNK, chunks
+
+    runs = list(range(10))
+    parts = chunks(runs, 2)                   # four per worker: 8 chunks of 1 or 2 runs
+    assert [len(p) for p in parts] == [2, 2, 1, 1, 1, 1, 1, 1]
+    assert [r for p in parts for r in p] == runs
+    assert chunks(runs[:3], 2) == [[0], [1], [2]]          # never an empty chunk
+    assert chunks([], 4) == []
+    many = chunks(list(range(1000)), 2)       # at most MAX_CHUNK runs each
+    assert len(many) == 1000 // MAX_CHUNK and {len(p) for p in many} == {MAX_CHUNK}
+
+
+def test_chunked_rows_equal_one_run_at_a_time(bundle, scenario, tmp_path):
+    """run_sweep (chunks, the runs of a chunk batched) gives the rows of run_one for each run;
+    a failing run in the middle of a chunk is a failed row and its neighbours are fine."""
+    from rptcal.sweep import execute, rows_frame, run_sweep
+
+    body = """
+[grid]
+fallhead = [5.0, 40.0, 4.0]          # the middle one fails: no steady flow at 40 m
+"pmsm1.kp" = [5.0, 10.0]
+"pmsm2.ki" = [100.0, 150.0]
+"""
+    sw = load_sweep(write_sweep(tmp_path, bundle, scenario, body))
+    specs = run_specs(sw)
+    singles = rows_frame([execute.run_one(s) for s in specs])
+    rows = execute.run_chunk(specs)                 # all 12 in one task: batches of ≤ 8
+    assert [r["run"] for r in rows] == list(range(12))
+    assert [r["status"] for r in rows] == ["ok"] * 4 + ["failed"] * 4 + ["ok"] * 4
+    assert all("no steady flow" in r["error"] for r in rows[4:8])
+    _numeric_equal(singles, rows_frame(rows))
+    _numeric_equal(singles, rows_frame(run_sweep(sw, jobs=1, progress=False)))
+    ok = singles[singles["status"] == "ok"]
+    assert ok["fidelity.steps[1].overshoot"].nunique() == 8     # every run its own gains
+
+
+def test_a_run_that_raises_inside_a_chunk_is_a_failed_row(bundle, scenario, tmp_path,
+                                                         monkeypatch):
+    from rptcal.sweep import execute
+
+    sw = load_sweep(write_sweep(tmp_path, bundle, scenario, '[grid]\n"pmsm1.kp" = [5.0, 6.0, 7.0]\n'))
+    specs = run_specs(sw)
+    real = execute._measures
+    calls = []
+
+    def measures(run):                 # the summary of the second run breaks
+        calls.append(1)
+        if len(calls) == 2:
+            raise ValueError("broken summary")
+        return real(run)
+
+    monkeypatch.setattr(execute, "_measures", measures)
+    rows = execute.run_chunk(specs)
+    assert [r["status"] for r in rows] == ["ok", "failed", "ok"]
+    assert rows[1]["error"] == "ValueError: broken summary"
+    assert rows[0]["pmsm1.kp"] == 5.0 and rows[2]["tracking.omega1.rms"] > 0

@@ -65,6 +65,8 @@ ENTRY_POINTS = (
     EntryPoint("rptcal.runtime.step", "emulator_step_measured", "AAffffffi"),
     EntryPoint("rptcal.runtime.simulate", "closed_loop_init", "AAff"),
     EntryPoint("rptcal.runtime.simulate", "closed_loop", "AAAAAiiiiA"),
+    EntryPoint("rptcal.runtime.batch", "batch_step", "AIAIAAAAAAiA"),
+    EntryPoint("rptcal.runtime.batch", "closed_loop_batch", "AIAIAAAIiiIIAI"),
     EntryPoint("rptcal.synth.simulation", "advance_runs", "iififICCCFpFFpFFFFFF", aot=False),
     EntryPoint("rptcal.synth.simulation", "advance_runs", "iififICCCCcCCcCCCCCC", aot=False),
 )

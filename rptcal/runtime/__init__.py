@@ -9,6 +9,8 @@ compiled with numba when it is installed, plain Python otherwise — one code pa
 * :mod:`~rptcal.runtime.correction` — eq. (9) and the DTC calibration;
 * :mod:`~rptcal.runtime.safety` — limits and faults;
 * :mod:`~rptcal.runtime.emulator` — :class:`Emulator`, the step API;
+* :mod:`~rptcal.runtime.batch` — :class:`EmulatorBatch` (N emulators per kernel call) and the
+  batched closed loop of sweeps;
 * :mod:`~rptcal.runtime.plant` — emulator-rig plant and hydraulic-setup reference model;
 * :mod:`~rptcal.runtime.scenario`, :mod:`~rptcal.runtime.simulate`, :mod:`~rptcal.runtime.run` —
   ``rptcal emulate``: scenario files, the closed loop offline, its result;
@@ -17,6 +19,7 @@ compiled with numba when it is installed, plain Python otherwise — one code pa
 
 from __future__ import annotations
 
+from rptcal.runtime.batch import EmulatorBatch
 from rptcal.runtime.conduit import HydraulicSystem
 from rptcal.runtime.emulator import Emulator, EmulatorOptions, EmulatorParams, EmulatorState
 from rptcal.runtime.plant import EmulatorRig, HydraulicSetup, SpeedController
@@ -30,6 +33,7 @@ __all__ = [
     "EmulatorOptions",
     "EmulatorParams",
     "EmulatorState",
+    "EmulatorBatch",
     "HydraulicSystem",
     "EmulatorRig",
     "HydraulicSetup",

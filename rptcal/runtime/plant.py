@@ -53,7 +53,7 @@ from rptcal.integrator import kernel, rk4_kernel
 from rptcal.interp import interp_linear
 from rptcal.runtime.conduit import C_INERTANCE, C_WATER_INERTIA, CON_BASE, head_loss, quasi_static_flow
 from rptcal.runtime.correction import friction_table_torque, linear_friction
-from rptcal.runtime.lookup import Pack, lookup2d_odd, pack_table2d
+from rptcal.runtime.lookup import A_N, A_XS, Pack, locate, lookup2d_odd, pack_table2d
 from rptcal.runtime.rpt import R_TURBINE, RPT_BASE, operating_point
 from rptcal.runtime.step import EMULATOR_SIZE, ES_SIZE, _friction_table
 
@@ -112,7 +112,8 @@ PL_OFF1 = 29         # shaft-torque sensor zero offsets [N·m]
 PL_OFF2 = 30
 PL_HAVE = 31         # what the emulator is given (bits of rptcal.runtime.emulator.HAVE_*)
 PL_SEED = 32         # seed of the sensor-noise generator
-PLANT_SIZE = 40
+PL_DECAY = 33        # lag factors exp(−s/lag) at s = 0, Δt/2, Δt of drive 1, drive 2, AF-PMSMs
+PLANT_SIZE = 48
 
 REF_BASE = PLANT_BASE + PLANT_SIZE
 RF_J1 = 0            # J_a [kg·m²]
@@ -149,7 +150,8 @@ PS_RNG = 40          # state of the sensor-noise generator
 PS_SH1 = 41          # shaft-torque sensor readings now [N·m]
 PS_SH2 = 42
 PS_TRIPPED = 43      # 1: the AF-PMSM torques are zero (a trip), the water keeps acting
-PS_SIZE = 44
+PS_CELL = 44         # the cells last used in the friction tables: AF-PMSM 1, 2, IM 1, 2 (5 each)
+PS_SIZE = 64
 
 RS_BASE = PS_BASE + PS_SIZE
 RS_X = 0             # [θ1, ω1, θ2, ω2, Q]
@@ -168,7 +170,9 @@ RS_TMA1 = 40         # AF-PMSM torque acting at the start of the sample [N·m]
 RS_TMA2 = 41
 RS_T0 = 42           # start of the current sample [s]
 RS_TRIPPED = 43      # 1: the AF-PMSM torques are zero (a trip), τ_h keeps acting
-RS_SIZE = 44
+RS_TH1 = 44          # τ_h1, τ_h2 at the start of the last sample (its first RK4 stage) [N·m]
+RS_TH2 = 45
+RS_SIZE = 48
 #: Size of a closed-loop state buffer (emulator, plant, reference).
 STATE_SIZE = RS_BASE + RS_SIZE
 
@@ -464,6 +468,9 @@ def pack_plant(pack: Pack, rig: EmulatorRig, controllers: tuple[SpeedController,
     pack.set(b + PL_OFF2, rig.shaft_offset[1])
     pack.set(b + PL_HAVE, float(have))
     pack.set(b + PL_SEED, float(1 + (int(rig.seed) % 2147483645)))
+    for j, lag in enumerate((rig.lag(0), rig.lag(1), rig.pmsm_lag)):
+        for k, s in enumerate((0.0, 0.5 * dt, dt)):
+            pack.set(b + PL_DECAY + 3 * j + k, math.exp(-s / lag) if lag > 0.0 else 0.0)
 
 
 def pack_reference(pack: Pack, setup: HydraulicSetup) -> None:
@@ -562,27 +569,74 @@ def drive_response(P, o_err, o_im, tau_set, omega):
 
 
 @kernel
-def _lagged(target, start, lag, s):
-    """First-order lag from ``start`` towards ``target`` after time ``s`` (exact)."""
-    if lag <= 0.0:
-        return target
-    return target + (start - target) * math.exp(-s / lag)
+def _cell_value(P, o, S, c, x):
+    """:func:`rptcal.runtime.lookup.lookup1d` of the table at ``P[o]`` for ``x`` through a cached
+    cell: ``S[c:c+5]`` = the cell's range [lo, hi) (±inf at the ends, which extrapolate), its
+    value and slope and its left breakpoint. A lookup in the cached cell costs two comparisons;
+    else the cell is located and cached. The same numbers as ``lookup1d`` (the cell is the one
+    :func:`rptcal.runtime.lookup.locate` finds, the formula the same)."""
+    if S[c] <= x < S[c + 1]:
+        return S[c + 2] + S[c + 3] * (x - S[c + 4])
+    oa = int(P[o])
+    k = locate(P, oa, x)
+    xs = int(P[oa + A_XS])
+    xk = P[xs + k]
+    S[c] = -math.inf if k == 0 else xk
+    S[c + 1] = math.inf if k == int(P[oa + A_N]) - 2 else P[xs + k + 1]
+    S[c + 2] = P[int(P[o + 1]) + k]
+    S[c + 3] = P[int(P[o + 2]) + k]
+    S[c + 4] = xk
+    return S[c + 2] + S[c + 3] * (x - xk)
 
 
 @kernel
-def _rig_torques(P, S, s, theta, omega, i):
-    """Drive torque, AF-PMSM torque and the losses of emulator drivetrain ``i`` (0, 1) at time
-    ``s`` into the sample: ``(τ_drive, τ_m, τ_f,PMSM + cogging, τ_f,IM)`` [N·m]."""
+def _friction_cached(P, o, S, c, omega):
+    """:func:`rptcal.runtime.correction.friction_table_torque` (odd continuation included)
+    through the cached cell ``S[c:c+5]`` of :func:`_cell_value` [N·m]."""
+    if P[o + 3] > 0.5:
+        if omega > 0.0:
+            return _cell_value(P, o, S, c, omega)
+        if omega < 0.0:
+            return -_cell_value(P, o, S, c, -omega)
+        return 0.0
+    return _cell_value(P, o, S, c, omega)
+
+
+@kernel
+def _lagged(target, start, decay):
+    """First-order lag from ``start`` towards ``target``: ``decay`` = exp(−s/lag) after time s
+    (0 without a lag), exact."""
+    return target + (start - target) * decay
+
+
+@kernel
+def _stage(P, s):
+    """Which of the times 0, Δt/2, Δt into the sample ``s`` [s] is (0, 1, 2): the times at
+    which RK4 evaluates the derivative, whose lag factors are in the ``PL_DECAY`` slots."""
+    dt = P[PLANT_BASE + PL_DT]
+    if s < 0.25 * dt:
+        return 0
+    if s < 0.75 * dt:
+        return 1
+    return 2
+
+
+@kernel
+def _rig_torques(P, S, stage, theta, omega, i):
+    """Drive torque, AF-PMSM torque and the losses of emulator drivetrain ``i`` (0, 1) at the
+    time ``stage`` (0, 1, 2: 0, Δt/2, Δt) into the sample: ``(τ_drive, τ_m, τ_f,PMSM + cogging,
+    τ_f,IM)`` [N·m]."""
     b = PLANT_BASE
-    ts = _lagged(S[PS_BASE + PS_TT1 + i], S[PS_BASE + PS_TS1 + i], P[b + PL_LAG1 + i], s)
-    tm = _lagged(S[PS_BASE + PS_TM1 + i], S[PS_BASE + PS_TMA1 + i], P[b + PL_PMSM_LAG], s)
+    ts = _lagged(S[PS_BASE + PS_TT1 + i], S[PS_BASE + PS_TS1 + i], P[b + PL_DECAY + 3 * i + stage])
+    tm = _lagged(S[PS_BASE + PS_TM1 + i], S[PS_BASE + PS_TMA1 + i], P[b + PL_DECAY + 6 + stage])
     cog = b + PL_COG1 + 3 * i
-    pm = friction_table_torque(P, int(P[b + PL_FP1 + i]), omega)
+    pm = _friction_cached(P, int(P[b + PL_FP1 + i]), S, PS_BASE + PS_CELL + 5 * i, omega)
     if P[cog] > 0.0:
         pm = pm + P[cog] * math.sin(P[cog + 1] * theta + P[cog + 2])
     im = 0.0
     if P[b + PL_AIRGAP] > 0.5 and P[b + PL_IM1 + i] >= 0.0:
-        im = friction_table_torque(P, int(P[b + PL_IM1 + i]), omega)
+        im = _friction_cached(P, int(P[b + PL_IM1 + i]), S, PS_BASE + PS_CELL + 10 + 5 * i,
+                              omega)
     return ts, tm, pm, im
 
 
@@ -594,11 +648,11 @@ def plant_derivative(t, S, xo, P, do):
     error map, so τ_f,IM is then inside it), τ_m the AF-PMSM torque through its lag.
     """
     b = PLANT_BASE
-    s = t - S[PS_BASE + PS_T0]
+    stage = _stage(P, t - S[PS_BASE + PS_T0])
     for i in range(2):
         th = S[xo + 2 * i]
         w = S[xo + 2 * i + 1]
-        ts, tm, pm, im = _rig_torques(P, S, s, th, w, i)
+        ts, tm, pm, im = _rig_torques(P, S, stage, th, w, i)
         S[do + 2 * i] = w
         S[do + 2 * i + 1] = (ts - im - pm - tm) / P[b + PL_J1 + i]
 
@@ -617,12 +671,16 @@ def reference_derivative(t, S, xo, P, do):
     op = operating_point(P, q, w1, w2)
     th1 = op[9]
     th2 = op[10]
+    stage = _stage(P, t - S[RS_BASE + RS_T0])
+    if stage == 0:       # the state at the start of the sample: its τ_h for the run's output
+        S[RS_BASE + RS_TH1] = th1
+        S[RS_BASE + RS_TH2] = th2
     if S[RS_BASE + RS_RELEASED] > 0.5:
         th1 = 0.0
         th2 = 0.0
-    s = t - S[RS_BASE + RS_T0]
-    tm1 = _lagged(S[RS_BASE + RS_TM1], S[RS_BASE + RS_TMA1], P[b + PL_PMSM_LAG], s)
-    tm2 = _lagged(S[RS_BASE + RS_TM2], S[RS_BASE + RS_TMA2], P[b + PL_PMSM_LAG], s)
+    decay = P[b + PL_DECAY + 6 + stage]
+    tm1 = _lagged(S[RS_BASE + RS_TM1], S[RS_BASE + RS_TMA1], decay)
+    tm2 = _lagged(S[RS_BASE + RS_TM2], S[RS_BASE + RS_TMA2], decay)
     S[do] = w1
     S[do + 1] = (th1 - tm1 - linear_friction(P[r + RF_ALPHA1], P[r + RF_BETA1], w1)) / P[r + RF_J1]
     S[do + 2] = w2
@@ -689,7 +747,7 @@ def plant_measure(P, S):
     for i in range(2):
         th = S[x + 2 * i]
         w = S[x + 2 * i + 1]
-        ts, tm, pm, im = _rig_torques(P, S, 0.0, th, w, i)
+        ts, tm, pm, im = _rig_torques(P, S, 0, th, w, i)
         jim = P[b + PL_JIM1 + i]
         if jim > 0.0:
             jb = P[b + PL_J1 + i]
@@ -763,11 +821,11 @@ def plant_advance(P, S, t, tau_set1, tau_set2):
                                          S[x + 3])
     S[PS_BASE + PS_T0] = t
     _plant_step(t, dt, P, S, x, 4, PS_BASE + PS_SCR)
-    S[PS_BASE + PS_TS1] = _lagged(S[PS_BASE + PS_TT1], S[PS_BASE + PS_TS1], P[b + PL_LAG1], dt)
-    S[PS_BASE + PS_TS2] = _lagged(S[PS_BASE + PS_TT2], S[PS_BASE + PS_TS2], P[b + PL_LAG2], dt)
-    lag = P[b + PL_PMSM_LAG]
-    S[PS_BASE + PS_TMA1] = _lagged(S[PS_BASE + PS_TM1], S[PS_BASE + PS_TMA1], lag, dt)
-    S[PS_BASE + PS_TMA2] = _lagged(S[PS_BASE + PS_TM2], S[PS_BASE + PS_TMA2], lag, dt)
+    S[PS_BASE + PS_TS1] = _lagged(S[PS_BASE + PS_TT1], S[PS_BASE + PS_TS1], P[b + PL_DECAY + 2])
+    S[PS_BASE + PS_TS2] = _lagged(S[PS_BASE + PS_TT2], S[PS_BASE + PS_TS2], P[b + PL_DECAY + 5])
+    decay = P[b + PL_DECAY + 8]
+    S[PS_BASE + PS_TMA1] = _lagged(S[PS_BASE + PS_TM1], S[PS_BASE + PS_TMA1], decay)
+    S[PS_BASE + PS_TMA2] = _lagged(S[PS_BASE + PS_TM2], S[PS_BASE + PS_TMA2], decay)
 
 
 @kernel
@@ -792,9 +850,9 @@ def reference_advance(P, S, t):
     dt = P[PLANT_BASE + PL_DT]
     S[RS_BASE + RS_T0] = t
     _reference_step(t, dt, P, S, x, 5, RS_BASE + RS_SCR)
-    lag = P[PLANT_BASE + PL_PMSM_LAG]
-    S[RS_BASE + RS_TMA1] = _lagged(S[RS_BASE + RS_TM1], S[RS_BASE + RS_TMA1], lag, dt)
-    S[RS_BASE + RS_TMA2] = _lagged(S[RS_BASE + RS_TM2], S[RS_BASE + RS_TMA2], lag, dt)
+    decay = P[PLANT_BASE + PL_DECAY + 8]
+    S[RS_BASE + RS_TMA1] = _lagged(S[RS_BASE + RS_TM1], S[RS_BASE + RS_TMA1], decay)
+    S[RS_BASE + RS_TMA2] = _lagged(S[RS_BASE + RS_TM2], S[RS_BASE + RS_TMA2], decay)
     if P[CON_BASE + C_WATER_INERTIA] < 0.5:
         q, ok = quasi_static_flow(P, S[x + 1], S[x + 3], S[RS_BASE + RS_QGUESS])
         S[x + 4] = q

@@ -277,10 +277,17 @@ class Run:
         names += [c for c in EXTRA_COLUMNS if c in self.data]
         names += ["omega1_ref_model", "omega2_ref_model", "Q_ref_model"]
         out = []
+        ordered = _nondecreasing(t)
         for t0, t1 in self._windows():
-            sel = (t >= t0 - 1e-12) & (t < t1 - 1e-12)     # the reference changes at t1
-            if not np.any(sel):
-                continue
+            # the reference changes at t1; on a time base in order the samples are one slice
+            if ordered:
+                sel = slice(*np.searchsorted(t, [t0 - 1e-12, t1 - 1e-12], side="left"))
+                if sel.stop <= sel.start:
+                    continue
+            else:
+                sel = (t >= t0 - 1e-12) & (t < t1 - 1e-12)
+                if not np.any(sel):
+                    continue
             row: dict[str, float] = {"t_start": float(t0), "t_end": float(t1)}
             for n in names:
                 row[n] = float(np.mean(self.data[n][sel]))
@@ -508,6 +515,11 @@ class Run:
         if not first.size:
             return None
         return float(self.data["t"][first[0]]), int(faults[first[0]])
+
+
+def _nondecreasing(t: np.ndarray) -> bool:
+    """Whether the time base is in order (then a window of it is one slice)."""
+    return bool(t.size < 2 or np.all(t[1:] >= t[:-1]))
 
 
 def _plain_json(value):

@@ -31,6 +31,7 @@ import numpy as np
 from rptcal.console import Progress
 from rptcal.errors import ComputationError
 from rptcal.integrator import kernel, kernel_backend, kernel_buffer
+from rptcal.runtime.conduit import C_WATER_INERTIA, CON_BASE
 from rptcal.runtime.correction import friction_table_torque, linear_friction
 from rptcal.runtime.lookup import Pack
 from rptcal.runtime.params import EmulatorParams
@@ -79,6 +80,8 @@ from rptcal.runtime.plant import (
     RS_I2,
     RS_QGUESS,
     RS_RELEASED,
+    RS_TH1,
+    RS_TH2,
     RS_TM1,
     RS_TM2,
     RS_TMA1,
@@ -117,7 +120,8 @@ from rptcal.runtime.step import (
     reset_emulator_state,
 )
 
-__all__ = ["COLUMNS", "closed_loop", "closed_loop_init", "simulate"]
+__all__ = ["COLUMNS", "LoopSetup", "closed_loop", "closed_loop_init", "finish_loop", "prepare_loop",
+           "run_loop", "simulate"]
 
 #: Column order of the loop's output buffer: SPEC §6's columns, then the sensor torques.
 COLUMNS = RUN_COLUMNS + ("tau1", "tau2", "tau_h1_ref_model", "tau_h2_ref_model",
@@ -165,8 +169,8 @@ def closed_loop_init(P, S, omega1, omega2):
     S[PS_BASE + PS_TS2] = ts2
     S[PS_BASE + PS_TT2] = ts2
     # τ_m = τ_drive − τ_f,IM − τ_f,PMSM holds the speed; the PI integrator is u = −τ_m at zero error
-    d1, tm_unused1, pm1, im1 = _rig_torques(P, S, 0.0, 0.0, omega1, 0)
-    d2, tm_unused2, pm2, im2 = _rig_torques(P, S, 0.0, 0.0, omega2, 1)
+    d1, tm_unused1, pm1, im1 = _rig_torques(P, S, 0, 0.0, omega1, 0)
+    d2, tm_unused2, pm2, im2 = _rig_torques(P, S, 0, 0.0, omega2, 1)
     tm1 = _clamp(ts1 - im1 - friction_table_torque(P, int(P[b + PL_FP1]), omega1),
                  P[b + PL_TMAX1])
     tm2 = _clamp(ts2 - im2 - friction_table_torque(P, int(P[b + PL_FP2]), omega2),
@@ -224,6 +228,7 @@ def closed_loop(P, S, ref1, ref2, extra, k0, k1, release_step, trip_step, out):
     """
     dt = P[PLANT_BASE + PL_DT]
     have = int(P[PLANT_BASE + PL_HAVE])
+    water = P[CON_BASE + C_WATER_INERTIA] > 0.5
     for k in range(k0, k1):
         t = k * dt
         if k == release_step:
@@ -274,41 +279,108 @@ def closed_loop(P, S, ref1, ref2, extra, k0, k1, release_step, trip_step, out):
         out[o + 28] = S[y + 4]
         out[o + 29] = S[PS_BASE + PS_SH1]
         out[o + 30] = S[PS_BASE + PS_SH2]
-        opr = operating_point(P, S[y + 4], S[y + 1], S[y + 3])
         released = S[RS_BASE + RS_RELEASED] > 0.5
-        out[o + 31] = 0.0 if released else opr[9]
-        out[o + 32] = 0.0 if released else opr[10]
         out[o + 33] = rm1
         out[o + 34] = rm2
         out[o + 35] = 1.0 if r[20] else 0.0
+        if not water:    # the quasi-static flow: τ_h at the state's own flow
+            opr = operating_point(P, S[y + 4], S[y + 1], S[y + 3])
+            out[o + 31] = 0.0 if released else opr[9]
+            out[o + 32] = 0.0 if released else opr[10]
         plant_advance(P, S, t, r[0], r[1])
         reference_advance(P, S, t)
+        if water:        # τ_h of the state the row shows: the first RK4 stage of the advance
+            out[o + 31] = 0.0 if released else S[RS_BASE + RS_TH1]
+            out[o + 32] = 0.0 if released else S[RS_BASE + RS_TH2]
 
 
-def simulate(scenario: Scenario, params: EmulatorParams, plant: EmulatorRig, *,
-             progress: bool = True) -> Run:
-    """Run a scenario in closed loop against the emulator-rig plant and the hydraulic setup.
+class LoopSetup:
+    """A closed-loop run made ready by :func:`prepare_loop`: its buffers and what the
+    :class:`Run` needs; :func:`run_loop` (or a batch, :mod:`rptcal.runtime.batch`) advances it,
+    :func:`finish_loop` turns it into the :class:`Run`.
+
+    Attributes
+    ----------
+    P, S : buffer
+        Closed-loop parameter and state buffers (the state in steady state at the start).
+    ref1, ref2, extra : buffer
+        Speed references [rad/s] and the torque excitation [N·m] per sample.
+    out : buffer
+        Flat output, :data:`NCOL` values per sample.
+    n : int
+        Samples.
+    dt : float
+        Sample time [s].
+    release_step, trip_step : int
+        Samples of the release and the trip (−1: none).
+    """
+
+    __slots__ = ("scenario", "params", "plant", "options", "hydraulic", "P", "S", "ref1", "ref2",
+                 "extra", "out", "n", "dt", "release_step", "trip_step", "excitation")
+
+    def __init__(self, **values) -> None:
+        for k, v in values.items():
+            setattr(self, k, v)
+
+
+#: Entries of a packing cache (:func:`prepare_loop`) before it is cleared.
+_PACK_CACHE_SIZE = 32
+
+
+def _packed(scenario: Scenario, params: EmulatorParams, plant: EmulatorRig, options, hydraulic,
+            ppr: int, have: int, cache: dict | None):
+    """The closed-loop parameter buffer; with ``cache``, the emulator's part (tables, observer
+    design) is packed once per ``params`` object and options, the whole buffer once per plant,
+    controllers and sample time as well (the cache keeps the objects whose ids it is keyed by,
+    so an id is not reused while its entry lives)."""
+    if cache is None:
+        pack = Pack(SIM_SIZE)
+        pack_emulator(pack, params, options)
+        pack_plant(pack, plant, scenario.pmsm, scenario.dt, ppr, have=have)
+        pack_reference(pack, hydraulic)
+        return pack.buffer()
+    if len(cache) > _PACK_CACHE_SIZE:
+        cache.clear()
+    ekey = ("emulator", id(params), options)
+    hit = cache.get(ekey)
+    if hit is None:
+        pack = Pack(SIM_SIZE)
+        pack_emulator(pack, params, options)
+        cache[ekey] = hit = (params, list(pack.data))
+    key = ("closed_loop", id(params), options, id(plant), id(plant.hydraulic), scenario.pmsm,
+           float(scenario.dt), int(ppr), int(have))
+    full = cache.get(key)
+    if full is None:
+        pack = Pack(0)
+        pack.data = list(hit[1])
+        pack_plant(pack, plant, scenario.pmsm, scenario.dt, ppr, have=have)
+        pack_reference(pack, hydraulic)
+        cache[key] = full = (params, plant, np.asarray(pack.data, dtype=float))
+    return kernel_buffer(full[2].copy())   # a run never writes into the cached values
+
+
+def prepare_loop(scenario: Scenario, params: EmulatorParams, plant: EmulatorRig, *,
+                 pack_cache: dict | None = None) -> LoopSetup:
+    """Check a scenario, pack the closed loop's buffers and start it in steady state.
 
     Parameters
     ----------
-    scenario : Scenario
-        The test case (mode and fallhead must match ``params``).
-    params : EmulatorParams
-        The emulator's parameters (the hydraulic setup's J_a, τ_fa are taken from them too).
-    plant : EmulatorRig
-        The emulator-rig plant.
-    progress : bool
-        Show progress on stderr.
+    scenario, params, plant
+        As for :func:`simulate`.
+    pack_cache : dict, optional
+        A cache of packed parameter buffers owned by the caller (a sweep worker): the emulator's
+        part is then packed once per ``params`` object and set of options, the plant's once per
+        plant object, controllers and sample time (the same numbers as packing afresh; the
+        objects must not be changed while the cache lives).
 
     Returns
     -------
-    Run
+    LoopSetup
 
     Raises
     ------
     ComputationError
-        The start point has no steady flow inside the stability limits (the run could not start
-        in steady state), naming the scenario file.
+        As :func:`simulate`.
     """
     if (params.mode, params.fallhead) != (scenario.mode, scenario.fallhead):
         raise ComputationError(f"{scenario.source}: the emulator parameters are for "
@@ -323,11 +395,7 @@ def simulate(scenario: Scenario, params: EmulatorParams, plant: EmulatorRig, *,
     have = HAVE_THETA1 | HAVE_THETA2
     if options.use_shaft_torque:
         have |= HAVE_SHAFT1 | HAVE_SHAFT2
-    pack = Pack(SIM_SIZE)
-    pack_emulator(pack, params, options)
-    pack_plant(pack, plant, scenario.pmsm, scenario.dt, ppr, have=have)
-    pack_reference(pack, hydraulic)
-    P = pack.buffer()
+    P = _packed(scenario, params, plant, options, hydraulic, ppr, have, pack_cache)
     S = kernel_buffer(np.zeros(STATE_SIZE))
     # the start check: the emulator's own steady flow (its buffer holds the hydraulic block of
     # HydraulicSystem, so the check and the run see one model)
@@ -354,30 +422,109 @@ def simulate(scenario: Scenario, params: EmulatorParams, plant: EmulatorRig, *,
     trip_step = -1
     if scenario.trip_at is not None:
         trip_step = int(np.searchsorted(t, scenario.trip_at - 1e-9 * scenario.dt))
-    closed_loop(P, S, ref1, ref2, extra, 0, 0, release_step, trip_step, out)   # compile, untimed
+    return LoopSetup(scenario=scenario, params=params, plant=plant, options=options,
+                     hydraulic=hydraulic, P=P, S=S, ref1=ref1, ref2=ref2, extra=extra, out=out,
+                     n=n, dt=float(scenario.dt), release_step=release_step, trip_step=trip_step,
+                     excitation=np.asarray(torque_exc + speed_exc, dtype=float))
+
+
+def run_loop(setup: LoopSetup, *, progress: bool = False) -> float:
+    """Run all samples of a prepared closed loop (in chunks, for a progress display).
+
+    Parameters
+    ----------
+    setup : LoopSetup
+        From :func:`prepare_loop`.
+    progress : bool
+        Show progress on stderr.
+
+    Returns
+    -------
+    float
+        Wall time in the kernel [s].
+    """
+    s = setup
+    n = s.n
+    closed_loop(s.P, s.S, s.ref1, s.ref2, s.extra, 0, 0, s.release_step, s.trip_step,
+                s.out)   # compile, untimed
     wall = 0.0
-    bar = Progress(f"emulate {scenario.mode}", n) if progress else None
+    bar = Progress(f"emulate {s.scenario.mode}", n) if progress else None
     for k0 in range(0, n, _CHUNK):
         k1 = min(n, k0 + _CHUNK)
         start = time.perf_counter()
-        closed_loop(P, S, ref1, ref2, extra, k0, k1, release_step, trip_step, out)
+        closed_loop(s.P, s.S, s.ref1, s.ref2, s.extra, k0, k1, s.release_step, s.trip_step,
+                    s.out)
         wall += time.perf_counter() - start
         if bar is not None:
             bar.advance(k1 - k0)
     if bar is not None:
         bar.close()
-    table = np.asarray(out, dtype=float).reshape(n, NCOL)
-    data = {name: table[:, i].copy() for i, name in enumerate(COLUMNS)}
+    return wall
+
+
+def finish_loop(setup: LoopSetup, wall: float) -> Run:
+    """The :class:`Run` of a closed loop whose samples have all been run.
+
+    Parameters
+    ----------
+    setup : LoopSetup
+        The advanced loop.
+    wall : float
+        Wall time of the simulation [s].
+
+    Returns
+    -------
+    Run
+        Its columns are rows of one column-major copy of the output (views, no copy each).
+    """
+    s = setup
+    scenario, params, options = s.scenario, s.params, s.options
+    table = np.asarray(s.out, dtype=float).reshape(s.n, NCOL)
+    columns = np.ascontiguousarray(table.T)
+    data = {name: columns[i] for i, name in enumerate(COLUMNS)}
     data["fault"] = data["fault"].astype(np.int64)
     data["extrapolated"] = data["extrapolated"].astype(np.int64)
-    data["excitation"] = np.asarray(torque_exc + speed_exc, dtype=float)
+    data["excitation"] = s.excitation
     return Run(data, release_at=scenario.release_at, steady_windows=scenario.steady_windows(),
-               J_a=hydraulic.J_a, friction_a=hydraulic.friction_a, wall_time=wall,
+               J_a=s.hydraulic.J_a, friction_a=s.hydraulic.friction_a, wall_time=wall,
                backend=kernel_backend(),
                meta={"scenario": scenario.to_dict(), "source": scenario.source,
-                     "plant": plant.source, "estimator": options.estimator,
+                     "plant": s.plant.source, "estimator": options.estimator,
                      "trip_at": scenario.trip_at,
                      "shaft_torque_used": bool(options.use_shaft_torque and all(
                          j is not None for j in params.J_im)),
                      "excitation": None if scenario.excitation is None else
                      dict(scenario.excitation.__dict__)})
+
+
+def simulate(scenario: Scenario, params: EmulatorParams, plant: EmulatorRig, *,
+             progress: bool = True, pack_cache: dict | None = None) -> Run:
+    """Run a scenario in closed loop against the emulator-rig plant and the hydraulic setup.
+
+    :func:`prepare_loop`, :func:`run_loop`, :func:`finish_loop` in turn.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The test case (mode and fallhead must match ``params``).
+    params : EmulatorParams
+        The emulator's parameters (the hydraulic setup's J_a, τ_fa are taken from them too).
+    plant : EmulatorRig
+        The emulator-rig plant.
+    progress : bool
+        Show progress on stderr.
+    pack_cache : dict, optional
+        A cache of packed buffers for a series of runs (see :func:`prepare_loop`).
+
+    Returns
+    -------
+    Run
+
+    Raises
+    ------
+    ComputationError
+        The start point has no steady flow inside the stability limits (the run could not start
+        in steady state), naming the scenario file.
+    """
+    setup = prepare_loop(scenario, params, plant, pack_cache=pack_cache)
+    return finish_loop(setup, run_loop(setup, progress=progress))

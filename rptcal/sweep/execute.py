@@ -1,11 +1,18 @@
-"""Running a sweep (SPEC §7.3): one emulation per run, on a local process pool or on Dask.
+"""Running a sweep (SPEC §7.3): the emulations of its runs, on a local process pool or on Dask.
 
-:func:`run_one` runs in a worker and takes plain values only (they cross process and machine
-boundaries); a failed run is a row with ``status = "failed"``, never an exception. The bundle,
+The runs go to the workers in *chunks* (:func:`chunks`: about four per worker, balanced, at
+most :data:`MAX_CHUNK` runs each), so that the cost of a task (sending it, its result, the
+scheduler's bookkeeping) is paid per chunk, not per run. :func:`run_chunk` runs in a worker and
+takes plain values only (they cross process and machine boundaries): it prepares each run,
+advances the runs that share a time base together (:func:`rptcal.runtime.batch.run_loops`, at
+most :data:`BATCH_RUNS` at a time) and returns one row per run; a failed run is a row with
+``status = "failed"``, never an exception. :func:`run_one` is the same for one run. The bundle,
 its emulator parameters, the plant and the rig are loaded once per worker process
-(:func:`_cached`). :func:`run_sweep` hands the runs to a :class:`concurrent.futures.
-ProcessPoolExecutor` or to a Dask distributed cluster and returns the rows in run order; the
-rows are the same either way (only the ``timing.*`` wall times differ).
+(:func:`_cached`), and the packed parameter buffers are reused between runs that differ only
+where packing does not look (e.g. PI gains: :func:`rptcal.runtime.simulate.prepare_loop`).
+:func:`run_sweep` hands the chunks to a :class:`concurrent.futures.ProcessPoolExecutor` or to a
+Dask distributed cluster and returns the rows in run order; the rows are the same either way,
+and the same as one run at a time (only the ``timing.*`` wall times differ).
 """
 
 from __future__ import annotations
@@ -15,7 +22,7 @@ import math
 import os
 import sys
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -26,12 +33,21 @@ from rptcal.sweep.file import Sweep
 from rptcal.sweep.specs import run_specs
 from rptcal.sweep.table import flatten_summary
 
-__all__ = ["run_one", "run_sweep"]
+__all__ = ["run_one", "run_chunk", "run_sweep", "chunks", "MAX_CHUNK", "BATCH_RUNS"]
+
+#: Chunks per worker (:func:`chunks`): a few, so that a slow worker does not hold up the end.
+CHUNKS_PER_WORKER = 4
+#: Most runs in one chunk: the end of a sweep waits for at most one chunk of one worker.
+MAX_CHUNK = 25
+#: Most runs advanced together in one batch (each holds its output, ~6 MB for 20 s at 1 kHz).
+BATCH_RUNS = 8
 
 
 # --- one run (runs in a worker: plain arguments only) ---------------------------------------------
 
 _CACHE: dict[tuple, Any] = {}
+#: Packed closed-loop buffers of this worker (:func:`rptcal.runtime.simulate.prepare_loop`).
+_PACK_CACHE: dict[tuple, Any] = {}
 
 
 def _cached(kind: str, path: str, make: Callable[[], Any], *extra) -> Any:
@@ -65,6 +81,24 @@ def _apply_draw(params, draw: Mapping[str, float]):
         dtc=tuple(dtc))
 
 
+def _failed_row(spec: Mapping[str, Any], exc: BaseException) -> dict[str, Any]:
+    row: dict[str, Any] = {"run": int(spec["index"])}
+    row.update(spec["inputs"])
+    msg = str(exc).replace("\n", " ").strip()
+    if not isinstance(exc, RptcalError):
+        msg = f"{type(exc).__name__}: {msg}"
+    row.update(status="failed", error=msg)
+    return row
+
+
+def _ok_row(spec: Mapping[str, Any], measures: Mapping[str, Any]) -> dict[str, Any]:
+    row: dict[str, Any] = {"run": int(spec["index"])}
+    row.update(spec["inputs"])
+    row.update(status="ok", error="")
+    row.update(measures)
+    return row
+
+
 def run_one(spec: Mapping[str, Any]) -> dict[str, Any]:
     """Run one emulation of a sweep and return its row (never raises for a failed run).
 
@@ -83,27 +117,81 @@ def run_one(spec: Mapping[str, Any]) -> dict[str, Any]:
         measures of :meth:`rptcal.runtime.run.Run.summary` plus ``fault.t`` [s] and
         ``fault.code``.
     """
-    row: dict[str, Any] = {"run": int(spec["index"])}
-    row.update(spec["inputs"])
     try:
         measures = _emulate(spec)
     except Exception as exc:  # a failed run is a row, the sweep goes on
-        msg = str(exc).replace("\n", " ").strip()
-        if not isinstance(exc, RptcalError):
-            msg = f"{type(exc).__name__}: {msg}"
-        row.update(status="failed", error=msg)
-        return row
-    row.update(status="ok", error="")
-    row.update(measures)
-    return row
+        return _failed_row(spec, exc)
+    return _ok_row(spec, measures)
 
 
-def _emulate(spec: Mapping[str, Any]) -> dict[str, Any]:
+def run_chunk(specs: Sequence[Mapping[str, Any]], batch_runs: int | None = None
+              ) -> list[dict[str, Any]]:
+    """Run several emulations of a sweep (one task) and return their rows, in the given order.
+
+    The runs are prepared one after the other; consecutive runs on one time base (duration and
+    sample time) advance together, at most :data:`BATCH_RUNS` at a time
+    (:func:`rptcal.runtime.batch.run_loops`: the same numbers as one at a time). Each run's
+    ``timing.*`` is its share of its batch's wall time.
+
+    Parameters
+    ----------
+    specs : sequence of mapping
+        As for :func:`run_one`.
+    batch_runs : int, optional
+        Most runs advanced together [default: :data:`BATCH_RUNS`] (the parent passes its value,
+        so that a worker batches as the parent says).
+
+    Returns
+    -------
+    list of dict
+        The rows of :func:`run_one`, one per spec (a failed run is a failed row).
+    """
+    from rptcal.runtime.simulate import prepare_loop
+
+    most = max(1, int(BATCH_RUNS if batch_runs is None else batch_runs))
+    rows: list[dict[str, Any] | None] = [None] * len(specs)
+    pending: list[tuple[int, Any]] = []
+    for i, spec in enumerate(specs):
+        try:
+            sc, params, plant = _inputs(spec)
+            setup = prepare_loop(sc, params, plant, pack_cache=_PACK_CACHE)
+        except Exception as exc:  # a failed run is a row, the sweep goes on
+            rows[i] = _failed_row(spec, exc)
+            continue
+        if pending and ((setup.n, setup.dt) != (pending[0][1].n, pending[0][1].dt)
+                        or len(pending) >= most):
+            _run_batch(specs, pending, rows)
+            pending = []
+        pending.append((i, setup))
+    if pending:
+        _run_batch(specs, pending, rows)
+    return rows  # type: ignore[return-value]
+
+
+def _run_batch(specs, pending: list[tuple[int, Any]], rows: list) -> None:
+    """Advance prepared runs together and put their rows into ``rows``."""
+    from rptcal.runtime.batch import run_loops
+    from rptcal.runtime.simulate import finish_loop
+
+    try:
+        wall = run_loops([s for _, s in pending])
+    except Exception:  # pragma: no cover - the kernels do not raise; one at a time then
+        for i, _s in pending:
+            rows[i] = run_one(specs[i])
+        return
+    for i, setup in pending:
+        try:
+            rows[i] = _ok_row(specs[i], _measures(finish_loop(setup, wall / len(pending))))
+        except Exception as exc:  # a failed run is a row, the sweep goes on
+            rows[i] = _failed_row(specs[i], exc)
+
+
+def _inputs(spec: Mapping[str, Any]):
+    """The scenario, the emulator's parameters and the plant of a run (cached per worker)."""
     from rptcal.bundle import load
     from rptcal.runtime.emulator import EmulatorParams
     from rptcal.runtime.plant import EmulatorRig, HydraulicSetup
     from rptcal.runtime.scenario import scenario_from_dict
-    from rptcal.runtime.simulate import simulate
 
     bundle_path = spec["bundle"]
     sc = scenario_from_dict(spec["scenario_data"], source=spec["scenario"])
@@ -125,12 +213,23 @@ def _emulate(spec: Mapping[str, Any]) -> dict[str, Any]:
             plant = dataclasses.replace(plant, hydraulic=HydraulicSetup(params.J_a,
                                                                         params.friction_a))
         params = _apply_draw(params, draw)
-    run = simulate(sc, params, plant, progress=False)
+    return sc, params, plant
+
+
+def _measures(run) -> dict[str, Any]:
+    """A run's measures: the flattened summary, ``fault.t`` [s] and ``fault.code``."""
     out = flatten_summary(run.summary())
     fault = run.first_fault()
     out["fault.t"] = fault[0] if fault is not None else math.nan
     out["fault.code"] = fault[1] if fault is not None else 0
     return out
+
+
+def _emulate(spec: Mapping[str, Any]) -> dict[str, Any]:
+    from rptcal.runtime.simulate import simulate
+
+    sc, params, plant = _inputs(spec)
+    return _measures(simulate(sc, params, plant, progress=False, pack_cache=_PACK_CACHE))
 
 
 # --- the whole sweep -------------------------------------------------------------------------------
@@ -140,33 +239,78 @@ def _pool_context():
 
     if sys.platform.startswith("linux"):
         ctx = mp.get_context("forkserver")
-        ctx.set_forkserver_preload(["rptcal.sweep", "rptcal.runtime.simulate"])
+        ctx.set_forkserver_preload(["rptcal.sweep", "rptcal.runtime.simulate",
+                                   "rptcal.runtime.batch"])
         return ctx
     return mp.get_context("spawn")
+
+
+def chunks(specs: Sequence[Any], workers: int) -> list[list[Any]]:
+    """Split the runs into consecutive chunks of balanced sizes for ``workers`` workers.
+
+    About :data:`CHUNKS_PER_WORKER` chunks per worker, more where a chunk would exceed
+    :data:`MAX_CHUNK` runs; sizes differ by at most one.
+
+    Parameters
+    ----------
+    specs : sequence
+        The runs, in run order.
+    workers : int
+        Workers (processes, or Dask worker threads) that take chunks.
+
+    Returns
+    -------
+    list of list
+        The chunks, in run order (their concatenation is ``specs``).
+    """
+    n = len(specs)
+    if n == 0:
+        return []
+    count = max(CHUNKS_PER_WORKER * max(1, int(workers)), -(-n // MAX_CHUNK))
+    count = min(n, count)
+    size, extra = divmod(n, count)
+    out, start = [], 0
+    for c in range(count):
+        stop = start + size + (1 if c < extra else 0)
+        out.append(list(specs[start:stop]))
+        start = stop
+    return out
 
 
 def _run_pool(specs, jobs: int, advance: Callable[[int], None]) -> list[dict[str, Any]]:
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
-    results: list[dict[str, Any] | None] = [None] * len(specs)
-    ex = ProcessPoolExecutor(max_workers=min(jobs, len(specs)), mp_context=_pool_context())
+    workers = min(jobs, len(specs))
+    parts = chunks(specs, workers)
+    results: list[list[dict[str, Any]] | None] = [None] * len(parts)
+    ex = ProcessPoolExecutor(max_workers=workers, mp_context=_pool_context())
     try:
-        futures = {ex.submit(run_one, s): s["index"] for s in specs}
+        futures = {ex.submit(run_chunk, part, BATCH_RUNS): c for c, part in enumerate(parts)}
         for fut in as_completed(futures):
-            results[futures[fut]] = fut.result()
-            advance(1)
+            c = futures[fut]
+            results[c] = fut.result()
+            advance(len(parts[c]))
     except BaseException:
         ex.shutdown(wait=False, cancel_futures=True)
         raise
     ex.shutdown(wait=True)
-    return results  # type: ignore[return-value]
+    return [row for part in results for row in part]  # type: ignore[union-attr]
+
+
+def _dask_workers(client) -> int:
+    """Worker threads of the cluster now (at least 1)."""
+    try:
+        info = client.scheduler_info()
+        return max(1, sum(int(w.get("nthreads", 1)) for w in info.get("workers", {}).values()))
+    except Exception:  # pragma: no cover - an old or odd scheduler: chunk for one worker
+        return 1
 
 
 def _run_dask(specs, address: str, advance: Callable[[int], None]) -> list[dict[str, Any]]:
     if (msg := scheduler_error(address)) is not None:
         raise InputError(msg)
     try:
-        from distributed import Client
+        from distributed import Client, as_completed
     except ImportError:
         raise InputError("--scheduler needs Dask: pip install 'rptcal[sweep]' (dask[distributed])"
                          ) from None
@@ -176,18 +320,23 @@ def _run_dask(specs, address: str, advance: Callable[[int], None]) -> list[dict[
         raise InputError(f"--scheduler {address}: cannot connect to the Dask scheduler "
                          f"({type(exc).__name__}: {exc})".replace("\n", " ")) from None
     try:
-        futures = client.map(run_one, specs, key=[f"rptcal-sweep-{os.getpid()}-{time.time_ns()}-"
-                                                  f"{s['index']}" for s in specs])
-        rows = []
-        for spec, fut in zip(specs, futures, strict=True):   # in run order
+        parts = chunks(specs, _dask_workers(client))
+        tag = f"rptcal-sweep-{os.getpid()}-{time.time_ns()}"
+        futures = client.map(run_chunk, parts, batch_runs=BATCH_RUNS,
+                             key=[f"{tag}-{p[0]['index']}" for p in parts])
+        where = {fut.key: c for c, fut in enumerate(futures)}
+        results: list[list[dict[str, Any]] | None] = [None] * len(parts)
+        for fut in as_completed(futures, loop=client.loop):
+            c = where[fut.key]
             try:
-                rows.append(fut.result())
-            except Exception as exc:   # run_one never raises: a worker died or was lost
-                raise RptcalError(f"--scheduler {address}: run {spec['index']} was lost on the "
-                                  f"cluster ({type(exc).__name__}: {exc})".replace("\n", " ")
-                                  ) from None
-            advance(1)
-        return rows
+                results[c] = fut.result()
+            except Exception as exc:   # run_chunk never raises: a worker died or was lost
+                first, last = parts[c][0]["index"], parts[c][-1]["index"]
+                what = f"run {first} was" if first == last else f"runs {first}–{last} were"
+                raise RptcalError(f"--scheduler {address}: {what} lost on the cluster "
+                                  f"({type(exc).__name__}: {exc})".replace("\n", " ")) from None
+            advance(len(parts[c]))
+        return [row for part in results for row in part]  # type: ignore[union-attr]
     finally:
         client.close()
 
@@ -212,7 +361,8 @@ def run_sweep(sweep: Sweep, *, jobs: int | None = None, scheduler: str | None = 
     Returns
     -------
     list of dict
-        One row per run (:func:`run_one`), ordered by ``run``.
+        One row per run (:func:`run_one`), ordered by ``run``; the same rows whichever the
+        scheduler, and as one run at a time (the ``timing.*`` wall times aside).
 
     Raises
     ------
@@ -233,9 +383,9 @@ def run_sweep(sweep: Sweep, *, jobs: int | None = None, scheduler: str | None = 
             rows = _run_dask(specs, scheduler, advance)
         elif jobs == 1 or len(specs) == 1:
             rows = []
-            for s in specs:
-                rows.append(run_one(s))
-                advance(1)
+            for part in chunks(specs, 1):
+                rows.extend(run_chunk(part, BATCH_RUNS))
+                advance(len(part))
         else:
             rows = _run_pool(specs, jobs, advance)
     finally:
