@@ -306,16 +306,21 @@ def _runner_inside(r, lam):
 
 
 @kernel
-def _runner_ch(P, ot, r, lc):
-    """C_h [-] of the lookup part of :func:`runner_coefficients` (``r`` from
-    :func:`usable_range`, ``lc`` from :func:`_runner_inside`)."""
-    al = int(P[ot + T_AXIS_L])      # λ's interval k and its weight u (written out: a kernel
-    k = locate(P, al, lc)            # call that passes P costs more than these lines)
+def _runner_cell(P, ot, r, lc):
+    """The cell of the lookup part of :func:`runner_coefficients` (``r`` from
+    :func:`usable_range`, ``lc`` from :func:`_runner_inside`): λ's weight u in its interval k,
+    the offset j·n_λ + k of node (j, k) in the row-major tables and n_λ."""
+    al = int(P[ot + T_AXIS_L])
+    k = locate(P, al, lc)
     u = (lc - P[int(P[al + A_XS]) + k]) * P[int(P[al + A_INV]) + k]
-    j = r[2]
-    w = r[3]
     nl = int(P[ot + T_NL])
-    c = int(P[ot + T_CH]) + j * nl + k
+    return u, r[2] * nl + k, nl
+
+
+@kernel
+def _bilinear(P, c, u, w, nl):
+    """The bilinear value of the row-major table whose node (j, k) is at ``P[c]``: weight u
+    along λ, w towards line j + 1 (that line is not read at w = 0) [-]."""
     c0 = P[c] + u * (P[c + 1] - P[c])
     if w == 0.0:
         return c0
@@ -324,24 +329,18 @@ def _runner_ch(P, ot, r, lc):
 
 
 @kernel
+def _runner_ch(P, ot, r, lc):
+    """C_h [-] of the lookup part of :func:`runner_coefficients` (see :func:`_runner_cell`)."""
+    u, jk, nl = _runner_cell(P, ot, r, lc)
+    return _bilinear(P, int(P[ot + T_CH]) + jk, u, r[3], nl)
+
+
+@kernel
 def _runner_lookup(P, ot, r, lc):
-    """C_h, η [-]: the lookup part of :func:`runner_coefficients` (``r`` from
-    :func:`usable_range`, ``lc`` from :func:`_runner_inside`)."""
-    al = int(P[ot + T_AXIS_L])      # λ's interval k and its weight u (written out: a kernel
-    k = locate(P, al, lc)            # call that passes P costs more than these lines)
-    u = (lc - P[int(P[al + A_XS]) + k]) * P[int(P[al + A_INV]) + k]
-    j = r[2]
-    w = r[3]
-    nl = int(P[ot + T_NL])
-    c = int(P[ot + T_CH]) + j * nl + k
-    e = int(P[ot + T_ETA]) + j * nl + k
-    c0 = P[c] + u * (P[c + 1] - P[c])
-    e0 = P[e] + u * (P[e + 1] - P[e])
-    if w == 0.0:
-        return c0, e0
-    c1 = P[c + nl] + u * (P[c + nl + 1] - P[c + nl])
-    e1 = P[e + nl] + u * (P[e + nl + 1] - P[e + nl])
-    return c0 + w * (c1 - c0), e0 + w * (e1 - e0)
+    """C_h, η [-]: the lookup part of :func:`runner_coefficients` (see :func:`_runner_cell`)."""
+    u, jk, nl = _runner_cell(P, ot, r, lc)
+    return (_bilinear(P, int(P[ot + T_CH]) + jk, u, r[3], nl),
+            _bilinear(P, int(P[ot + T_ETA]) + jk, u, r[3], nl))
 
 
 @kernel
