@@ -361,3 +361,62 @@ def test_speed_context_in_the_state_is_reused_for_the_same_bits_only(tables):
     assert sc[5][2] == -math.pi and S[3 + SC_PSI] == -math.pi
     assert math.copysign(1.0, S[3 + SC_W2]) == -1.0
     assert speed_context_in(P, S, 3, math.nan, 0.0)[0] != speed_context_in(P, S, 3, 1.0, 0.0)[0]
+
+
+# --- the plant's cached friction cells (rptcal.runtime.plant._friction_cached) ---------------------
+
+@settings(max_examples=60, deadline=None)
+@given(knots=st.lists(st.floats(0.5, 40.0), min_size=2, max_size=9, unique=True),
+       values=st.lists(st.floats(-5.0, 5.0), min_size=9, max_size=9),
+       odd=st.booleans(),
+       walk=st.lists(st.floats(-60.0, 60.0) | st.sampled_from([math.nan, math.inf, -math.inf]),
+                     min_size=1, max_size=40),
+       jitter=st.floats(1e-9, 1e-3))
+def test_cached_friction_cells_are_friction_table_torque_bit_for_bit(knots, values, odd, walk,
+                                                                     jitter):
+    """The cache must never change a number: any sequence of speeds (cell hits, cell changes,
+    the ends that extrapolate, 0, NaN, ±inf, tiny steps as in the RK4 stages) gives exactly what
+    the uncached lookup gives."""
+    from rptcal.integrator import kernel_buffer
+    from rptcal.runtime.correction import friction_table_torque
+    from rptcal.runtime.plant import _friction_cached
+
+    x = np.sort(np.asarray(knots))
+    pack = Pack(1)
+    o = pack_table1d(pack, x, np.asarray(values[:x.size]), "t", odd=odd)
+    P = pack.buffer()
+    S = kernel_buffer(np.zeros(5))
+    speeds = []
+    for w in walk:                      # each speed, then four RK4-like stages next to it
+        speeds += [w, w + jitter, w + jitter, w + 2 * jitter, -w, 0.0]
+    speeds += [float(x[0]), float(x[-1]), float(x[1]), -float(x[0])]   # on the breakpoints
+    for w in speeds:
+        want = friction_table_torque(P, o, w)
+        got = _friction_cached(P, o, S, 0, w)
+        assert (math.isnan(want) and math.isnan(got)) or got == want, (w, got, want)
+
+
+def test_plant_lag_factors_are_the_exact_first_order_lag(truth):
+    """exp(−s/lag) at the three RK4 times of a sample, from pack_plant, against the formula
+    (0 without a lag: the torque is its target at once), and the stage of a derivative call
+    from its time into the sample as RK4 forms it (t0 + Δt/2 − t0 is not exactly Δt/2)."""
+    import dataclasses
+
+    from test_runtime_helpers import truth_plant
+
+    from rptcal.runtime.plant import PL_DECAY, PLANT_BASE, SIM_SIZE, SpeedController, _stage, pack_plant
+
+    dt, lags = 1e-3, (2e-3, 0.0, 5e-4)          # drive 1, drive 2, AF-PMSMs [s]
+    rig = dataclasses.replace(truth_plant(truth), drive_lags=(lags[0], lags[1]),
+                              pmsm_lag=lags[2])
+    pack = Pack(SIM_SIZE)
+    ctl = SpeedController(kp=10.0, ki=100.0, torque_max=200.0)
+    pack_plant(pack, rig, (ctl, ctl), dt)
+    P = pack.buffer()
+    for j, lag in enumerate(lags):
+        for k, s in enumerate((0.0, 0.5 * dt, dt)):
+            want = math.exp(-s / lag) if lag > 0.0 else 0.0
+            assert P[PLANT_BASE + PL_DECAY + 3 * j + k] == pytest.approx(want, rel=1e-15, abs=0)
+    t0 = 12.345
+    for t, k in ((t0, 0), (t0 + 0.5 * dt, 1), (t0 + dt, 2)):
+        assert _stage(P, t - t0) == k
