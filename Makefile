@@ -20,8 +20,12 @@ $(STAMP): pyproject.toml | $(BIN)/python
 
 venv: $(STAMP)
 
+# the tests run in one process per core (pytest-xdist; each test file stays in one process, so its
+# module fixtures are built once); TEST_JOBS=0 runs them all in the pytest process
+TEST_JOBS ?= $(shell $(PYTHON) -c "import os; print(2 if len(os.sched_getaffinity(0)) >= 2 else 0)" 2>/dev/null || echo 0)
+
 test: $(STAMP)
-	OPENBLAS_NUM_THREADS=1 OMP_NUM_THREADS=1 MPLBACKEND=Agg $(BIN)/python -m pytest -q -p no:cacheprovider tests
+	OPENBLAS_NUM_THREADS=1 OMP_NUM_THREADS=1 MPLBACKEND=Agg $(BIN)/python -m pytest -q -p no:cacheprovider -n $(TEST_JOBS) --dist loadfile tests
 
 lint: $(STAMP)
 	$(BIN)/ruff check rptcal tests benchmarks
