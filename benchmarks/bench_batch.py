@@ -34,6 +34,8 @@ import time
 from pathlib import Path
 from statistics import median
 
+from bench_sweep import sources_stamp  # this folder is on sys.path when a benchmark runs
+
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -41,18 +43,6 @@ SCENARIO = ROOT / "datasets" / "scenarios" / "pump.toml"
 PLANT = ROOT / "datasets" / "plant.toml"
 RATIO_TARGET = 5.0             # batch / one at a time, per-run throughput
 REALTIME_TARGET = 5000.0       # batch, × real time per core
-
-
-def sources_stamp() -> str:
-    """A hash of rptcal's Python sources: when another session edits them during the benchmark,
-    processes started later compile other kernels (and the cache folder of the old ones goes), so
-    the timings and even the rows of the variants are not comparable."""
-    import hashlib
-
-    digest = hashlib.sha256()
-    for path in sorted((ROOT / "rptcal").rglob("*.py")):
-        digest.update(path.read_bytes())
-    return digest.hexdigest()[:16]
 
 
 def _step_api(params, n: int, samples: int, repeat: int) -> dict:
