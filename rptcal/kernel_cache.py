@@ -39,6 +39,11 @@ _AOT_LOCK = threading.Lock()
 #: What makes a module a kernel source: it defines kernels (``@kernel``, ``kernel(f)``,
 #: ``rk4_kernel(f)``) or extends numba (``numba.extending``: overloads the kernels call).
 _KERNEL_SOURCE = re.compile(rb"@kernel\b|\bkernel\(|\brk4_kernel\(|\bnumba\.extending\b")
+#: The same patterns as (literal, word boundary before it?, after it?): searched for as literals
+#: (:func:`_is_kernel_source`), as fast as ``in``, where the alternation with ``\b`` is not.
+_KERNEL_WORDS = ((b"@kernel", False, True), (b"kernel(", True, False), (b"rk4_kernel(", True, False),
+                 (b"numba.extending", True, True))
+_WORD = frozenset(b"abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789_")
 #: The kernel machinery (the decorator, the RK4 stepper's source) is a kernel source; this module
 #: is not (it names the folder and builds the ahead-of-time module: see _AOT_BUILD).
 _ALWAYS = ("integrator.py",)
@@ -89,10 +94,7 @@ def kernel_cache_dir() -> str | None:
         sources += [Path(folder) / f for f in files if f.endswith(".py")]
     for path in sorted(sources):
         text = path.read_bytes()
-        # every pattern of _KERNEL_SOURCE contains one of the two words: the cheap test first
-        if path.name in _ALWAYS or (path.name not in _NEVER
-                                    and (b"kernel" in text or b"numba.extending" in text)
-                                    and _KERNEL_SOURCE.search(text)):
+        if path.name in _ALWAYS or (path.name not in _NEVER and _is_kernel_source(text)):
             digest.update(str(path.relative_to(root)).encode() + b"\0" + text)
     name = f"numba-{digest.hexdigest()[:16]}"
     user = os.environ.get("NUMBA_CACHE_DIR", "")
@@ -115,6 +117,23 @@ def kernel_cache_dir() -> str | None:
         break
     _STATE["cache_dir"] = chosen
     return chosen
+
+
+def _is_kernel_source(text: bytes) -> bool:
+    """Whether ``_KERNEL_SOURCE`` matches somewhere in ``text`` (the same answer, some ten times
+    faster on this package's sources: each pattern's literal is found with ``bytes.find`` and
+    its word boundaries checked by hand)."""
+    n = len(text)
+    for literal, before, after in _KERNEL_WORDS:
+        i = text.find(literal)
+        while i >= 0:
+            j = i + len(literal)
+            # \b before a word character: not preceded by one; after one: not followed by one
+            if (not before or i == 0 or text[i - 1] not in _WORD) \
+                    and (not after or j == n or text[j] not in _WORD):
+                return True
+            i = text.find(literal, i + 1)
+    return False
 
 
 def aot_path() -> Path | None:

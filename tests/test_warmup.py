@@ -231,3 +231,36 @@ def test_the_observer_design_from_the_cache_is_the_computed_one():
     fresh = observer._computed(*args)
     for name, value in fresh.items():
         assert getattr(stored, name).tobytes() == value.tobytes(), name
+
+
+# --- which modules name the kernel cache folder (rptcal.kernel_cache._is_kernel_source) ----------
+_SOURCE_PIECES = ["@kernel", "kernel(", "rk4_kernel(", "numba.extending", "numba.extendings", "x", "_",
+                  "9", " ", "(", "\n", ".", "@", "kern", "el", "numba", "extending", "#"]
+
+
+def test_kernel_source_test_is_the_pattern_on_the_package_sources():
+    """The literal search answers as the regular expression on every module of the package (the
+    cache folder's name must not change with the faster test)."""
+    from rptcal.kernel_cache import _KERNEL_SOURCE, _is_kernel_source
+
+    root = Path(__file__).resolve().parents[1] / "rptcal"
+    texts = [p.read_bytes() for p in root.rglob("*.py")]
+    answers = [_is_kernel_source(t) for t in texts]
+    assert answers == [bool(_KERNEL_SOURCE.search(t)) for t in texts]
+    assert 5 < sum(answers) < len(texts)        # both kinds are there
+
+
+def test_kernel_source_test_is_the_pattern_on_any_text():
+    """Random texts made of the patterns' pieces, word characters around them and boundaries:
+    the same answer as the regular expression (a missing or extra boundary check fails here)."""
+    hypothesis = pytest.importorskip("hypothesis")
+    st = hypothesis.strategies
+    from rptcal.kernel_cache import _KERNEL_SOURCE, _is_kernel_source
+
+    @hypothesis.settings(max_examples=400, deadline=None)
+    @hypothesis.given(st.lists(st.sampled_from(_SOURCE_PIECES), max_size=12))
+    def check(pieces):
+        text = "".join(pieces).encode()
+        assert _is_kernel_source(text) == bool(_KERNEL_SOURCE.search(text))
+
+    check()
