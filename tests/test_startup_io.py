@@ -318,3 +318,32 @@ def test_a_command_line_is_parsed_without_pydantic(tmp_path):
     assert res.stdout.split() == ["1", "False", "atexit", "ran"], res.stdout + res.stderr
     assert res.returncode == 1
     assert res.stderr.startswith("error: ") and res.stderr.count("error: ") == 2
+
+
+# --- only the invoked command is built (rptcal.cli.core.invoked_only, issue 18 item 2) ----------
+
+@pytest.mark.parametrize("args", [
+    ["emulate", "B.h5", "-o", "r.parquet"], ["-q", "emulate", "B.h5", "-o", "r.parquet"],
+    ["emulate", "--help"], ["emulate"], ["--debug", "fit-friction", "--help"],
+    ["emulate", "B.h5", "-o", "r.parquet", "--no-such-option"],
+    ["synth", "OUT", "--seed", "abc"], ["bundle", "--help"], ["bundle", "validate", "X.h5"],
+    ["bundle", "nonsense"], ["emulat", "B.h5"], ["--help"], [], ["--version"], ["-q"],
+    ["--bogus", "emulate"], ["warmup", "--help"], ["sweep", "--help"], ["emulate", "--", "x"],
+], ids=lambda a: " ".join(a) or "(none)")
+def test_building_only_the_invoked_command_changes_nothing(tmp_path, monkeypatch, args):
+    """Exit code and output (help texts, usage errors, library errors) are the same as with
+    every command built (the ground truth), and the app's commands are all back afterwards."""
+    from rptcal.cli import app
+    from rptcal.cli.core import invoked_only
+
+    monkeypatch.chdir(tmp_path)
+    before = (list(app.registered_commands), list(app.registered_groups))
+    every = _cli_outcome(args)
+    with invoked_only(app, args):
+        narrowed = len(app.registered_commands) + len(app.registered_groups)
+        only = _cli_outcome(args)
+    assert only == every
+    assert (app.registered_commands, app.registered_groups) == before
+    named = bool(args) and args[0] in ("emulate", "synth", "bundle", "warmup", "sweep") \
+        or args[:1] in (["-q"], ["--debug"]) and len(args) > 1
+    assert narrowed == (1 if named else len(before[0]) + len(before[1]))

@@ -409,13 +409,47 @@ def main() -> None:
     """
     _state["process"] = True
     try:
-        app()
+        with invoked_only(app, sys.argv[1:]):
+            app()
     except KeyboardInterrupt:
         _ignore_sigint()
         print("error: interrupted", file=sys.stderr)
         sys.exit(130)
     finally:
         _spare_final_collection()
+
+
+@contextlib.contextmanager
+def invoked_only(typer_app: typer.Typer, args: list[str]):
+    """Register only the command that ``args`` invoke while the app runs (a process runs one).
+
+    Typer builds the Click command of every registered command (their options and help texts)
+    before it parses the command line: some 30 ms of every process, for commands that will not
+    run. When ``args`` name a command (its name first, after root flags such as ``-q``), the
+    others are left out for the call and put back after it; the invoked command, its help and
+    its errors are the same. Anything else (no command, ``--help`` or ``--version`` first, an
+    unknown name, an option the root does not know) keeps every command, so the top-level help
+    and Click's "No such command" are unchanged.
+    """
+    name = None
+    stop = args.index("--") if "--" in args else len(args)
+    for arg in args[:stop]:
+        if arg in _ROOT_FLAGS:
+            continue
+        if not arg.startswith("-"):
+            name = arg
+        break
+    commands, groups = typer_app.registered_commands, typer_app.registered_groups
+    keep_c = [c for c in commands if c.name == name]
+    keep_g = [g for g in groups if g.name == name]
+    if name is None or len(keep_c) + len(keep_g) != 1:
+        yield
+        return
+    typer_app.registered_commands, typer_app.registered_groups = keep_c, keep_g
+    try:
+        yield
+    finally:
+        typer_app.registered_commands, typer_app.registered_groups = commands, groups
 
 
 def _spare_final_collection() -> None:
