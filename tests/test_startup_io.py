@@ -7,6 +7,7 @@ h5py's object walk for the bundle's tree and its foreign-object check.
 
 from __future__ import annotations
 
+import inspect
 import json
 import struct
 import subprocess
@@ -347,3 +348,27 @@ def test_building_only_the_invoked_command_changes_nothing(tmp_path, monkeypatch
     named = bool(args) and args[0] in ("emulate", "synth", "bundle", "warmup", "sweep") \
         or args[:1] in (["-q"], ["--debug"]) and len(args) > 1
     assert narrowed == (1 if named else len(before[0]) + len(before[1]))
+
+
+# --- packages whose names are imported when asked for (rptcal.lazy) ----------------------------
+
+@pytest.mark.parametrize("package", ["rptcal.tables", "rptcal.dtc", "rptcal.friction", "rptcal.io"])
+def test_a_lazy_package_gives_every_name_from_its_module(package):
+    """Every name of ``__all__`` is the object its defining module has, also after every
+    submodule has been imported (a submodule named like a function must not shadow it), and
+    ``dir()`` lists it; an unknown name is an AttributeError."""
+    import importlib
+    import pkgutil
+
+    pkg = importlib.import_module(package)
+    for info in pkgutil.iter_modules(pkg.__path__):
+        importlib.import_module(f"{package}.{info.name}")
+    for name in pkg.__all__:
+        home = getattr(pkg, "_EXPORTS", {}).get(name)
+        obj = getattr(pkg, name)
+        assert not inspect.ismodule(obj), name
+        if home is not None:
+            assert obj is getattr(importlib.import_module(home), name), name
+        assert name in dir(pkg)
+    with pytest.raises(AttributeError):
+        pkg.no_such_name  # noqa: B018

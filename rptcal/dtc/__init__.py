@@ -30,20 +30,31 @@ direction. A segment *motors* when τ̂·ω ≥ 0 and *generates* otherwise.
 
 from __future__ import annotations
 
-from rptcal.conventions import REFERENCES
-from rptcal.dtc.crossval import DTCFit, fit_dtc
-from rptcal.dtc.inversion import invert_error_map
-from rptcal.dtc.lag import DriveLag, identify_drive_lag
-from rptcal.dtc.lookup import DTCCalibration, DTCErrorMap
-from rptcal.dtc.map import MeasuredErrorMap, build_error_map, cluster_values, interp_linear, torque_error
-from rptcal.plateaus.steps import (
-    DEFAULT_OMEGA_TOL,
-    DEFAULT_SETTLE,
-    DEFAULT_TAU_TOL,
-    SteadySegments,
-    concat_segments,
-    steady_segments,
-)
+from rptcal.lazy import lazy_exports
+
+#: name → the module that defines it (imported when the name is first asked for).
+_EXPORTS = {
+    "REFERENCES": "rptcal.conventions",
+    "DTCFit": "rptcal.dtc.crossval",
+    "fit_dtc": "rptcal.dtc.crossval",
+    "invert_error_map": "rptcal.dtc.inversion",
+    "DriveLag": "rptcal.dtc.lag",
+    "identify_drive_lag": "rptcal.dtc.lag",
+    "DTCCalibration": "rptcal.dtc.lookup",
+    "DTCErrorMap": "rptcal.dtc.lookup",
+    "MeasuredErrorMap": "rptcal.dtc.map",
+    "build_error_map": "rptcal.dtc.map",
+    "cluster_values": "rptcal.dtc.map",
+    "interp_linear": "rptcal.dtc.map",
+    "torque_error": "rptcal.dtc.map",
+    "DEFAULT_OMEGA_TOL": "rptcal.plateaus.steps",
+    "DEFAULT_SETTLE": "rptcal.plateaus.steps",
+    "DEFAULT_TAU_TOL": "rptcal.plateaus.steps",
+    "SteadySegments": "rptcal.plateaus.steps",
+    "concat_segments": "rptcal.plateaus.steps",
+    "steady_segments": "rptcal.plateaus.steps",
+}
+
 
 __all__ = [
     "DEFAULT_SETTLE",
@@ -66,3 +77,5 @@ __all__ = [
     "DriveLag",
     "identify_drive_lag",
 ]
+
+__getattr__, __dir__ = lazy_exports(__name__, _EXPORTS, lambda: globals())

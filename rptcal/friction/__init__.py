@@ -21,23 +21,29 @@ Sign convention (SPEC §1): τ_f is positive when it brakes, i.e. it has the sig
 
 from __future__ import annotations
 
-from rptcal.friction.drivetrain import (
-    DrivetrainFit,
-    DrivetrainFitError,
-    DrivetrainFriction,
-    drivetrain_friction,
-    drivetrain_table,
-)
-from rptcal.friction.fit import (
-    ROBUST_LOSSES,
-    FrictionFit,
-    FrictionPlateaus,
-    fit_linear_friction,
-    friction_plateaus,
-    table_from_plateaus,
-)
-from rptcal.friction.models import FrictionTable, LinearFriction, friction_torque
+from rptcal.lazy import lazy_exports
+
+# bound now: the submodule of the same name would shadow a name looked up lazily
 from rptcal.friction.step_inertia import StepInertia, step_inertia
+
+#: name → the module that defines it (imported when the name is first asked for).
+_EXPORTS = {
+    "DrivetrainFit": "rptcal.friction.drivetrain",
+    "DrivetrainFitError": "rptcal.friction.drivetrain",
+    "DrivetrainFriction": "rptcal.friction.drivetrain",
+    "drivetrain_friction": "rptcal.friction.drivetrain",
+    "drivetrain_table": "rptcal.friction.drivetrain",
+    "ROBUST_LOSSES": "rptcal.friction.fit",
+    "FrictionFit": "rptcal.friction.fit",
+    "FrictionPlateaus": "rptcal.friction.fit",
+    "fit_linear_friction": "rptcal.friction.fit",
+    "friction_plateaus": "rptcal.friction.fit",
+    "table_from_plateaus": "rptcal.friction.fit",
+    "FrictionTable": "rptcal.friction.models",
+    "LinearFriction": "rptcal.friction.models",
+    "friction_torque": "rptcal.friction.models",
+}
+
 
 __all__ = [
     "ROBUST_LOSSES",
@@ -57,3 +63,5 @@ __all__ = [
     "StepInertia",
     "step_inertia",
 ]
+
+__getattr__, __dir__ = lazy_exports(__name__, _EXPORTS, lambda: globals())

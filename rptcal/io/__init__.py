@@ -8,7 +8,7 @@ modules. They are imported when first asked for, so that a module that needs onl
 
 from __future__ import annotations
 
-from importlib import import_module
+from rptcal.lazy import lazy_exports
 
 #: name → the module that defines it.
 _EXPORTS = {
@@ -33,19 +33,4 @@ _EXPORTS = {
 __all__ = list(_EXPORTS)
 
 
-def __getattr__(name: str):
-    module = _EXPORTS.get(name)
-    if module is not None:
-        return getattr(import_module(module), name)
-    if name.startswith("_"):
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    try:  # a submodule not imported yet (rptcal.io.tables after ``import rptcal.io``)
-        return import_module(f"{__name__}.{name}")
-    except ModuleNotFoundError as exc:
-        if exc.name != f"{__name__}.{name}":
-            raise
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}") from None
-
-
-def __dir__() -> list[str]:
-    return sorted([*globals(), *_EXPORTS])
+__getattr__, __dir__ = lazy_exports(__name__, _EXPORTS, lambda: globals())

@@ -43,25 +43,43 @@ Four-quadrant tables (issue #16): WH(x, ψ), WB(x, ψ) per mode and runner over 
 
 from __future__ import annotations
 
-from rptcal.conventions import MODES, RUNNERS
-from rptcal.tables.build import ModeBuild, build_mode_tables, table_set
-from rptcal.tables.fill import empty_line, fill_lines
-from rptcal.tables.four_quadrant import FourQuadrant, FourQuadrantTable
-from rptcal.tables.four_quadrant_build import FourQuadrantBuild, build_four_quadrant, default_axes
-from rptcal.tables.four_quadrant_runs import DirectionPoints, merge_directions
-from rptcal.tables.four_quadrant_set import build_four_quadrant_set
-from rptcal.tables.lines import (
-    DEFAULT_ZETA_TOL,
-    DUPLICATE_RTOL,
-    LINED_FRACTION,
-    MIN_RUNS_PER_LINE,
-    group_zeta_lines,
-    line_tables,
-)
-from rptcal.tables.lookup import QUANTITIES, ModeTables, RunnerTables, Table2D
-from rptcal.tables.points import OperatingPoints, ZetaLine
-from rptcal.tables.resample import auto_zeta_step, nice_step, resample_scattered
-from rptcal.tables.tableset import TableSet
+from rptcal.lazy import lazy_exports
+
+#: name → the module that defines it (imported when the name is first asked for).
+_EXPORTS = {
+    "MODES": "rptcal.conventions",
+    "RUNNERS": "rptcal.conventions",
+    "ModeBuild": "rptcal.tables.build",
+    "build_mode_tables": "rptcal.tables.build",
+    "table_set": "rptcal.tables.build",
+    "empty_line": "rptcal.tables.fill",
+    "fill_lines": "rptcal.tables.fill",
+    "FourQuadrant": "rptcal.tables.four_quadrant",
+    "FourQuadrantTable": "rptcal.tables.four_quadrant",
+    "FourQuadrantBuild": "rptcal.tables.four_quadrant_build",
+    "build_four_quadrant": "rptcal.tables.four_quadrant_build",
+    "default_axes": "rptcal.tables.four_quadrant_build",
+    "DirectionPoints": "rptcal.tables.four_quadrant_runs",
+    "merge_directions": "rptcal.tables.four_quadrant_runs",
+    "build_four_quadrant_set": "rptcal.tables.four_quadrant_set",
+    "DEFAULT_ZETA_TOL": "rptcal.tables.lines",
+    "DUPLICATE_RTOL": "rptcal.tables.lines",
+    "LINED_FRACTION": "rptcal.tables.lines",
+    "MIN_RUNS_PER_LINE": "rptcal.tables.lines",
+    "group_zeta_lines": "rptcal.tables.lines",
+    "line_tables": "rptcal.tables.lines",
+    "QUANTITIES": "rptcal.tables.lookup",
+    "ModeTables": "rptcal.tables.lookup",
+    "RunnerTables": "rptcal.tables.lookup",
+    "Table2D": "rptcal.tables.lookup",
+    "OperatingPoints": "rptcal.tables.points",
+    "ZetaLine": "rptcal.tables.points",
+    "auto_zeta_step": "rptcal.tables.resample",
+    "nice_step": "rptcal.tables.resample",
+    "resample_scattered": "rptcal.tables.resample",
+    "TableSet": "rptcal.tables.tableset",
+}
+
 
 __all__ = [
     "MODES",
@@ -96,3 +114,5 @@ __all__ = [
     "build_four_quadrant",
     "build_four_quadrant_set",
 ]
+
+__getattr__, __dir__ = lazy_exports(__name__, _EXPORTS, lambda: globals())
