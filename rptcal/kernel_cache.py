@@ -44,9 +44,10 @@ _KERNEL_SOURCE = re.compile(rb"@kernel\b|\bkernel\(|\brk4_kernel\(|\bnumba\.exte
 _KERNEL_WORDS = ((b"@kernel", False, True), (b"kernel(", True, False), (b"rk4_kernel(", True, False),
                  (b"numba.extending", True, True))
 _WORD = frozenset(b"abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789_")
-#: The kernel machinery (the decorator, the RK4 stepper's source) is a kernel source; this module
+#: The kernel machinery (the decorator, the RK4 stepper's source) and the slots of the closed-loop
+#: buffers (constants that kernels compile in, no kernel of its own) are kernel sources; this module
 #: is not (it names the folder and builds the ahead-of-time module: see _AOT_BUILD).
-_ALWAYS = ("integrator.py",)
+_ALWAYS = ("integrator.py", "plant_layout.py")
 _NEVER = ("kernel_cache.py",)
 #: The version of :func:`build_aot`'s settings, part of the module's path: raise it when they
 #: change, so that modules built before are not used.
@@ -94,7 +95,7 @@ def kernel_cache_dir() -> str | None:
         sources += [Path(folder) / f for f in files if f.endswith(".py")]
     for path in sorted(sources):
         text = path.read_bytes()
-        if path.name in _ALWAYS or (path.name not in _NEVER and _is_kernel_source(text)):
+        if hashed_source(path.name, text):
             digest.update(str(path.relative_to(root)).encode() + b"\0" + text)
     name = f"numba-{digest.hexdigest()[:16]}"
     user = os.environ.get("NUMBA_CACHE_DIR", "")
@@ -117,6 +118,12 @@ def kernel_cache_dir() -> str | None:
         break
     _STATE["cache_dir"] = chosen
     return chosen
+
+
+def hashed_source(name: str, text: bytes) -> bool:
+    """Whether the module file ``name`` (its file name) with the contents ``text`` is part of the
+    hash that names the kernel cache folder (:func:`kernel_cache_dir`)."""
+    return name in _ALWAYS or (name not in _NEVER and _is_kernel_source(text))
 
 
 def _is_kernel_source(text: bytes) -> bool:

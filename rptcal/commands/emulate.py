@@ -2,10 +2,10 @@
 
 Reads the bundle (SPEC §5) and the scenario (:mod:`rptcal.runtime.scenario`), builds the emulator
 (:class:`rptcal.runtime.emulator.EmulatorParams`), the emulator-rig plant and the hydraulic-setup
-reference model (:mod:`rptcal.runtime.plant`), runs the loop (:func:`rptcal.runtime.simulate.
-simulate`) and writes the run (CSV, Parquet or HDF5 by the suffix of ``-o``) and optionally a
-figure (the Fig. 9 and Fig. 10 analogues). Everything is checked and computed before anything is
-written, so a failed run leaves no file.
+reference model (:mod:`rptcal.runtime.plant_params`), runs the loop
+(:func:`rptcal.runtime.simulate.simulate`) and writes the run (CSV, Parquet or HDF5 by the suffix
+of ``-o``) and optionally a figure (the Fig. 9 and Fig. 10 analogues). Everything is checked and
+computed before anything is written, so a failed run leaves no file.
 """
 
 from __future__ import annotations
@@ -71,7 +71,7 @@ def delivered_torque(bundle, run) -> dict[str, np.ndarray]:
     dict
         ``{"runner1": array, "runner2": array}`` [N·m].
     """
-    from rptcal.runtime.plant import EmulatorRig
+    from rptcal.runtime.plant_params import EmulatorRig
 
     offsets = _measured_offsets(bundle, run)
     plant = None
@@ -129,7 +129,7 @@ def emulate(bundle: str | os.PathLike, *, scenario: str | os.PathLike,
     """
     from rptcal.bundle import load
     from rptcal.runtime.emulator import EmulatorParams
-    from rptcal.runtime.plant import EmulatorRig
+    from rptcal.runtime.plant_params import EmulatorRig
     from rptcal.runtime.scenario import load_scenario
     from rptcal.runtime.simulate import simulate
 

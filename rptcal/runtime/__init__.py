@@ -11,7 +11,9 @@ compiled with numba when it is installed, plain Python otherwise — one code pa
 * :mod:`~rptcal.runtime.emulator` — :class:`Emulator`, the step API;
 * :mod:`~rptcal.runtime.batch` — :class:`EmulatorBatch` (N emulators per kernel call) and the
   batched closed loop of sweeps;
-* :mod:`~rptcal.runtime.plant` — emulator-rig plant and hydraulic-setup reference model;
+* :mod:`~rptcal.runtime.plant` — emulator-rig plant and hydraulic-setup reference model (kernels);
+  :mod:`~rptcal.runtime.plant_params` — their parameter objects; :mod:`~rptcal.runtime.plant_layout`
+  — their slots in the closed-loop buffers and the packers;
 * :mod:`~rptcal.runtime.scenario`, :mod:`~rptcal.runtime.simulate`, :mod:`~rptcal.runtime.run` —
   ``rptcal emulate``: scenario files, the closed loop offline, its result;
 * :mod:`~rptcal.runtime.lookup` — flat parameter buffers and table lookups of the kernels.
@@ -22,7 +24,7 @@ from __future__ import annotations
 from rptcal.runtime.batch import EmulatorBatch
 from rptcal.runtime.conduit import HydraulicSystem
 from rptcal.runtime.emulator import Emulator, EmulatorOptions, EmulatorParams, EmulatorState
-from rptcal.runtime.plant import EmulatorRig, HydraulicSetup, SpeedController
+from rptcal.runtime.plant_params import EmulatorRig, HydraulicSetup, SpeedController
 from rptcal.runtime.run import Run
 from rptcal.runtime.safety import FAULT_LAMBDA, FAULT_NONFINITE, FAULT_OVERSPEED, fault_names
 from rptcal.runtime.scenario import PlantOptions, ProfilePoint, Scenario, load_scenario

@@ -1,6 +1,4 @@
-# Over 600 lines: the two closed-loop models (emulator rig, hydraulic setup) share their buffer layout,
-# PI controllers, encoder model and integrator calls; split, the slots would leave the code that reads them.
-"""Models for closed-loop tests: the emulator-rig plant and the hydraulic-setup reference.
+"""The closed-loop models' kernels: the emulator-rig plant and the hydraulic-setup reference.
 
 ``rptcal emulate`` (SPEC §6) runs a test case offline twice, under the same speed references and
 the same AF-PMSM speed controllers:
@@ -36,26 +34,116 @@ rejection). After the release (``release_at``) τ_m = 0 in both setups and τ_h 
 emulator zeroes its own τ_h), so both drivetrains coast down under friction alone (paper §5).
 
 Both models advance with the project's one integrator (:func:`rptcal.integrator.rk4_kernel`) at
-the emulator's sample time; all per-step functions are kernels.
+the emulator's sample time; all per-step functions are kernels, and they are what this module
+defines. The slots of the buffers they work on and the packers that fill them are in
+:mod:`rptcal.runtime.plant_layout`, the parameter objects (:class:`EmulatorRig`,
+:class:`HydraulicSetup`, :class:`SpeedController`, :class:`Cogging`) in
+:mod:`rptcal.runtime.plant_params`; both are re-exported here.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
-import numpy as np
-
-from rptcal.dtc import DTCErrorMap
-from rptcal.errors import BundleError, InputError
-from rptcal.friction import FrictionTable, LinearFriction
 from rptcal.integrator import kernel, rk4_kernel
-from rptcal.interp import interp_linear
 from rptcal.runtime.conduit import C_INERTANCE, C_WATER_INERTIA, CON_BASE, head_loss, quasi_static_flow
 from rptcal.runtime.correction import friction_table_torque, linear_friction
-from rptcal.runtime.lookup import A_N, A_XS, Pack, locate, lookup2d_odd, pack_table2d
+from rptcal.runtime.lookup import A_N, A_XS, locate, lookup2d_odd
+from rptcal.runtime.plant_layout import (
+    PL_AIRGAP,
+    PL_COG1,
+    PL_DECAY,
+    PL_DT,
+    PL_ERR1,
+    PL_ERR2,
+    PL_FP1,
+    PL_IM1,
+    PL_IM2,
+    PL_J1,
+    PL_JIM1,
+    PL_KI1,
+    PL_KI2,
+    PL_KP1,
+    PL_KP2,
+    PL_NOISE,
+    PL_OFF1,
+    PL_QUANTUM,
+    PL_TMAX1,
+    PL_TMAX2,
+    PLANT_BASE,
+    PS_BASE,
+    PS_C1,
+    PS_C2,
+    PS_CELL,
+    PS_I1,
+    PS_RELEASED,
+    PS_RNG,
+    PS_SCR,
+    PS_SH1,
+    PS_T0,
+    PS_TM1,
+    PS_TM2,
+    PS_TMA1,
+    PS_TMA2,
+    PS_TRIPPED,
+    PS_TS1,
+    PS_TS2,
+    PS_TT1,
+    PS_TT2,
+    PS_WM1,
+    PS_X,
+    REF_BASE,
+    RF_ALPHA1,
+    RF_ALPHA2,
+    RF_BETA1,
+    RF_BETA2,
+    RF_J1,
+    RF_J2,
+    RS_BASE,
+    RS_C1,
+    RS_I1,
+    RS_QGUESS,
+    RS_RELEASED,
+    RS_SCR,
+    RS_T0,
+    RS_TH1,
+    RS_TH2,
+    RS_TM1,
+    RS_TM2,
+    RS_TMA1,
+    RS_TMA2,
+    RS_TRIPPED,
+    RS_WM1,
+    RS_X,
+    SIM_SIZE,
+    STATE_SIZE,
+    pack_plant,
+    pack_reference,
+)
+
+# the slots the kernels do not read, re-exported (importers of this module name them)
+from rptcal.runtime.plant_layout import PL_COG2 as PL_COG2
+from rptcal.runtime.plant_layout import PL_FP2 as PL_FP2
+from rptcal.runtime.plant_layout import PL_HAVE as PL_HAVE
+from rptcal.runtime.plant_layout import PL_J2 as PL_J2
+from rptcal.runtime.plant_layout import PL_JIM2 as PL_JIM2
+from rptcal.runtime.plant_layout import PL_LAG1 as PL_LAG1
+from rptcal.runtime.plant_layout import PL_LAG2 as PL_LAG2
+from rptcal.runtime.plant_layout import PL_OFF2 as PL_OFF2
+from rptcal.runtime.plant_layout import PL_PMSM_LAG as PL_PMSM_LAG
+from rptcal.runtime.plant_layout import PL_SEED as PL_SEED
+from rptcal.runtime.plant_layout import PLANT_SIZE as PLANT_SIZE
+from rptcal.runtime.plant_layout import PS_I2 as PS_I2
+from rptcal.runtime.plant_layout import PS_SH2 as PS_SH2
+from rptcal.runtime.plant_layout import PS_SIZE as PS_SIZE
+from rptcal.runtime.plant_layout import PS_WM2 as PS_WM2
+from rptcal.runtime.plant_layout import REF_SIZE as REF_SIZE
+from rptcal.runtime.plant_layout import RS_C2 as RS_C2
+from rptcal.runtime.plant_layout import RS_I2 as RS_I2
+from rptcal.runtime.plant_layout import RS_SIZE as RS_SIZE
+from rptcal.runtime.plant_layout import RS_WM2 as RS_WM2
+from rptcal.runtime.plant_params import Cogging, EmulatorRig, HydraulicSetup, SpeedController
 from rptcal.runtime.rpt import R_TURBINE, RPT_BASE, operating_point
-from rptcal.runtime.step import EMULATOR_SIZE, ES_SIZE, _friction_table
 
 __all__ = [
     "SpeedController",
@@ -80,408 +168,6 @@ __all__ = [
     "plant_angles",
     "Cogging",
 ]
-
-# --- parameter blocks -----------------------------------------------------------------------------
-PLANT_BASE = EMULATOR_SIZE
-PL_J1 = 0            # J_b [kg·m²]
-PL_J2 = 1
-PL_FP1 = 2           # offsets of the AF-PMSM friction tables
-PL_FP2 = 3
-PL_ERR1 = 4          # offsets of the DTC error maps (−1: none)
-PL_ERR2 = 5
-PL_IM1 = 6           # offsets of the IM friction tables (−1: none; used without an error map)
-PL_IM2 = 7
-PL_LAG1 = 8          # drive torque lag [s]
-PL_LAG2 = 9
-PL_QUANTUM = 10      # encoder angle quantum [rad] (0: exact speed)
-PL_KP1 = 11          # PI gains [N·m·s/rad], [N·m/rad] and torque limit [N·m] of each AF-PMSM
-PL_KI1 = 12
-PL_TMAX1 = 13
-PL_KP2 = 14
-PL_KI2 = 15
-PL_TMAX2 = 16
-PL_DT = 17           # sample time [s]
-PL_JIM1 = 18         # inertia on the IM side of the torque sensor (0: unknown) [kg·m²]
-PL_JIM2 = 19
-PL_AIRGAP = 20       # 1: the error maps are air-gap errors e (τ_air = τ̂ + e), IM friction apart
-PL_COG1 = 21         # cogging of AF-PMSM 1: amplitude [N·m], periods per rev [-], phase [rad]
-PL_COG2 = 24
-PL_PMSM_LAG = 27     # torque lag of the AF-PMSM drives (both setups) [s]
-PL_NOISE = 28        # shaft-torque sensor noise, std [N·m]
-PL_OFF1 = 29         # shaft-torque sensor zero offsets [N·m]
-PL_OFF2 = 30
-PL_HAVE = 31         # what the emulator is given (bits of rptcal.runtime.emulator.HAVE_*)
-PL_SEED = 32         # seed of the sensor-noise generator
-PL_DECAY = 33        # lag factors exp(−s/lag) at s = 0, Δt/2, Δt of drive 1, drive 2, AF-PMSMs
-PLANT_SIZE = 48
-
-REF_BASE = PLANT_BASE + PLANT_SIZE
-RF_J1 = 0            # J_a [kg·m²]
-RF_J2 = 1
-RF_ALPHA1 = 2        # eq. (10) α [N·m·s], β [N·m]
-RF_BETA1 = 3
-RF_ALPHA2 = 4
-RF_BETA2 = 5
-REF_SIZE = 8
-#: Fixed size of a closed-loop parameter buffer (hydraulics, emulator, plant, reference).
-SIM_SIZE = REF_BASE + REF_SIZE
-
-# --- state blocks (after the emulator's state) ------------------------------------------------------
-PS_BASE = ES_SIZE
-PS_X = 0             # [θ1, ω1, θ2, ω2]
-PS_SCR = 4           # 20 scratch slots
-PS_T0 = 24           # start of the current sample [s]
-PS_TS1 = 25          # sensor torque at the start of the sample [N·m]
-PS_TS2 = 26
-PS_TT1 = 27          # its target (steady drive response) over the sample [N·m]
-PS_TT2 = 28
-PS_TM1 = 29          # AF-PMSM torque over the sample [N·m]
-PS_TM2 = 30
-PS_I1 = 31           # PI integrators [N·m]
-PS_I2 = 32
-PS_C1 = 33           # encoder counts at the previous sample
-PS_C2 = 34
-PS_WM1 = 35          # measured speeds [rad/s]
-PS_WM2 = 36
-PS_RELEASED = 37
-PS_TMA1 = 38         # AF-PMSM torque acting at the start of the sample (its lag) [N·m]
-PS_TMA2 = 39
-PS_RNG = 40          # state of the sensor-noise generator
-PS_SH1 = 41          # shaft-torque sensor readings now [N·m]
-PS_SH2 = 42
-PS_TRIPPED = 43      # 1: the AF-PMSM torques are zero (a trip), the water keeps acting
-PS_CELL = 44         # the cells last used in the friction tables: AF-PMSM 1, 2, IM 1, 2 (5 each)
-PS_SIZE = 64
-
-RS_BASE = PS_BASE + PS_SIZE
-RS_X = 0             # [θ1, ω1, θ2, ω2, Q]
-RS_SCR = 5           # 25 scratch slots
-RS_TM1 = 30
-RS_TM2 = 31
-RS_I1 = 32
-RS_I2 = 33
-RS_C1 = 34
-RS_C2 = 35
-RS_WM1 = 36
-RS_WM2 = 37
-RS_RELEASED = 38
-RS_QGUESS = 39       # warm start of the quasi-static solve [m³/s]
-RS_TMA1 = 40         # AF-PMSM torque acting at the start of the sample [N·m]
-RS_TMA2 = 41
-RS_T0 = 42           # start of the current sample [s]
-RS_TRIPPED = 43      # 1: the AF-PMSM torques are zero (a trip), τ_h keeps acting
-RS_TH1 = 44          # τ_h1, τ_h2 at the start of the last sample (its first RK4 stage) [N·m]
-RS_TH2 = 45
-RS_SIZE = 48
-#: Size of a closed-loop state buffer (emulator, plant, reference).
-STATE_SIZE = RS_BASE + RS_SIZE
-
-
-# --- parameter objects -------------------------------------------------------------------------------
-
-@dataclass(frozen=True)
-class SpeedController:
-    """An AF-PMSM in speed control: PI with clamping anti-windup and a torque limit.
-
-    Parameters
-    ----------
-    kp : float
-        Proportional gain, ≥ 0 [N·m·s/rad].
-    ki : float
-        Integral gain, ≥ 0 [N·m/rad].
-    torque_max : float
-        |τ_m| limit, > 0 [N·m].
-    """
-
-    kp: float
-    ki: float
-    torque_max: float
-
-    def __post_init__(self) -> None:
-        for name in ("kp", "ki"):
-            v = getattr(self, name)
-            if not (math.isfinite(v) and v >= 0.0):
-                raise InputError(f"speed controller: {name} = {v!r} must be a finite number ≥ 0")
-        if not (math.isfinite(self.torque_max) and self.torque_max > 0.0):
-            raise InputError(f"speed controller: torque_max = {self.torque_max!r} must be > 0 N·m")
-
-
-def _filled_error_map(node, where: str) -> DTCErrorMap:
-    """The bundle's measured error map with unmeasured (NaN) cells filled along the torque axis.
-
-    Each speed column is linearly inter- and extrapolated over its measured setpoints (columns
-    with fewer than two take the nearest column that has them).
-    """
-    d = node.datasets
-    omega = np.asarray(d["omega_meas"], dtype=float)
-    tau = np.asarray(d["tau_set_meas"], dtype=float)
-    err = np.array(d["error"], dtype=float)
-    good = [j for j in range(omega.size) if np.isfinite(err[:, j]).sum() >= 2]
-    if not good:
-        raise BundleError(f"{where}: the DTC error map has no speed with two measured setpoints")
-    filled = np.empty_like(err)
-    for j in range(omega.size):
-        src = j if j in good else min(good, key=lambda g: abs(omega[g] - omega[j]))
-        col = err[:, src]
-        fin = np.isfinite(col)
-        filled[:, j] = interp_linear(tau, tau[fin], col[fin])
-    return DTCErrorMap(omega, tau, filled)
-
-
-@dataclass(frozen=True)
-class Cogging:
-    """Cogging torque of an AF-PMSM, ``A·sin(N·θ + φ)``, positive when braking.
-
-    Parameters
-    ----------
-    amplitude : float
-        A, ≥ 0 [N·m].
-    periods_per_rev : float
-        N, ≥ 0 [-].
-    phase : float
-        φ [rad].
-    """
-
-    amplitude: float = 0.0
-    periods_per_rev: float = 0.0
-    phase: float = 0.0
-
-
-@dataclass(frozen=True)
-class EmulatorRig:
-    """The emulator-rig plant (see the module notes).
-
-    Parameters
-    ----------
-    J_b : (float, float)
-        Drivetrain inertia [kg·m²].
-    friction_pmsm : (FrictionTable, FrictionTable)
-        Friction beyond the torque sensor (the AF-PMSM) [N·m] over ω [rad/s].
-    error_map : (DTCErrorMap or None, DTCErrorMap or None)
-        The drive's torque error: with ``error_reference = "sensor"`` the measured
-        ε(τ̂, ω) = τ − τ̂ at the sensor (the bundle's map, which includes the IM friction); with
-        ``"airgap"`` the true estimator error e(τ̂, ω) = τ_air − τ̂ of the air-gap torque.
-    friction_im : (FrictionTable or None, FrictionTable or None)
-        IM friction: subtracted from the air-gap torque with ``"airgap"``; with ``"sensor"``
-        used only without an error map (then τ = τ̂ − τ_f,IM).
-    drive_lag : float
-        Time constant of the drives' torque response, ≥ 0 [s] (``drive_lags`` overrides it per
-        drive).
-    J_im : (float or None, float or None)
-        Inertia on the IM side of the torque sensor (None: unknown; the sensor then reads the
-        lagged drive torque) [kg·m²].
-    error_reference : {"sensor", "airgap"}
-        What ``error_map`` is relative to (see above).
-    cogging : (Cogging, Cogging)
-        Cogging of each AF-PMSM.
-    pmsm_lag : float
-        Torque (current-loop) lag of the AF-PMSM drives, both setups, ≥ 0 [s].
-    shaft_noise : float
-        Standard deviation of the torque sensors' white noise, ≥ 0 [N·m].
-    shaft_offset : (float, float)
-        Zero offsets of the torque sensors [N·m].
-    drive_lags : (float or None, float or None)
-        Per-drive torque lag (None: ``drive_lag``) [s].
-    encoder_ppr : int or None
-        Encoder pulses per revolution of both setups' AF-PMSMs (None: the scenario's
-        ``plant.encoder_ppr``).
-    hydraulic : HydraulicSetup or None
-        The true hydraulic setup, the reference the emulation must follow (None: the bundle's
-        J_a, τ_fa).
-    source : str
-        Where the plant came from (``"bundle"`` or the plant file), for the output.
-    seed : int
-        Seed of the sensor-noise generator.
-    """
-
-    J_b: tuple[float, float]
-    friction_pmsm: tuple[FrictionTable, FrictionTable]
-    error_map: tuple[DTCErrorMap | None, DTCErrorMap | None] = (None, None)
-    friction_im: tuple[FrictionTable | None, FrictionTable | None] = (None, None)
-    drive_lag: float = 3e-3
-    J_im: tuple[float | None, float | None] = (None, None)
-    error_reference: str = "sensor"
-    cogging: tuple[Cogging, Cogging] = (Cogging(), Cogging())
-    pmsm_lag: float = 0.0
-    shaft_noise: float = 0.0
-    shaft_offset: tuple[float, float] = (0.0, 0.0)
-    drive_lags: tuple[float | None, float | None] = (None, None)
-    encoder_ppr: int | None = None
-    hydraulic: HydraulicSetup | None = None
-    source: str = "bundle"
-    seed: int = 0
-
-    def __post_init__(self) -> None:
-        for i, j in enumerate(self.J_b):
-            if not (math.isfinite(j) and j > 0.0):
-                raise InputError(f"emulator rig: J_b of runner{i + 1} = {j!r} must be > 0 kg·m²")
-        for i, j in enumerate(self.J_im):
-            if j is not None and not (math.isfinite(j) and 0.0 < j < self.J_b[i]):
-                raise InputError(f"emulator rig: J_im of runner{i + 1} = {j!r} must be in "
-                                 f"(0, J_b = {self.J_b[i]:g}) kg·m²")
-        for name, v in (("drive_lag", self.drive_lag), ("pmsm_lag", self.pmsm_lag),
-                        ("shaft_noise", self.shaft_noise)):
-            if not (math.isfinite(v) and v >= 0.0):
-                raise InputError(f"emulator rig: {name} = {v!r} must be a finite number ≥ 0")
-        for i, v in enumerate(self.drive_lags):
-            if v is not None and not (math.isfinite(v) and v >= 0.0):
-                raise InputError(f"emulator rig: drive_lag of runner{i + 1} = {v!r} must be ≥ 0 s")
-        if self.error_reference not in ("sensor", "airgap"):
-            raise InputError(f"emulator rig: error_reference = {self.error_reference!r}, "
-                             "expected 'sensor' or 'airgap'")
-
-    def lag(self, index: int) -> float:
-        """The torque lag of drive ``index`` (0 or 1) [s]."""
-        v = self.drive_lags[index]
-        return float(self.drive_lag if v is None else v)
-
-    @classmethod
-    def from_bundle(cls, bundle, drive_lag: float = 3e-3) -> EmulatorRig:
-        """The plant from a bundle: J_b, the AF-PMSM (and IM) friction, the measured error map.
-
-        A plant made of the bundle under test hides every calibration error (the emulator's
-        corrections cancel its own parameters by construction); ``rptcal emulate --plant``
-        (:mod:`rptcal.runtime.plant_file`) gives an independent one.
-
-        Parameters
-        ----------
-        bundle : rptcal.bundle.Bundle
-            A loaded bundle.
-        drive_lag : float
-            Drive torque lag [s] (the bundle's identified lag, ``/dtc/runner{i}`` attribute
-            ``drive_lag``, is used where present).
-
-        Raises
-        ------
-        BundleError
-            A group the plant needs is missing (named in the message).
-        """
-        from rptcal.bundle.layout import friction_group, inertia_group
-
-        where = str(bundle.path)
-        J, fp, em, fi, lags, jim = [], [], [], [], [], []
-        for i in (1, 2):
-            gj = bundle.inertia["emulator"].get(i)
-            if gj is None or "J" not in gj.attrs:
-                raise BundleError(f"{where}: no {inertia_group('emulator', i)} attribute 'J' (the "
-                                  "plant needs J_b)")
-            J.append(float(gj.attrs["J"]))
-            gf = bundle.friction["emulator"].get(i)
-            if gf is None:
-                raise BundleError(f"{where}: no group {friction_group('emulator', i)} (the plant "
-                                  "needs the AF-PMSM friction)")
-            if gf.has_table("pmsm"):
-                fp.append(gf.table("pmsm"))
-            elif gf.eq9 == "pmsm" and "omega_fb" in gf.datasets:
-                fp.append(gf.table("fb"))
-            else:
-                raise BundleError(f"{where}: {gf.path} has no 'omega_pmsm', 'tau_pmsm' (the plant "
-                                  "needs the AF-PMSM friction table)")
-            fi.append(gf.table("im") if gf.has_table("im") else None)
-            j_im = gf.attrs.get("J_im")
-            jim.append(float(j_im) if j_im is not None and 0.0 < float(j_im) < J[-1] else None)
-            gd = bundle.dtc.get(i)
-            lag = None
-            if gd is not None and "error" in gd.datasets:
-                em.append(_filled_error_map(gd.node, f"{where}: {gd.path}"))
-                value = gd.attrs.get("drive_lag")
-                lag = float(value) if value is not None and math.isfinite(float(value)) else None
-            else:
-                em.append(None)
-            lags.append(lag)
-        return cls(J_b=tuple(J), friction_pmsm=tuple(fp), error_map=tuple(em),
-                   friction_im=tuple(fi), drive_lag=float(drive_lag), drive_lags=tuple(lags),
-                   J_im=tuple(jim), source="bundle")
-
-
-@dataclass(frozen=True)
-class HydraulicSetup:
-    """The hydraulic-setup reference model's drivetrains (eq. 7, 10).
-
-    Parameters
-    ----------
-    J_a : (float, float)
-        Inertia [kg·m²].
-    friction_a : (LinearFriction, LinearFriction)
-        τ_fa, eq. (10).
-    """
-
-    J_a: tuple[float, float]
-    friction_a: tuple[LinearFriction, LinearFriction]
-
-
-# --- packing -------------------------------------------------------------------------------------------
-
-def pack_plant(pack: Pack, rig: EmulatorRig, controllers: tuple[SpeedController, SpeedController],
-               dt: float, encoder_ppr: int = 0, have: int = 0) -> None:
-    """Fill the plant block (at :data:`PLANT_BASE`).
-
-    Parameters
-    ----------
-    pack : Pack
-        Buffer with at least :data:`SIM_SIZE` fixed slots.
-    rig : EmulatorRig
-        The plant.
-    controllers : (SpeedController, SpeedController)
-        The AF-PMSM speed controllers (used by both setups).
-    dt : float
-        Sample time [s].
-    encoder_ppr : int
-        Encoder pulses per revolution (quadrature: 4·ppr counts); 0 for exact speeds.
-    have : int
-        Which measurements besides the speeds the loop passes to the emulator (bits
-        ``HAVE_*`` of :mod:`rptcal.runtime.emulator`).
-    """
-    b = PLANT_BASE
-    pack.set(b + PL_DT, dt)
-    pack.set(b + PL_J1, rig.J_b[0])
-    pack.set(b + PL_J2, rig.J_b[1])
-    for i, (sp, se, si) in enumerate(((PL_FP1, PL_ERR1, PL_IM1), (PL_FP2, PL_ERR2, PL_IM2))):
-        r = f"runner{i + 1}"
-        pack.set(b + sp, _friction_table(pack, rig.friction_pmsm[i], f"{r} AF-PMSM friction"))
-        emap = rig.error_map[i]
-        pack.set(b + se, -1.0 if emap is None else
-                 pack_table2d(pack, emap.tau_set_meas, emap.omega_meas, emap.error,
-                              f"{r} DTC error map", odd=bool(np.min(emap.omega_meas) >= 0.0)))
-        im = rig.friction_im[i]
-        pack.set(b + si, -1.0 if im is None else _friction_table(pack, im, f"{r} IM friction"))
-    pack.set(b + PL_LAG1, rig.lag(0))
-    pack.set(b + PL_LAG2, rig.lag(1))
-    if encoder_ppr < 0:
-        raise InputError(f"encoder_ppr = {encoder_ppr!r}: must be ≥ 0")
-    pack.set(b + PL_QUANTUM, 2.0 * math.pi / (4.0 * encoder_ppr) if encoder_ppr else 0.0)
-    for (kp, ki, tm), c in zip(((PL_KP1, PL_KI1, PL_TMAX1), (PL_KP2, PL_KI2, PL_TMAX2)),
-                               controllers, strict=True):
-        pack.set(b + kp, c.kp)
-        pack.set(b + ki, c.ki)
-        pack.set(b + tm, c.torque_max)
-    pack.set(b + PL_JIM1, rig.J_im[0] or 0.0)
-    pack.set(b + PL_JIM2, rig.J_im[1] or 0.0)
-    pack.set(b + PL_AIRGAP, 1.0 if rig.error_reference == "airgap" else 0.0)
-    for slot, cog in ((PL_COG1, rig.cogging[0]), (PL_COG2, rig.cogging[1])):
-        pack.set(b + slot, cog.amplitude)
-        pack.set(b + slot + 1, cog.periods_per_rev)
-        pack.set(b + slot + 2, cog.phase)
-    pack.set(b + PL_PMSM_LAG, rig.pmsm_lag)
-    pack.set(b + PL_NOISE, rig.shaft_noise)
-    pack.set(b + PL_OFF1, rig.shaft_offset[0])
-    pack.set(b + PL_OFF2, rig.shaft_offset[1])
-    pack.set(b + PL_HAVE, float(have))
-    pack.set(b + PL_SEED, float(1 + (int(rig.seed) % 2147483645)))
-    for j, lag in enumerate((rig.lag(0), rig.lag(1), rig.pmsm_lag)):
-        for k, s in enumerate((0.0, 0.5 * dt, dt)):
-            pack.set(b + PL_DECAY + 3 * j + k, math.exp(-s / lag) if lag > 0.0 else 0.0)
-
-
-def pack_reference(pack: Pack, setup: HydraulicSetup) -> None:
-    """Fill the reference block (at :data:`REF_BASE`)."""
-    b = REF_BASE
-    pack.set(b + RF_J1, setup.J_a[0])
-    pack.set(b + RF_J2, setup.J_a[1])
-    pack.set(b + RF_ALPHA1, setup.friction_a[0].alpha)
-    pack.set(b + RF_BETA1, setup.friction_a[0].beta)
-    pack.set(b + RF_ALPHA2, setup.friction_a[1].alpha)
-    pack.set(b + RF_BETA2, setup.friction_a[1].beta)
 
 
 # --- kernels ---------------------------------------------------------------------------------------------

@@ -88,7 +88,7 @@ from rptcal.io.config import (
     whole,
 )
 from rptcal.runtime.emulator import EmulatorOptions
-from rptcal.runtime.plant import SpeedController
+from rptcal.runtime.plant_params import SpeedController
 
 __all__ = ["ProfilePoint", "PlantOptions", "EmulatorSettings", "Excitation", "Scenario",
            "load_scenario", "INTERPS"]

@@ -36,6 +36,17 @@ from rptcal.runtime.correction import friction_table_torque, linear_friction
 from rptcal.runtime.lookup import Pack
 from rptcal.runtime.params import EmulatorParams
 from rptcal.runtime.plant import (
+    _rig_torques,
+    drive_response,
+    plant_advance,
+    plant_angles,
+    plant_control,
+    plant_measure,
+    reference_advance,
+    reference_control,
+    reference_measure,
+)
+from rptcal.runtime.plant_layout import (
     PL_DT,
     PL_ERR1,
     PL_ERR2,
@@ -90,20 +101,10 @@ from rptcal.runtime.plant import (
     RS_X,
     SIM_SIZE,
     STATE_SIZE,
-    EmulatorRig,
-    HydraulicSetup,
-    _rig_torques,
-    drive_response,
     pack_plant,
     pack_reference,
-    plant_advance,
-    plant_angles,
-    plant_control,
-    plant_measure,
-    reference_advance,
-    reference_control,
-    reference_measure,
 )
+from rptcal.runtime.plant_params import EmulatorRig, HydraulicSetup
 from rptcal.runtime.rpt import _flow_limits, operating_point
 from rptcal.runtime.run import RUN_COLUMNS, Run
 from rptcal.runtime.scenario import Scenario

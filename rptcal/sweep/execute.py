@@ -190,7 +190,7 @@ def _inputs(spec: Mapping[str, Any]):
     """The scenario, the emulator's parameters and the plant of a run (cached per worker)."""
     from rptcal.bundle import load
     from rptcal.runtime.emulator import EmulatorParams
-    from rptcal.runtime.plant import EmulatorRig, HydraulicSetup
+    from rptcal.runtime.plant_params import EmulatorRig, HydraulicSetup
     from rptcal.runtime.scenario import scenario_from_dict
 
     bundle_path = spec["bundle"]

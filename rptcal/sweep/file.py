@@ -66,7 +66,7 @@ def scenario_keys(n_profile: int = 0) -> tuple[str, ...]:
     -------
     tuple of str
     """
-    from rptcal.runtime.plant import SpeedController
+    from rptcal.runtime.plant_params import SpeedController
     from rptcal.runtime.scenario import EmulatorSettings, Excitation, PlantOptions
 
     keys = ["mode", "fallhead", "duration", "dt", "release_at", "interp"]
