@@ -3,7 +3,7 @@
 The one numpy implementation of "interpolate linearly between breakpoints, continue the first and
 last segment beyond the ends" of rptcal: the NaN fill of the C_h/η tables outside the stability
 limits (:func:`rptcal.tables.fill_lines`), the DTC maps (:mod:`rptcal.dtc`) and the plant's filled
-error map (:mod:`rptcal.runtime.plant`). The per-step kernels of the runtime have their own
+error map (:mod:`rptcal.runtime.plant_params`). The per-step kernels of the runtime have their own
 (compiled) form on flat buffers, :func:`rptcal.runtime.lookup.lookup1d`.
 
 Unlike :func:`numpy.interp`, which holds the end values constant beyond the ends, this continues

@@ -115,7 +115,7 @@ def _array(where: str, key: str, value: Any, ndim: int) -> np.ndarray:
 
 def _runner(where: str, name: str, raw: Mapping):
     from rptcal.dtc import DTCErrorMap
-    from rptcal.runtime.plant import Cogging
+    from rptcal.runtime.plant_params import Cogging
 
     reject_unknown(where, name, raw.keys(), _RUNNER)
     j_im = number(where, f"{name}.J_im", require(where, raw, "J_im", name), 0.0, 1e3,
@@ -170,7 +170,7 @@ def plant_from_dict(data: Mapping[str, Any], source: str = "<plant>"):
 
     Returns
     -------
-    rptcal.runtime.plant.EmulatorRig
+    rptcal.runtime.plant_params.EmulatorRig
 
     Raises
     ------
@@ -178,7 +178,7 @@ def plant_from_dict(data: Mapping[str, Any], source: str = "<plant>"):
         Unknown or missing key, wrong type or range; one line naming the file and the key.
     """
     from rptcal.friction import LinearFriction
-    from rptcal.runtime.plant import EmulatorRig, HydraulicSetup
+    from rptcal.runtime.plant_params import EmulatorRig, HydraulicSetup
 
     w = source
     reject_unknown(w, "", data.keys(), _TOP)
@@ -312,7 +312,7 @@ def load_plant(path: str | os.PathLike):
 
     Returns
     -------
-    rptcal.runtime.plant.EmulatorRig
+    rptcal.runtime.plant_params.EmulatorRig
 
     Raises
     ------

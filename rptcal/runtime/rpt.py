@@ -37,6 +37,10 @@ speeds, and the plain kernels (same signatures and results as ever) compute it a
 one implementation, the same operations in the same order, so the same bits. The emulator keeps
 the step's context in its state buffer (:func:`store_speed_context`, :func:`speed_context_in`),
 where the RK4 stages of the water column read it.
+
+Over 600 lines: the QSS model and its speed context are one set of kernels that call each other
+both ways (the context needs the tables' usable λ ranges, the plain model kernels compute the
+context and call the ``*_at`` ones); in two modules each would import the other.
 """
 
 from __future__ import annotations
