@@ -113,8 +113,8 @@ class Kernel:
 
     On its first call the kernel binds to its implementation: the function of the ahead-of-time
     compiled module (:func:`rptcal.kernel_cache.aot_function`) when that module is in the kernel
-    cache and exports it, else the numba dispatcher (``njit(cache=True, nogil=True)``, made then;
-    :attr:`dispatcher`). Later calls go straight to it. Other kernels that call this one are
+    cache and exports it, else the numba dispatcher (``njit(cache=True, nogil=True,
+    _nrt=False)``, made then; :attr:`dispatcher`). Later calls go straight to it. Other kernels that call this one are
     compiled against the dispatcher (numba types the object by ``_numba_type_``), so the code is
     the same whichever way a kernel is reached. Each kernel has its own subclass (that is where
     the bound implementation lives).
@@ -185,7 +185,7 @@ def _bind(cls):
 
 
 def _jit(fn):
-    """``njit(cache=True, nogil=True)(fn)`` with the cache in the kernel folder (or ``fn``)."""
+    """``njit(cache=True, nogil=True, _nrt=False)(fn)`` with the cache in the kernel folder (or ``fn``)."""
     njit = _numba_njit()
     if njit is None:
         return fn
@@ -199,8 +199,12 @@ def _jit(fn):
         if cache_dir is not None:
             config.CACHE_DIR = cache_dir     # read once, when the dispatcher is made
         try:
-            # no writable cache folder: compile in memory (numba would refuse cache=True)
-            return njit(cache=cache_dir is not None, nogil=True)(fn)
+            # no writable cache folder: compile in memory (numba would refuse cache=True).
+            # _nrt=False: kernels allocate nothing (they index flat buffers), so numba's
+            # reference counting of the buffers passed from kernel to kernel — two atomic
+            # operations per buffer and call, a fifth of the closed loop's time — is left out;
+            # a kernel that allocated would fail to compile, not run unsafely
+            return njit(cache=cache_dir is not None, nogil=True, _nrt=False)(fn)
         finally:
             config.CACHE_DIR = saved
 

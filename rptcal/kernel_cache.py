@@ -51,7 +51,7 @@ _ALWAYS = ("integrator.py", "plant_layout.py")
 _NEVER = ("kernel_cache.py",)
 #: The version of :func:`build_aot`'s settings, part of the module's path: raise it when they
 #: change, so that modules built before are not used.
-_AOT_BUILD = 1
+_AOT_BUILD = 2
 
 
 def package_stamp(name: str) -> bytes:
@@ -260,6 +260,7 @@ def build_aot(entries, *, compiler_log=None) -> Path:
         cc = CC(AOT_MODULE, source_module=__name__)
         cc.output_dir = str(build)
         cc.target_cpu = "host"            # the machine this cache belongs to, like the JIT
+        cc.use_nrt = False                # as the JIT kernels (rptcal.integrator._jit)
         for k, sig in entries:
             cc.export(k.aot_name, sig)(k.py_func)
         with _redirected_output(compiler_log):
