@@ -114,10 +114,10 @@ class Kernel:
     On its first call the kernel binds to its implementation: the function of the ahead-of-time
     compiled module (:func:`rptcal.kernel_cache.aot_function`) when that module is in the kernel
     cache and exports it, else the numba dispatcher (``njit(cache=True, nogil=True,
-    _nrt=False)``, made then; :attr:`dispatcher`). Later calls go straight to it. Other kernels that call this one are
-    compiled against the dispatcher (numba types the object by ``_numba_type_``), so the code is
-    the same whichever way a kernel is reached. Each kernel has its own subclass (that is where
-    the bound implementation lives).
+    _nrt=False)``, made then; :attr:`dispatcher`). Later calls go straight to it. Other kernels
+    that call this one are compiled against the dispatcher (numba types the object by
+    ``_numba_type_``), so the code is the same whichever way a kernel is reached. Each kernel has
+    its own subclass (that is where the bound implementation lives).
 
     Attributes
     ----------
