@@ -13,6 +13,22 @@ the drivetrains' workers); memory 2.1–2.3. The command's CPU time is some 1.7 
 and the fragment, so on two cores its wall time stays near 1.6–1.7 × unless that work shrinks.
 Single timings vary by ±15 %, so run it a few times.
 
+Issue 18 item 5 (``--base`` against the commit before it, 15–21 alternated runs each): the command
+in 0.85–0.89 × the time and 0.85–0.93 × the CPU time of before, the fragment the same bit for
+bit; time ratio 1.47–1.49 where the two vCPUs were shared so that pandas' read could not use both
+(memory 2.24), 1.6–1.7 where it could (pandas' read 0.072 s, the command 0.12 s). What did it:
+the plateau detector's temporaries no longer fault in fresh pages (``rptcal.allocator``: glibc's
+malloc kept handing 576-kB blocks back to the OS; 2 800 page faults and a third of the detector's
+time per drivetrain), no ``Plateau`` object per plateau when only the means are wanted, the
+two-block running range as a difference, the standstill runs filtered before the loop, and the
+SHA-256 at the lowest priority from the start of the read (it fills the read's idle core time
+and waits for the single-threaded steps instead of taking a core from the read or the plateaus).
+Tried and left out: scipy's running mean as a cumulative sum (bit-identical, slower), a
+partition instead of the row sorts of the robust centres (slower), fewer passes or two threads
+for the time check (under 1 ms), one OpenBLAS thread for the block sums (no change in-process).
+What remains beyond the read: the plateaus (2 × 13 ms CPU), the time check (5–9 ms, one thread),
+the SHA-256 (20–25 ms CPU) and the fragment (11–20 ms: h5py attributes and gzip, fsync).
+
 The log is the committed synthetic hydraulic staircase (``datasets/friction_hydraulic.parquet``,
 both drivetrains, with its encoder quantisation, noise, outliers and gap) tiled in time to
 3.6 M rows and written to a temporary Parquet file with rptcal's own writer.
@@ -30,8 +46,18 @@ the log. (``ru_maxrss`` is no measure here: Linux
 carries the parent's peak over into a spawned child, so it reported this benchmark's own size.)
 The data size is ``DataFrame.memory_usage(deep=True)`` of the file read by pandas.
 
-Usage: ``python benchmarks/bench_fit_friction.py [--rows N] [--repeat K] [--source LOG] [--check]``;
-``--check`` exits with status 1 when a target is missed.
+Against a copy of the package (``--base DIR``: a directory holding an ``rptcal`` package, e.g.
+``git archive HEAD rptcal | tar -x -C DIR``): the machine is noisy (identical code varies by
+±30 % across minutes), so two worker processes, one importing ``rptcal`` from ``DIR`` and one
+from this tree, take turns (one waits while the other runs), each timing its own
+``pandas.read_parquet`` (after an untimed one) and ``fit_friction``, wall and CPU time (all
+threads of the process); the medians of both, their ratios and the ratio of the two command
+times (of the medians, and the median of the ratios of runs made one after the other) are
+printed, and the two fragments are compared: equal bit for bit but for ``created`` and
+``creator_version`` (a copy outside git has no revision). Exit status 1 if they differ.
+
+Usage: ``python benchmarks/bench_fit_friction.py [--rows N] [--repeat K] [--source LOG] [--check]
+[--base DIR]``; ``--check`` exits with status 1 when a target is missed.
 """
 
 from __future__ import annotations
@@ -104,14 +130,140 @@ def build_log(path: Path, rows: int, source: Path = SOURCE) -> None:
     write_table(big, path, force=True)
 
 
+_WORKER = r"""
+import json, sys, time
+import pandas as pd
+from rptcal.console import set_quiet
+from rptcal.commands.fit_friction import fit_friction
+import rptcal
+set_quiet(True)
+log, out = sys.argv[1], sys.argv[2]
+pd.read_parquet(log)
+fit_friction([log], setup="hydraulic", output=out, force=True)   # warm-up
+print(json.dumps({"package": rptcal.__file__}), flush=True)
+for line in sys.stdin:
+    what = line.strip()
+    if what == "read":
+        pd.read_parquet(log)  # untimed: settles the state the previous command left
+        run = lambda: pd.read_parquet(log)  # noqa: E731
+    elif what == "fit":
+        run = lambda: fit_friction([log], setup="hydraulic", output=out, force=True)  # noqa: E731
+    else:
+        break
+    c, t = time.process_time(), time.perf_counter()
+    run()
+    t, c = time.perf_counter() - t, time.process_time() - c
+    print(json.dumps({"wall": t, "cpu": c}), flush=True)
+"""
+
+
+def _same_fragment(a: Path, b: Path) -> list[str]:
+    """Where two fragments differ (``created`` and ``creator_version`` aside), bit for bit."""
+    import numpy as np
+
+    from rptcal.io.hdf5tree import read_tree
+
+    ta, tb = read_tree(a), read_tree(b)
+    skip = {"created", "creator_version"}
+    diffs = [] if set(ta) == set(tb) else [f"groups {sorted(set(ta) ^ set(tb))}"]
+    for g in sorted(set(ta) & set(tb)):
+        na, nb = ta[g], tb[g]
+        for k in sorted(set(na.attrs) | set(nb.attrs)):
+            if k in skip:
+                continue
+            va, vb = na.attrs.get(k), nb.attrs.get(k)
+            if type(va) is not type(vb) or np.asarray(va).tobytes() != np.asarray(vb).tobytes():
+                diffs.append(f"{g} attribute {k}: {va!r} != {vb!r}")
+        for k in sorted(set(na.datasets) | set(nb.datasets)):
+            va, vb = na.datasets.get(k), nb.datasets.get(k)
+            if va is None or vb is None:
+                diffs.append(f"{g} dataset {k}: in one only")
+                continue
+            if g == "/provenance" and k in skip:
+                continue
+            va, vb = np.asarray(va), np.asarray(vb)
+            same = va.dtype == vb.dtype and va.shape == vb.shape and (
+                va.tolist() == vb.tolist() if va.dtype.kind == "O" else va.tobytes() == vb.tobytes())
+            if not same:
+                diffs.append(f"{g} dataset {k} differs")
+    return diffs
+
+
+def _compare(log: Path, base: Path, tmp: Path, repeat: int) -> int:
+    """Time this tree's ``fit_friction`` against the package in ``base``, taking turns."""
+    import os
+
+    procs = {}
+    for name, path in (("base", base.resolve()), ("new", ROOT)):
+        env = {**os.environ, "PYTHONPATH": str(path)}
+        (tmp / name).mkdir()
+        procs[name] = subprocess.Popen(   # (in tmp: not this tree's rptcal from the cwd)
+            [sys.executable, "-c", _WORKER, str(log), str(tmp / name / "friction.h5")],
+            stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
+            text=True, env=env, cwd=tmp)
+
+    def ask(name: str, what: str) -> dict:
+        proc = procs[name]
+        proc.stdin.write(what + "\n")
+        proc.stdin.flush()
+        return json.loads(proc.stdout.readline())
+
+    try:
+        for name, proc in procs.items():
+            line = proc.stdout.readline()
+            if not line:
+                sys.exit(f"error: the {name} worker failed (run it by hand to see why)")
+            print(f"{name}: {json.loads(line)['package']}")
+        got: dict[str, dict[str, list]] = {n: {"read": [], "fit": []} for n in procs}
+        for k in range(repeat):
+            for name in (("base", "new") if k % 2 == 0 else ("new", "base")):
+                for what in ("read", "fit"):
+                    got[name][what].append(ask(name, what))
+    finally:
+        for proc in procs.values():
+            if proc.stdin and not proc.stdin.closed:
+                proc.stdin.write("quit\n")
+                proc.stdin.close()
+            proc.wait()
+    med = {n: {w: {m: statistics.median(r[m] for r in got[n][w]) for m in ("wall", "cpu")}
+               for w in ("read", "fit")} for n in got}
+    for n in ("base", "new"):
+        m = med[n]
+        print(f"{n:4s}: pd.read_parquet {m['read']['wall']:.3f} s (CPU {m['read']['cpu']:.3f} s), "
+              f"fit_friction {m['fit']['wall']:.3f} s (CPU {m['fit']['cpu']:.3f} s), "
+              f"ratio {m['fit']['wall'] / m['read']['wall']:.2f} (CPU "
+              f"{m['fit']['cpu'] / m['read']['cpu']:.2f})")
+        runs = ", ".join(f"{r['wall']:.3f}" for r in got[n]["fit"])
+        print(f"      fit runs: {runs}")
+    paired = {m: statistics.median(n[m] / b[m] for n, b in zip(got["new"]["fit"],
+                                                                got["base"]["fit"], strict=True))
+              for m in ("wall", "cpu")}
+    print(f"new / base: wall {med['new']['fit']['wall'] / med['base']['fit']['wall']:.3f}, "
+          f"CPU {med['new']['fit']['cpu'] / med['base']['fit']['cpu']:.3f} (medians); "
+          f"wall {paired['wall']:.3f}, CPU {paired['cpu']:.3f} (median of the run-by-run ratios)")
+    diffs = _same_fragment(tmp / "base" / "friction.h5", tmp / "new" / "friction.h5")
+    print("fragments: the same (created, creator_version aside)" if not diffs else
+          "fragments DIFFER: " + "; ".join(diffs[:5]))
+    return 1 if diffs else 0
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--rows", type=int, default=3_600_000, help="rows of the log")
     parser.add_argument("--repeat", type=int, default=9, help="timed runs of each (>= 3)")
     parser.add_argument("--check", action="store_true", help="exit 1 when a target is missed")
     parser.add_argument("--source", type=Path, default=SOURCE, help="staircase log to tile")
+    parser.add_argument("--base", type=Path, default=None,
+                        help="directory with a copy of the rptcal package to compare against")
     args = parser.parse_args()
     repeat = max(3, args.repeat)
+    if args.base is not None and not (args.base / "rptcal" / "__init__.py").is_file():
+        sys.exit(f"error: --base {args.base}: no rptcal package in it (rptcal/__init__.py)")
+    if args.base is not None:
+        with tempfile.TemporaryDirectory(prefix="bench_fit_friction_") as tmp:
+            log = Path(tmp) / "friction_1h.parquet"
+            build_log(log, args.rows, args.source)
+            return _compare(log, args.base, Path(tmp), repeat)
 
     import pandas as pd
 

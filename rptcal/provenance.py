@@ -4,9 +4,11 @@ from __future__ import annotations
 
 import functools
 import hashlib
+import os
 import shlex
 import subprocess
 import sys
+import threading
 from concurrent.futures import Future
 from dataclasses import dataclass
 from pathlib import Path
@@ -71,6 +73,48 @@ def file_sha256_later(path: str | Path) -> Future[str]:
         Resolves to the 64-hex-digit SHA-256.
     """
     return worker_pool().submit(file_sha256, path)
+
+
+#: Nice value of the thread of :func:`file_sha256_idle` (the lowest priority) [-].
+IDLE_NICE = 19
+
+
+def file_sha256_idle(path: str | Path) -> Future[str]:
+    """:func:`file_sha256` of ``path`` in a thread of its own at the lowest CPU priority.
+
+    For a command that hashes an input while it reads and computes with it: the hash then
+    runs on whatever core time the command leaves (the gaps of a multi-threaded read, its
+    single-threaded steps, the wait for ``fsync``) instead of taking a core from the read.
+    The priority is that of the thread alone (Linux: a thread's nice value is its own;
+    elsewhere, or where it cannot be set, the thread runs at the normal priority). The future
+    resolves as that of :func:`file_sha256_later` does.
+
+    Parameters
+    ----------
+    path : str or path-like
+        The file.
+
+    Returns
+    -------
+    concurrent.futures.Future
+        Resolves to the 64-hex-digit SHA-256, or raises the
+        :class:`~rptcal.errors.InputError` of :func:`file_sha256`.
+    """
+    future: Future[str] = Future()
+    future.set_running_or_notify_cancel()
+
+    def run() -> None:
+        try:
+            os.setpriority(os.PRIO_PROCESS, threading.get_native_id(), IDLE_NICE)
+        except (AttributeError, OSError):
+            pass
+        try:
+            future.set_result(file_sha256(path))
+        except BaseException as exc:  # noqa: BLE001 (handed to whoever waits for it)
+            future.set_exception(exc)
+
+    threading.Thread(target=run, name="rptcal-sha256", daemon=True).start()
+    return future
 
 
 def command_line(default: str | None = None) -> str:

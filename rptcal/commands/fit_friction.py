@@ -1,7 +1,7 @@
 """``rptcal fit-friction``: friction from the speed plateaus of friction-step logs (SPEC §4.2).
 
 Reads the logs, finds the steady part of every speed plateau of each drivetrain present
-(:func:`rptcal.friction.friction_plateaus`), fits eq. (10) to the plateau means
+(:func:`rptcal.friction.friction_plateau_means`), fits eq. (10) to the plateau means
 (:func:`rptcal.friction.fit_linear_friction`) and, for the emulator setup, makes the friction
 table of each machine (:func:`rptcal.friction.table_from_plateaus`) and, when both machines are
 given, the drivetrain table (:func:`rptcal.friction.drivetrain_friction`). Writes a ``friction``
@@ -50,6 +50,7 @@ from typing import Any
 
 import numpy as np
 
+from rptcal.allocator import keep_freed_memory
 from rptcal.bundle.layout import friction_group
 from rptcal.commands.outputs import FRICTION_PLOT
 from rptcal.commands.results import FrictionResult, check_stage_outputs, write_stage_outputs
@@ -64,9 +65,11 @@ from rptcal.friction import (
     FrictionTable,
     drivetrain_friction,
     fit_linear_friction,
-    friction_plateaus,
+    friction_plateau_means,
     table_from_plateaus,
 )
+from rptcal.friction.quality import MIN_COVERAGE, MIN_GOOD_PLATEAUS, REL_STD_LIMITS, fit_gate
+from rptcal.friction.standstill import STANDSTILL_MIN, standstill_zero
 from rptcal.io.channels import load_channel_map
 from rptcal.io.fragment import make_fragment
 from rptcal.io.hdf5tree import Node
@@ -74,8 +77,11 @@ from rptcal.io.logs import RigLog
 from rptcal.io.sources import Logs, LogSource, file_paths, log_sources, provenance_hashes
 from rptcal.options import FitFriction as FitFrictionOptions
 from rptcal.options import parse_offset
+from rptcal.provenance import file_sha256_idle
 
-__all__ = ["fit_friction", "SETUPS", "COMPONENTS", "component_from_name", "parse_offset"]
+__all__ = ["fit_friction", "SETUPS", "COMPONENTS", "component_from_name", "parse_offset",
+           "standstill_zero", "STANDSTILL_MIN", "fit_gate", "REL_STD_LIMITS", "MIN_GOOD_PLATEAUS",
+           "MIN_COVERAGE"]
 
 def component_from_name(path: str | os.PathLike) -> str | None:
     """The machine a log characterises, from its file name: ``im`` or ``pmsm`` as a word.
@@ -189,6 +195,12 @@ def _each_in_threads(fn, items: list) -> list:
     return [first, *(f.result() for f in rest)]  # re-raises a worker's error
 
 
+def _hash_later(source: LogSource) -> Future[str]:
+    """The SHA-256 of a log, started now: a file's in a thread of the lowest priority
+    (:func:`rptcal.provenance.file_sha256_idle`), a DataFrame's in the worker pool."""
+    return file_sha256_idle(source.path) if source.path is not None else source.sha256_later()
+
+
 def _runner_channels(log: RigLog) -> list[int]:
     """Drivetrains of a friction log; each needs both ``omegaN`` and ``tauN``."""
     runners = log.runners()
@@ -216,97 +228,6 @@ def _summary(fit: FrictionFit, lut: tuple[np.ndarray, np.ndarray]) -> dict[str, 
     return {"alpha": fit.alpha, "beta": fit.beta, "alpha_std": fit.alpha_std,
             "beta_std": fit.beta_std, "n_plateaus": int(fit.n), "rmse": fit.rmse,
             "lut_omega": lut[0].tolist(), "lut_tau": lut[1].tolist()}
-
-
-#: Shortest standstill (speed exactly 0) used as a zero reference of the torque sensor [s];
-#: the first and last 0.25 s of it are left out (the drive settling).
-STANDSTILL_MIN = 2.0
-#: Relative standard error of alpha or beta above which the fit is marginal / bad [-].
-REL_STD_LIMITS = (0.02, 0.1)
-#: Fewest plateaus, and least relative speed coverage (max|ω| − min|ω|)/max|ω|, of a good fit.
-MIN_GOOD_PLATEAUS = 6
-MIN_COVERAGE = 0.5
-
-
-def standstill_zero(t, omega, tau) -> tuple[float, float, float] | None:
-    """Zero level of the torque sensor from the standstill stretches of a log.
-
-    Stretches of at least :data:`STANDSTILL_MIN` s in which the encoder speed is exactly 0,
-    less 0.25 s at each end; their samples' mean, with a standard error from 0.1-s block means
-    (the torque noise may be coloured by a speed controller).
-
-    Parameters
-    ----------
-    t : array_like
-        Time [s].
-    omega : array_like
-        Encoder speed [rad/s].
-    tau : array_like
-        Sensor torque [N·m].
-
-    Returns
-    -------
-    tuple of float or None
-        ``(offset, standard error, seconds used)`` [N·m], [N·m], [s]; None without a usable
-        standstill.
-    """
-    t = np.asarray(t, dtype=float)
-    w = np.asarray(omega)
-    y = np.asarray(tau)      # float32 logs stay float32: only the standstill is converted
-    # the standstill samples are few in a friction log: find their runs on their indices
-    # (one pass over the log instead of the four of a diff of the whole mask)
-    idx = np.flatnonzero(w == 0)
-    if idx.size == 0:
-        return None
-    breaks = np.flatnonzero(np.diff(idx) != 1)
-    starts = idx[np.concatenate(([0], breaks + 1))]
-    stops = idx[np.concatenate((breaks, [idx.size - 1]))] + 1
-    blocks = []
-    used = 0.0
-    for a, b in zip(starts, stops, strict=True):
-        if b - a < 2 or t[b - 1] - t[a] < STANDSTILL_MIN:
-            continue
-        sel = (t[a:b] >= t[a] + 0.25) & (t[a:b] <= t[b - 1] - 0.25)
-        seg = np.asarray(y[a:b][sel], dtype=float)
-        seg = seg[np.isfinite(seg)]
-        med = np.median(seg)
-        mad = 1.4826 * np.median(np.abs(seg - med)) + 1e-12
-        seg = seg[np.abs(seg - med) <= 6.0 * mad]          # torque spikes out
-        dt = float(np.median(np.diff(t[a:b])))
-        nb = max(1, int(round(0.1 / dt)))
-        k = seg.size // nb
-        if k >= 2:
-            blocks.append(seg[: k * nb].reshape(k, nb).mean(axis=1))
-            used += k * nb * dt
-    if not blocks:
-        return None
-    m = np.concatenate(blocks)
-    return float(m.mean()), float(m.std(ddof=1) / math.sqrt(m.size)), used
-
-
-def _fit_gate(fit: FrictionFit, p: FrictionPlateaus, linear: bool) -> tuple[str, list[str]]:
-    """Quality of a friction fit: plateau count and speed coverage; for the hydraulic eq. (10)
-    also the relative standard errors of alpha and beta (module notes)."""
-    level, reasons = 0, []
-    aw = np.abs(p.omega)
-    coverage = float((aw.max() - aw.min()) / aw.max()) if aw.size and aw.max() > 0 else 0.0
-    if len(p) < MIN_GOOD_PLATEAUS:
-        level = 1
-        reasons.append(f"only {len(p)} plateaus (fewer than {MIN_GOOD_PLATEAUS})")
-    if coverage < MIN_COVERAGE:
-        level = 1
-        reasons.append(f"the plateaus cover {aw.min():.4g}..{aw.max():.4g} rad/s only "
-                       f"({100 * coverage:.0f} % of the top speed, less than "
-                       f"{100 * MIN_COVERAGE:.0f} %)")
-    if linear:
-        for name, v, u in (("alpha", fit.alpha, fit.alpha_std), ("beta", fit.beta, fit.beta_std)):
-            rel = abs(u / v) if v != 0 else float("inf")
-            if not rel <= REL_STD_LIMITS[0]:
-                k = 2 if not rel <= REL_STD_LIMITS[1] else 1
-                level = max(level, k)
-                reasons.append(f"{name} = {v:.4g} ± {u:.2g} ({100 * rel:.1f} % standard error, "
-                               f"limit {100 * REL_STD_LIMITS[k - 1]:g} %)")
-    return ("good", "marginal", "bad")[level], reasons
 
 
 def _machine_inertia(parts: list, friction):
@@ -401,6 +322,7 @@ def fit_friction(logs: Logs, *, setup: str, output: str | os.PathLike | None = N
     OutputExistsError
         An output exists and ``force`` is false.
     """
+    keep_freed_memory()  # the plateaus' temporaries reuse freed pages (rptcal.allocator)
     paths, zero_paths = log_sources(logs, offset_from)
     opts = FitFrictionOptions(setup=setup, robust=robust, f_scale=f_scale, settle=settle,
                               min_duration=min_duration, omega_min=omega_min,
@@ -425,10 +347,14 @@ def fit_friction(logs: Logs, *, setup: str, output: str | os.PathLike | None = N
     hashes: dict[str, Future[str]] = {}
     stills: dict[tuple[int, str | None], list[tuple[float, float, float]]] = {}
     for path, comp in zip(paths, comps, strict=True):
-        log = path.read(channels=cmap, keep_float32=True, rate=rate)
-        # hash it for the provenance while its plateaus are found (its bytes are in the cache)
+        # hash it for the provenance while it is read, on the core time the read leaves
         if path.name not in hashes:
-            hashes[path.name] = path.sha256_later()
+            hashes[path.name] = _hash_later(path)
+        try:
+            log = path.read(channels=cmap, keep_float32=True, rate=rate)
+        except BaseException:
+            wait(hashes.values())  # leave no work running behind an error
+            raise
         for note in log.notes:
             info(f"{path}: {note}")
         runners = _runner_channels(log)
@@ -439,9 +365,9 @@ def fit_friction(logs: Logs, *, setup: str, output: str | os.PathLike | None = N
 
         def plateaus_of(r: int, log: RigLog = log, zero_wanted: bool = zero_wanted
                         ) -> tuple[FrictionPlateaus, tuple | None]:
-            plats = friction_plateaus(log.t, log[f"omega{r}"], log[f"tau{r}"],
-                                      omega_min=omega_min, settle=settle,
-                                      min_duration=min_duration)[0]
+            plats = friction_plateau_means(log.t, log[f"omega{r}"], log[f"tau{r}"],
+                                           omega_min=omega_min, settle=settle,
+                                           min_duration=min_duration)
             zero = standstill_zero(log.t, log[f"omega{r}"], log[f"tau{r}"]) \
                 if zero_wanted and len(plats) else None
             return plats, zero
@@ -474,7 +400,7 @@ def fit_friction(logs: Logs, *, setup: str, output: str | os.PathLike | None = N
     for path in zero_paths:
         log = path.read(channels=cmap, keep_float32=True, rate=rate)
         if path.name not in hashes:
-            hashes[path.name] = path.sha256_later()
+            hashes[path.name] = _hash_later(path)
         found = []
         for r in _runner_channels(log):
             if (r, None) not in pooled:
@@ -533,7 +459,7 @@ def fit_friction(logs: Logs, *, setup: str, output: str | os.PathLike | None = N
                     "off, which identify-inertia reports)")
             warn(text)
             gate_warnings.setdefault(r, []).append(text)
-        level, reasons = _fit_gate(fit, p, linear=setup == "hydraulic")
+        level, reasons = fit_gate(fit, p, linear=setup == "hydraulic")
         if level == "bad" and not accept_poor_fit:
             raise ComputationError(f"{where}: {what}: poor friction fit: {'; '.join(reasons)} "
                                    "(--accept-poor-fit keeps it)")

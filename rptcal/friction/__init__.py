@@ -9,7 +9,8 @@ for the 1 ms emulator loop) or an array (vectorised), in :mod:`rptcal.friction.m
   one table per machine, and the drivetrain table, their sum, from :func:`drivetrain_table`).
 
 Identification (SPEC §4.2, paper §4.1), in :mod:`rptcal.friction.fit`: :func:`friction_plateaus`
-finds the steady part of each speed step of a friction staircase and its mean speed and torque;
+finds the steady part of each speed step of a friction staircase and its mean speed and torque
+(:func:`friction_plateau_means`: the means only);
 :func:`fit_linear_friction` fits eq. (10) to the plateau means; :func:`table_from_plateaus` makes
 the table breakpoints. The emulator drivetrain (IM + AF-PMSM) and its eq. (10) fit with α, β ≥ 0
 are resolved in one place, :func:`drivetrain_friction` (:mod:`rptcal.friction.drivetrain`), and
@@ -21,10 +22,9 @@ Sign convention (SPEC §1): τ_f is positive when it brakes, i.e. it has the sig
 
 from __future__ import annotations
 
-from rptcal.lazy import lazy_exports
-
 # bound now: the submodule of the same name would shadow a name looked up lazily
 from rptcal.friction.step_inertia import StepInertia, step_inertia
+from rptcal.lazy import lazy_exports
 
 #: name → the module that defines it (imported when the name is first asked for).
 _EXPORTS = {
@@ -38,6 +38,7 @@ _EXPORTS = {
     "FrictionPlateaus": "rptcal.friction.fit",
     "fit_linear_friction": "rptcal.friction.fit",
     "friction_plateaus": "rptcal.friction.fit",
+    "friction_plateau_means": "rptcal.friction.fit",
     "table_from_plateaus": "rptcal.friction.fit",
     "FrictionTable": "rptcal.friction.models",
     "LinearFriction": "rptcal.friction.models",
@@ -57,6 +58,7 @@ __all__ = [
     "drivetrain_friction",
     "FrictionPlateaus",
     "friction_plateaus",
+    "friction_plateau_means",
     "FrictionFit",
     "fit_linear_friction",
     "table_from_plateaus",

@@ -14,10 +14,11 @@ import numpy as np
 from rptcal.errors import ComputationError, InputError
 from rptcal.friction.models import LinearFriction
 from rptcal.options.stages import ROBUST_LOSSES
-from rptcal.plateaus import Plateau, as_samples, find_plateaus_with_stats
+from rptcal.plateaus import Plateau, as_samples
+from rptcal.plateaus.blocks import _detect_with_stats, _plateau_list
 
-__all__ = ["ROBUST_LOSSES", "FrictionPlateaus", "friction_plateaus", "FrictionFit",
-           "fit_linear_friction", "table_from_plateaus"]
+__all__ = ["ROBUST_LOSSES", "FrictionPlateaus", "friction_plateaus", "friction_plateau_means",
+           "FrictionFit", "fit_linear_friction", "table_from_plateaus"]
 
 # the loss functions accepted by fit_linear_friction are the options' ROBUST_LOSSES
 
@@ -122,27 +123,50 @@ def friction_plateaus(t, omega, tau, *, omega_min: float = 1.0, settle: float = 
     list of Plateau
         The corresponding sample ranges.
     """
+    means, det, idx = _plateau_means(t, omega, tau, omega_min=omega_min, settle=settle,
+                                     min_duration=min_duration, window=window, block=block,
+                                     trim=trim, omega_tol=omega_tol, tau_tol=tau_tol,
+                                     max_gap=max_gap, reject=reject)
+    if det is None:
+        return means, []
+    return means, _plateau_list(det.start[idx], det.stop[idx], det.t_start[idx], det.t_stop[idx])
+
+
+def friction_plateau_means(t, omega, tau, **options) -> FrictionPlateaus:
+    """:func:`friction_plateaus` without the sample ranges: the plateaus' means only.
+
+    The same :class:`FrictionPlateaus`, without making a :class:`~rptcal.plateaus.Plateau` per
+    plateau (thousands on an hour-long log). ``options`` are those of
+    :func:`friction_plateaus`.
+    """
+    return _plateau_means(t, omega, tau, **options)[0]
+
+
+def _plateau_means(t, omega, tau, *, omega_min: float = 1.0, settle: float = 0.5,
+                   min_duration: float = 1.0, window: float = 0.1, block: float = 0.05,
+                   trim: float = 0.1, omega_tol: float | None = None, tau_tol: float | None = None,
+                   max_gap: float | None = None, reject: float = 6.0):
+    """:func:`friction_plateaus`' means, its detection (None without a plateau) and the indices
+    of the plateaus kept in it."""
     t = np.asarray(t, dtype=float)
     omega, tau = as_samples(omega), as_samples(tau)  # float32 logs stay float32 (no copy)
-    plats, (sw, st) = find_plateaus_with_stats(
-        t, (omega, tau), tol=(omega_tol, tau_tol), min_tol=(0.01, 0.01), window=window,
-        block=block, min_duration=min_duration, settle=settle, trim=trim, max_gap=max_gap, reject=reject,
-        std=(False, True))
-    if not plats:
+    det, (sw, st) = _detect_with_stats(
+        t, (omega, tau), tol=(omega_tol, tau_tol), min_tol=(0.01, 0.01), tol_factor=8.0,
+        window=window, block=block, min_duration=min_duration, settle=settle, trim=trim,
+        max_gap=max_gap, reject=reject, std=(False, True))
+    if det is None:
         empty = np.empty(0)
         return FrictionPlateaus(empty, empty, empty, empty, np.empty(0, dtype=np.int64),
-                                empty, empty), []
+                                empty, empty), None, None
     ok = np.isfinite(sw.mean) & np.isfinite(st.mean)
     fast = ok & (np.abs(sw.mean) >= omega_min)
     n_slow = int(np.count_nonzero(ok & ~fast))
     idx = np.flatnonzero(fast)
-    kept = [plats[i] for i in idx]
     result = FrictionPlateaus(
         omega=sw.mean[idx], tau=st.mean[idx], std=st.std[idx], duration=st.duration[idx],
-        n=st.n[idx], t_start=np.array([p.t_start for p in kept]),
-        t_stop=np.array([p.t_stop for p in kept]),
+        n=st.n[idx], t_start=det.t_start[idx], t_stop=det.t_stop[idx],
         n_rejected=int(st.n_rejected[idx].sum()), n_slow=n_slow)
-    return result, kept
+    return result, det, idx
 
 
 @dataclass(frozen=True)

@@ -172,16 +172,42 @@ def _fill_nearest(x: np.ndarray, ok: np.ndarray) -> np.ndarray:
     return x[last]
 
 
+def _plateau_list(start: np.ndarray, stop: np.ndarray, t_start: np.ndarray, t_stop: np.ndarray
+                  ) -> list[Plateau]:
+    """The :class:`Plateau` of each entry (the frozen dataclass's fields set directly: a long
+    log has thousands of plateaus, and its ``__init__`` costs twice as much)."""
+    new = object.__new__
+    out = []
+    for fields in zip(start.tolist(), stop.tolist(), t_start.tolist(), t_stop.tolist(),
+                      strict=True):
+        p = new(Plateau)
+        p.__dict__.update(zip(_PLATEAU_FIELDS, fields, strict=True))
+        out.append(p)
+    return out
+
+
+_PLATEAU_FIELDS = ("start", "stop", "t_start", "t_stop")
+
+
 @dataclass
 class _Detection:
     b: int                       # samples per block
-    plateaus: list[Plateau]
+    start: np.ndarray            # first sample of each plateau
+    stop: np.ndarray             # one past its last sample
     block_start: np.ndarray      # first block of each plateau
     block_stop: np.ndarray       # one past its last block
     means: list[np.ndarray]      # raw block means per channel (NaN where a block has a NaN)
     sumsq: list[np.ndarray | None]  # block sums of squares per channel (where asked for)
     t_start: np.ndarray          # time of each plateau's first sample
     t_stop: np.ndarray           # time of its last sample
+
+    def __len__(self) -> int:
+        return int(self.start.size)
+
+    @property
+    def plateaus(self) -> list[Plateau]:
+        """The plateaus as :class:`Plateau` objects (made on each call)."""
+        return _plateau_list(self.start, self.stop, self.t_start, self.t_stop)
 
 
 def _detect(t, signal, *, tol, min_tol, tol_factor, window, block, min_duration, settle, trim,
@@ -271,8 +297,7 @@ def _detect(t, signal, *, tol, min_tol, tol_factor, window, block, min_duration,
     long_enough = (tz - ta) >= min_duration
     b0, b1, s0, s1 = b0[long_enough], b1[long_enough], s0[long_enough], s1[long_enough]
     ta, tz = ta[long_enough], tz[long_enough]
-    plateaus = list(map(Plateau, s0.tolist(), s1.tolist(), ta.tolist(), tz.tolist()))
-    return _Detection(b=b, plateaus=plateaus, block_start=b0, block_stop=b1, means=means,
+    return _Detection(b=b, start=s0, stop=s1, block_start=b0, block_stop=b1, means=means,
                       sumsq=sums_sq, t_start=ta, t_stop=tz)
 
 
@@ -336,7 +361,7 @@ def find_plateaus(t, signal, *, tol=None, min_tol=0.0, tol_factor: float = 8.0,
     det = _detect(t, signal, tol=tol, min_tol=min_tol, tol_factor=tol_factor, window=window,
                   block=block, min_duration=min_duration, settle=settle, trim=trim,
                   max_gap=max_gap)
-    return [] if det is None else det.plateaus
+    return [] if det is None or not len(det) else det.plateaus
 
 
 find_plateaus.__doc__ = find_plateaus.__doc__.replace("    {params}\n",
@@ -370,14 +395,26 @@ def find_plateaus_with_stats(t, signal, *, tol=None, min_tol=0.0, tol_factor: fl
     stats : list of PlateauStats
         One per signal, in the order given.
     """
+    det, stats = _detect_with_stats(t, signal, tol=tol, min_tol=min_tol, tol_factor=tol_factor,
+                                    window=window, block=block, min_duration=min_duration,
+                                    settle=settle, trim=trim, max_gap=max_gap, reject=reject,
+                                    std=std)
+    return ([] if det is None else det.plateaus), stats
+
+
+def _detect_with_stats(t, signal, *, tol, min_tol, tol_factor, window, block, min_duration,
+                       settle, trim, max_gap, reject, std
+                       ) -> tuple[_Detection | None, list[PlateauStats]]:
+    """:func:`find_plateaus_with_stats` with the detection itself (None when no plateau), whose
+    arrays give the plateaus' samples and times without a :class:`Plateau` per plateau."""
     det = _detect(t, signal, tol=tol, min_tol=min_tol, tol_factor=tol_factor, window=window,
                   block=block, min_duration=min_duration, settle=settle, trim=trim,
                   max_gap=max_gap, squares=std)
-    if det is None or not det.plateaus:
+    if det is None or not len(det):
         chans = len(_as_channels(signal, np.asarray(t).size))
         empty = PlateauStats(np.empty(0), np.empty(0), np.empty(0, dtype=np.int64),
                              np.empty(0, dtype=np.int64), np.empty(0))
-        return [], [empty] * chans
+        return None, [empty] * chans
     b = det.b
     b0, b1 = det.block_start, det.block_stop
     nblk = b1 - b0
@@ -411,7 +448,7 @@ def find_plateaus_with_stats(t, signal, *, tol=None, min_tol=0.0, tol_factor: fl
                 sd = np.where(n > 1, np.sqrt(var), np.nan)
         stats.append(PlateauStats(mean=mean, std=sd, n=n, n_rejected=nblk * b - n,
                                   duration=duration))
-    return det.plateaus, stats
+    return det, stats
 
 
 find_plateaus_with_stats.__doc__ = find_plateaus_with_stats.__doc__.replace(

@@ -110,14 +110,20 @@ def running_median5(x: np.ndarray) -> np.ndarray:
 def running_range(x: np.ndarray, w: int) -> np.ndarray:
     """Max − min over ``w`` samples around each one, with ndimage's window and ``nearest`` edges.
 
-    Short windows of finite values by ``w − 1`` vectorised max/min passes over shifted views;
-    otherwise ``ndimage.maximum_filter1d − ndimage.minimum_filter1d``.
+    Short windows of finite values by ``w − 1`` vectorised max/min passes over shifted views
+    (two samples: the absolute difference of neighbours, the same value); otherwise
+    ``ndimage.maximum_filter1d − ndimage.minimum_filter1d``.
     """
     from scipy import ndimage
     if w > 9 or x.size == 0 or not np.isfinite(x).all():
         return (ndimage.maximum_filter1d(x, size=w, mode="nearest")
                 - ndimage.minimum_filter1d(x, size=w, mode="nearest"))
     n, left = x.size, w // 2  # ndimage centres a window of w on its element w // 2
+    if w == 2 and x.dtype.kind == "f":  # the window of x[i] is (x[i-1], x[i]): their distance
+        out = np.empty(n, dtype=x.dtype)
+        out[0] = 0.0
+        np.subtract(x[1:], x[:-1], out=out[1:])
+        return np.abs(out, out=out)
     p = np.concatenate((np.full(left, x[0]), x, np.full(w - 1 - left, x[-1])))
     hi, lo = p[:n].copy(), p[:n].copy()
     for k in range(1, w):
