@@ -204,9 +204,81 @@ def _jit(fn):
             # reference counting of the buffers passed from kernel to kernel — two atomic
             # operations per buffer and call, a fifth of the closed loop's time — is left out;
             # a kernel that allocated would fail to compile, not run unsafely
-            return njit(cache=cache_dir is not None, nogil=True, _nrt=False)(fn)
+            dispatcher = njit(cache=cache_dir is not None, nogil=True, _nrt=False)(fn)
         finally:
             config.CACHE_DIR = saved
+    dispatcher.compile = _unwrapped(dispatcher.compile)
+    return dispatcher
+
+
+# --- buffer indexing without the negative-index wraparound ---------------------------------------
+# numba compiles ``P[i]`` for a signed integer ``i`` as Python does, ``P[i + n if i < 0 else i]``:
+# a compare and a conditional move on every access, some 15 % of the closed loop (thousands of
+# buffer reads per step), and it keeps LLVM from folding the offset arithmetic. Kernels never
+# index with a negative value: offsets into a buffer are ≥ 0 by construction, a block offset of −1
+# ("none") is tested before any lookup uses it, and the exported C step (rptcal.codegen), which
+# gives the same bits on every shipped scenario (tests/test_codegen_c.py), has no wraparound
+# either. So kernels are compiled with integer indices lowered as numba lowers unsigned ones:
+# numba's helper for it is replaced while, and only while, a kernel compiles — under numba's own
+# compiler lock, so no other code in the process is compiled in that window. Where the helper is
+# not as expected (another numba), kernels compile with the wraparound, as before.
+
+_UNWRAPPED = {"depth": 0, "original": None}
+
+
+def _lowering_module():
+    """numba's array-indexing module, if its integer-index helper is the one replaced here."""
+    import inspect
+
+    try:
+        from numba.np import arrayobj
+        params = list(inspect.signature(arrayobj.fix_integer_index).parameters)
+    except (ImportError, AttributeError, TypeError, ValueError):
+        return None
+    return arrayobj if params == ["context", "builder", "idxty", "idx", "size"] else None
+
+
+def _index_as_is(context, builder, idxty, idx, size):
+    """numba's ``fix_integer_index`` for a kernel: the index cast to ``intp``, not wrapped."""
+    from numba.core import types
+
+    return context.cast(builder, idx, idxty, types.intp)
+
+
+class unwrapped_indexing:
+    """Context manager: numba compiles integer indices without negative wraparound inside it
+    (reentrant; holds numba's global compiler lock, see the notes above)."""
+
+    def __enter__(self):
+        from numba.core.compiler_lock import global_compiler_lock
+
+        self._lock = global_compiler_lock
+        self._lock.acquire()
+        if _UNWRAPPED["depth"] == 0:
+            module = _lowering_module()
+            _UNWRAPPED["module"] = module
+            if module is not None:
+                _UNWRAPPED["original"] = module.fix_integer_index
+                module.fix_integer_index = _index_as_is
+        _UNWRAPPED["depth"] += 1
+        return self
+
+    def __exit__(self, *exc) -> None:
+        _UNWRAPPED["depth"] -= 1
+        if _UNWRAPPED["depth"] == 0 and _UNWRAPPED.get("module") is not None:
+            _UNWRAPPED["module"].fix_integer_index = _UNWRAPPED["original"]
+        self._lock.release()
+
+
+def _unwrapped(compile_method):
+    """A dispatcher's ``compile`` that compiles (or loads from the cache) inside
+    :class:`unwrapped_indexing`: numba calls it for every new signature, the kernel's own first
+    call and the callers' typing alike."""
+    def compile(sig):
+        with unwrapped_indexing():
+            return compile_method(sig)
+
+    return compile
 
 
 def _find_kernel(module: str, qualname: str):

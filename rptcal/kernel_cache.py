@@ -51,7 +51,7 @@ _ALWAYS = ("integrator.py", "plant_layout.py")
 _NEVER = ("kernel_cache.py",)
 #: The version of :func:`build_aot`'s settings, part of the module's path: raise it when they
 #: change, so that modules built before are not used.
-_AOT_BUILD = 2
+_AOT_BUILD = 3
 
 
 def package_stamp(name: str) -> bytes:
@@ -263,7 +263,9 @@ def build_aot(entries, *, compiler_log=None) -> Path:
         cc.use_nrt = False                # as the JIT kernels (rptcal.integrator._jit)
         for k, sig in entries:
             cc.export(k.aot_name, sig)(k.py_func)
-        with _redirected_output(compiler_log):
+        from rptcal.integrator import unwrapped_indexing
+
+        with _redirected_output(compiler_log), unwrapped_indexing():
             cc.compile()
         built = build / cc.output_file
         if not built.is_file():
