@@ -420,3 +420,36 @@ def test_plant_lag_factors_are_the_exact_first_order_lag(truth):
     t0 = 12.345
     for t, k in ((t0, 0), (t0 + 0.5 * dt, 1), (t0 + dt, 2)):
         assert _stage(P, t - t0) == k
+
+
+# --- the plant's noise generator without fmod (rptcal.runtime.plant._remainder) -----------------
+
+def test_the_generators_remainder_is_pythons_modulo():
+    """``_remainder(16807·x, 2³¹−1)`` equals Python's ``%`` bit for bit (the ground truth) for
+    every state the Park–Miller generator can have, at the multiples of the modulus and their
+    neighbours (where the quotient's floor is off by one), for non-integer states, and along a
+    long run of the generator itself (compiled as the closed loop uses it)."""
+    hypothesis = pytest.importorskip("hypothesis")
+    st = hypothesis.strategies
+    from rptcal.runtime.plant import _remainder, _uniform
+
+    m = 2147483647.0
+
+    @hypothesis.settings(max_examples=3000, deadline=None)
+    @hypothesis.given(st.one_of(st.integers(1, 2**31 - 2).map(float),
+                                st.floats(1.0, m, allow_nan=False),
+                                st.integers(0, 16806).flatmap(
+                                    lambda q: st.integers(-3, 3).map(lambda d: (q * m + d) / 16807.0))))
+    def check(x):
+        y = 16807.0 * x
+        if 0.0 <= y < 2.0 ** 53:
+            assert _remainder(y, m) == y % m
+
+    check()
+    S = np.zeros(3)
+    S[1] = 12345.0
+    x = 12345.0
+    for _ in range(20000):
+        u = _uniform(S, 1)
+        x = (16807.0 * x) % m
+        assert S[1] == x and u == x / m

@@ -407,9 +407,24 @@ def _uniform(S, slot):
     x = S[slot]
     if x < 1.0:
         x = 12345.0
-    x = (16807.0 * x) % 2147483647.0
+    x = _remainder(16807.0 * x, 2147483647.0)
     S[slot] = x
     return x / 2147483647.0
+
+
+@kernel
+def _remainder(y, m):
+    """``y % m`` for 0 ≤ y < 2⁵³ and an integer m ≥ 1, bit for bit, without ``fmod`` (a loop in
+    the C library, the plant's dearest call): the product of the quotient's floor and m and the
+    difference are exact; should the rounded quotient ever floor to a neighbour of the true
+    one (it does not for the generator's 16807·x, tests/test_runtime_kernels.py), one
+    correction each way puts it right."""
+    r = y - math.floor(y / m) * m
+    if r < 0.0:
+        r = r + m
+    elif r >= m:
+        r = r - m
+    return r
 
 
 @kernel
