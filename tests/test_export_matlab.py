@@ -515,22 +515,20 @@ def test_tampered_labels_are_refused(labelled, tmp_path, loader_with_labels, edi
     assert any(e.startswith(message) for e in v["errors"]), v["errors"]
 
 
-def test_build_labels_when_the_loader_accepts_them(frags, monkeypatch):
+def test_build_labels_by_default_and_not_when_told(frags):
+    """``bundle build`` labels the tables unless ``labels=False``; both files load (their
+    hashes verify: the labels are outside them)."""
     tmp, paths = frags
-    probe = build_mod.loader_accepts_labels
-    probe.cache_clear()
-    monkeypatch.setattr(B, "_foreign_objects", lambda path: ["refuses dataset attributes"])
-    assert not probe()
-    path = B.build(paths, tmp / "truth" / "rig.toml", "probe", tmp / "probe-off").path
-    with h5py.File(path, "r") as fh:
-        assert labels.foreign_objects(path) == [] and not fh["/dtc/runner1/omega"].attrs
-    probe.cache_clear()
-    monkeypatch.setattr(B, "_foreign_objects", labels.foreign_objects)
-    assert probe()
-    path = B.build(paths, tmp / "truth" / "rig.toml", "probe", tmp / "probe-on").path
-    with h5py.File(path, "r") as fh:
+    on = B.build(paths, tmp / "truth" / "rig.toml", "probe", tmp / "probe-on").path
+    off = build_mod.build(paths, tmp / "truth" / "rig.toml", "probe", tmp / "probe-off",
+                  labels=False).path
+    with h5py.File(on, "r") as fh:
         assert fh["/dtc/runner1/omega"].is_scale
-    probe.cache_clear()
+    with h5py.File(off, "r") as fh:
+        assert not fh["/dtc/runner1/omega"].attrs
+    assert labels.foreign_objects(on) == [] == labels.foreign_objects(off)
+    assert B.load(on).content_sha256 and B.load(off).content_sha256
+    assert B.validate(on)["valid"] and B.validate(off)["valid"]
 
 
 def test_xarray_reads_the_tables_labelled(labelled):

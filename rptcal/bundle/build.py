@@ -26,8 +26,6 @@ Steps (SPEC §4, §5):
 from __future__ import annotations
 
 import contextlib
-import functools
-import io
 import os
 import re
 import shutil
@@ -37,12 +35,11 @@ from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
 
-import h5py
 import numpy as np
 
 from rptcal.bundle.canonical import content_hash, values_equal
 from rptcal.bundle.layout import PROVENANCE, ROOT, read_friction, runner_name, split_group, stage_root
-from rptcal.bundle.layout.labels import label_file, label_open_file
+from rptcal.bundle.layout.labels import label_file
 from rptcal.bundle.schema import (
     EXPECTED_GROUPS,
     SCHEMA,
@@ -450,34 +447,6 @@ def _read_only(path: Path) -> None:
         path.chmod(mode & ~(stat.S_IWUSR | stat.S_IWGRP | stat.S_IWOTH))
 
 
-@functools.cache
-def loader_accepts_labels() -> bool:
-    """Whether :func:`rptcal.bundle.load` accepts a bundle with labelled tables.
-
-    Transitional (issue #17): the loader's check of objects the content hash does not cover
-    must be :func:`rptcal.bundle.layout.labels.foreign_objects`, which accepts the derived labels;
-    until it is, a labelled bundle would not load, so :func:`build` writes none. Tried on a
-    small labelled file in memory.
-    """
-    import rptcal.bundle as package
-
-    check = getattr(package, "_foreign_objects", None)
-    if check is None:
-        return False
-    buf = io.BytesIO()
-    with h5py.File(buf, "w") as fh:
-        grp = fh.create_group("dtc/runner1")
-        grp["omega"] = np.array([0.0, 1.0])
-        grp["tau_target"] = np.array([-1.0, 1.0])
-        grp["tau_setpoint"] = np.zeros((2, 2))
-        label_open_file(fh)
-    buf.seek(0)
-    try:
-        return not check(buf)
-    except (OSError, TypeError, ValueError):
-        return False
-
-
 def _write_bundle(path: Path, tree: Tree, labels: bool) -> None:
     """Write the bundle file exclusively (a hard link onto ``path``), then, if asked, replace it
     by a labelled copy (an atomic rename: a reader sees one file or the other, both of the same
@@ -491,7 +460,7 @@ def _write_bundle(path: Path, tree: Tree, labels: bool) -> None:
 
 def build(fragments: Sequence[str | Path], rig: str | Path, name: str, out_dir: str | Path, *,
           prefer: Sequence[str | Path] = (), require_complete: bool = False,
-          labels: bool | None = None) -> BuildResult:
+          labels: bool = True) -> BuildResult:
     """Merge fragments and the rig into the next version ``DIR/NAME-vNNNN.h5`` of a bundle.
 
     Parameters
@@ -510,9 +479,9 @@ def build(fragments: Sequence[str | Path], rig: str | Path, name: str, out_dir: 
     require_complete : bool
         Fail unless every stage group of :data:`rptcal.bundle.schema.EXPECTED_GROUPS` is present
         and the eq. (9) friction term of each emulator drivetrain is resolved.
-    labels : bool or None
-        Label the tables (dimension scales and ``units``, :mod:`rptcal.bundle.layout.labels`);
-        None: when the loader accepts labels (:func:`loader_accepts_labels`).
+    labels : bool
+        Label the tables (dimension scales and ``units``, :mod:`rptcal.bundle.layout.labels`;
+        outside the content hash).
 
     Returns
     -------
@@ -562,8 +531,6 @@ def build(fragments: Sequence[str | Path], rig: str | Path, name: str, out_dir: 
              f"({', '.join(report.missing)})")
 
     rev = git_revision()
-    if labels is None:
-        labels = loader_accepts_labels()
     for _ in range(_MAX_ATTEMPTS):
         versions = existing_versions(out_dir, name)
         version = max(versions, default=0) + 1
