@@ -311,6 +311,10 @@ def kernel(fn):
 
     A kernel works on Python floats, ints and flat float buffers (indexing only, no numpy calls),
     so the same source runs compiled or interpreted. Buffers must come from :func:`kernel_buffer`.
+    Two rules follow from how kernels are compiled: a kernel allocates nothing (no reference
+    counting, so an allocation fails to compile), and it never indexes with a negative number
+    (compiled, ``P[-1]`` is the element before ``P[0]``, not the last; see
+    :class:`unwrapped_indexing`).
     The kernel is compiled on its first call (or loaded: compiled kernels are cached on disk, see
     :mod:`rptcal.kernel_cache`, so only the first run after a change pays the compilation, and
     ``rptcal warmup`` pays it ahead), and a module-level kernel of rptcal that the ahead-of-time
