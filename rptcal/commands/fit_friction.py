@@ -321,6 +321,11 @@ def fit_friction(logs: Logs, *, setup: str, output: str | os.PathLike | None = N
         No plateau in a log, or fewer than 3 plateaus for a drivetrain.
     OutputExistsError
         An output exists and ``force`` is false.
+
+    Notes
+    -----
+    The first call has glibc's ``malloc`` keep up to 64 MB of freed memory in the process for
+    the next arrays, from then on (:func:`rptcal.allocator.keep_freed_memory`).
     """
     keep_freed_memory()  # the plateaus' temporaries reuse freed pages (rptcal.allocator)
     paths, zero_paths = log_sources(logs, offset_from)
