@@ -224,6 +224,7 @@ def _jit(fn):
 # not as expected (another numba), kernels compile with the wraparound, as before.
 
 _UNWRAPPED = {"depth": 0, "original": None}
+_NO_LOCK = threading.RLock()
 
 
 def _lowering_module():
@@ -250,12 +251,14 @@ class unwrapped_indexing:
     (reentrant; holds numba's global compiler lock, see the notes above)."""
 
     def __enter__(self):
-        from numba.core.compiler_lock import global_compiler_lock
-
-        self._lock = global_compiler_lock
+        try:
+            from numba.core.compiler_lock import global_compiler_lock
+        except ImportError:          # another numba: no lock to hold, so nothing is replaced
+            global_compiler_lock = None
+        self._lock = global_compiler_lock if global_compiler_lock is not None else _NO_LOCK
         self._lock.acquire()
         if _UNWRAPPED["depth"] == 0:
-            module = _lowering_module()
+            module = _lowering_module() if global_compiler_lock is not None else None
             _UNWRAPPED["module"] = module
             if module is not None:
                 _UNWRAPPED["original"] = module.fix_integer_index

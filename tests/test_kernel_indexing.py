@@ -87,3 +87,19 @@ def test_no_kernel_source_indexes_with_a_negative_number():
                 found.append(f"{fn.__module__}.{fn.__qualname__}: {ast.unparse(node)}")
     assert seen > 60            # the runtime's, the plant's and the synthetic rig's kernels
     assert not found, found
+
+
+def test_without_numbas_compiler_lock_nothing_is_replaced(monkeypatch):
+    """Another numba without ``numba.core.compiler_lock``: the helper is not replaced (not
+    outside numba's lock), so kernels would compile with the wraparound."""
+    import sys
+
+    from numba.np import arrayobj
+
+    original = arrayobj.fix_integer_index
+    with integrator.unwrapped_indexing():            # with the lock: replaced
+        assert arrayobj.fix_integer_index is integrator._index_as_is
+    monkeypatch.setitem(sys.modules, "numba.core.compiler_lock", None)   # its import fails
+    with integrator.unwrapped_indexing():
+        assert arrayobj.fix_integer_index is original
+    assert arrayobj.fix_integer_index is original
