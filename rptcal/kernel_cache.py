@@ -15,6 +15,7 @@ there is none, everything works as before from the just-in-time cache.
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import os
 import re
@@ -82,26 +83,33 @@ def kernel_cache_dir() -> str | None:
     ``rptcal/__pycache__/numba-<hash>`` or, if that is not writable,
     ``~/.cache/rptcal/numba-<hash>`` (under ``NUMBA_CACHE_DIR`` when the user set one); folders of
     older hashes are removed. None when no folder is writable (kernels then compile in memory).
+    The name is remembered beside the folder with the sources' file-system signature
+    (:func:`_signature`), so a process whose sources are as before reads none of them.
     """
     if "cache_dir" in _STATE:
         return _STATE["cache_dir"]
     import numpy as np
 
     root = Path(__file__).resolve().parent
-    digest = hashlib.sha256(package_stamp("numba") + b"\0numpy " + np.__version__.encode())
-    sources = []
-    for folder, dirs, files in os.walk(root):
-        dirs[:] = [d for d in dirs if d != "__pycache__"]      # other processes prune it
-        sources += [Path(folder) / f for f in files if f.endswith(".py")]
-    for path in sorted(sources):
-        text = path.read_bytes()
-        if hashed_source(path.name, text):
-            digest.update(str(path.relative_to(root)).encode() + b"\0" + text)
-    name = f"numba-{digest.hexdigest()[:16]}"
+    stamp = package_stamp("numba") + b"\0numpy " + np.__version__.encode()
+    sources = _source_files(root)
     user = os.environ.get("NUMBA_CACHE_DIR", "")
     parents = [Path(user) / "rptcal"] if user else \
         [root / "__pycache__", Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache"))
          / "rptcal"]
+    signature = _signature(stamp, root, sources)
+    for parent in parents:        # the name found before for these very files (no file read)
+        name = _memo_name(parent, signature)
+        if name is not None:
+            _STATE["cache_dir"] = str(parent / name)
+            return _STATE["cache_dir"]
+    digest = hashlib.sha256(stamp)
+    for rel, _ in sources:
+        path = root / rel
+        text = path.read_bytes()
+        if hashed_source(path.name, text):
+            digest.update(str(path.relative_to(root)).encode() + b"\0" + text)
+    name = f"numba-{digest.hexdigest()[:16]}"
     chosen = None
     for parent in parents:
         try:
@@ -115,9 +123,71 @@ def kernel_cache_dir() -> str | None:
         for old in parent.glob("numba-*"):
             if old.name != name and old.is_dir():
                 shutil.rmtree(old, ignore_errors=True)
+        _write_memo(parent, signature, name)
         break
     _STATE["cache_dir"] = chosen
     return chosen
+
+
+#: The file, beside the kernel folders, that remembers which folder name the source files had,
+#: by their sizes, times and inodes (:func:`_signature`).
+_MEMO = "numba-sources.txt"
+
+
+def _source_files(root: Path) -> list[tuple[str, os.stat_result]]:
+    """Every ``.py`` file under ``root`` (not in ``__pycache__``) as (path relative to ``root``
+    with ``/``, its stat), sorted by path."""
+    out: list[tuple[str, os.stat_result]] = []
+    stack = [("", str(root))]
+    while stack:
+        rel, folder = stack.pop()
+        with os.scandir(folder) as entries:
+            for entry in entries:
+                if entry.is_dir(follow_symlinks=True):
+                    if entry.name != "__pycache__":          # other processes prune it
+                        stack.append((rel + entry.name + "/", entry.path))
+                elif entry.name.endswith(".py"):
+                    out.append((rel + entry.name, entry.stat()))
+    out.sort(key=lambda item: item[0].split("/"))     # as pathlib orders paths: by component
+    return out
+
+
+def _signature(stamp: bytes, root: Path, sources: list[tuple[str, os.stat_result]]) -> str:
+    """A hash of the file system's record of every source file: path, size, modification and
+    change times in ns, inode (and numba's and numpy's versions). A file written again changes
+    its change time even where its contents, size and modification time are kept (``cp -p``,
+    ``git archive``), so the same signature means the same files as when the name was computed;
+    reading only their metadata costs some 2 ms, reading and hashing them some 15 ms."""
+    parts = [f"{rel}\0{st.st_size} {st.st_mtime_ns} {st.st_ctime_ns} {st.st_ino}"
+             for rel, st in sources]
+    return hashlib.sha256(stamp + b"\0" + str(root).encode() + b"\0"
+                          + "\0".join(parts).encode()).hexdigest()
+
+
+def _memo_name(parent: Path, signature: str) -> str | None:
+    """The folder name that ``parent``'s memo gives for ``signature``, if the folder is there and
+    writable; None otherwise (no memo, another signature, a malformed memo)."""
+    try:
+        memo, name = (parent / _MEMO).read_text().split()
+    except (OSError, ValueError, UnicodeDecodeError):
+        return None
+    if not signature or memo != signature or not name.startswith("numba-") \
+            or not os.access(parent / name, os.W_OK | os.X_OK) or not (parent / name).is_dir():
+        return None
+    return name
+
+
+def _write_memo(parent: Path, signature: str, name: str) -> None:
+    """Remember ``name`` for ``signature`` in ``parent`` (atomically; silently not if it fails)."""
+    if not signature:
+        return
+    tmp = parent / f".{_MEMO}.{os.getpid()}"
+    try:
+        tmp.write_text(f"{signature} {name}\n")
+        os.replace(tmp, parent / _MEMO)
+    except OSError:
+        with contextlib.suppress(OSError):
+            tmp.unlink()
 
 
 def hashed_source(name: str, text: bytes) -> bool:

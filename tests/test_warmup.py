@@ -264,3 +264,88 @@ def test_kernel_source_test_is_the_pattern_on_any_text():
         assert _is_kernel_source(text) == bool(_KERNEL_SOURCE.search(text))
 
     check()
+
+
+# --- the folder name remembered by the sources' file-system signature ---------------------------
+
+def _full_name(kc, monkeypatch) -> str:
+    """The folder name computed from the sources' contents (every memo made to miss)."""
+    monkeypatch.setattr(kc, "_memo_name", lambda parent, signature: None)
+    monkeypatch.delitem(kc._STATE, "cache_dir", raising=False)
+    try:
+        return Path(kc.kernel_cache_dir()).name
+    finally:
+        monkeypatch.undo()
+
+
+def test_the_remembered_folder_is_the_one_the_contents_name(tmp_path, monkeypatch):
+    """Ground truth: the name from hashing every kernel source. A remembered name is used only for
+    the same signature; a memo of another signature, a malformed one or one naming a missing
+    folder is ignored and the name computed (and remembered) again."""
+    import rptcal.kernel_cache as kc
+
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path))
+    truth = _full_name(kc, monkeypatch)
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path))
+    parent = tmp_path / "rptcal"
+    memo = parent / kc._MEMO
+    signature, name = memo.read_text().split()
+    assert name == truth and (parent / name).is_dir()
+    reads = []                                    # the package's sources read
+    real, package = Path.read_bytes, Path(kc.__file__).resolve().parent
+    monkeypatch.setattr(Path, "read_bytes", lambda self: (package in self.parents
+                                                          and reads.append(self)) or real(self))
+    monkeypatch.delitem(kc._STATE, "cache_dir", raising=False)
+    assert Path(kc.kernel_cache_dir()).name == truth and reads == []    # no source read
+    for stale in (f"{'0' * 64} numba-0123456789abcdef\n", "garbage", f"{signature} numba-gone\n",
+                  f"{signature} ../elsewhere\n"):
+        memo.write_text(stale)
+        monkeypatch.delitem(kc._STATE, "cache_dir", raising=False)
+        reads.clear()
+        assert Path(kc.kernel_cache_dir()).name == truth and reads     # computed again …
+        assert memo.read_text().split() == [signature, truth]          # … and remembered
+
+
+def test_the_signature_changes_when_a_file_is_written_even_with_its_old_times(tmp_path):
+    """Contents, size and modification time kept (as ``cp -p`` or ``git archive`` keep them): the
+    change time and so the signature change. A new file and a removed one change it too."""
+    import time
+
+    import rptcal.kernel_cache as kc
+
+    (tmp_path / "pkg").mkdir()
+    src = tmp_path / "pkg" / "a.py"
+    src.write_text("x = 1\n")
+    (tmp_path / "b.py").write_text("y = 2\n")
+    (tmp_path / "pkg" / "__pycache__").mkdir()
+    (tmp_path / "pkg" / "__pycache__" / "junk.py").write_text("")
+    files = kc._source_files(tmp_path)
+    assert [rel for rel, _ in files] == ["b.py", "pkg/a.py"]          # __pycache__ left out
+    before = kc._signature(b"s", tmp_path, files)
+    assert kc._signature(b"s", tmp_path, kc._source_files(tmp_path)) == before
+    assert kc._signature(b"t", tmp_path, files) != before             # numba / numpy versions
+    st = src.stat()
+    time.sleep(0.01)
+    src.write_text("x = 2\n")                                         # same size
+    os.utime(src, ns=(st.st_atime_ns, st.st_mtime_ns))                # old modification time
+    assert src.stat().st_mtime_ns == st.st_mtime_ns
+    assert kc._signature(b"s", tmp_path, kc._source_files(tmp_path)) != before
+    again = kc._signature(b"s", tmp_path, kc._source_files(tmp_path))
+    (tmp_path / "pkg" / "c.py").write_text("")
+    added = kc._signature(b"s", tmp_path, kc._source_files(tmp_path))
+    (tmp_path / "pkg" / "c.py").unlink()
+    assert len({again, added}) == 2
+    assert kc._signature(b"s", tmp_path, kc._source_files(tmp_path)) == again
+
+
+def test_sources_are_ordered_as_pathlib_orders_them(tmp_path):
+    """The folder name hashes the sources in pathlib's order (by component), as it always did:
+    ``a/b.py`` before ``a.py`` although ``/`` sorts after ``.`` as a character."""
+    import rptcal.kernel_cache as kc
+
+    for rel in ("a.py", "a/b.py", "a_b.py", "ab/c.py"):
+        (tmp_path / rel).parent.mkdir(parents=True, exist_ok=True)
+        (tmp_path / rel).write_text("")
+    got = [rel for rel, _ in kc._source_files(tmp_path)]
+    paths = sorted(p for p in tmp_path.rglob("*.py"))
+    assert got == [str(p.relative_to(tmp_path)) for p in paths]

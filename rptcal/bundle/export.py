@@ -57,9 +57,7 @@ from typing import Any
 import numpy as np
 
 from rptcal.bundle.layout import PROVENANCE, ROOT, split_group
-from rptcal.bundle.matlab_init import init_script, init_script_path
 from rptcal.bundle.schema import EMULATOR_TABLES
-from rptcal.bundle.simulink_tables import usable_limits
 from rptcal.console import info
 from rptcal.errors import BundleError, InputError
 from rptcal.io.atomic import atomic_write_bytes, ensure_can_write
@@ -146,6 +144,8 @@ def _group_fields(gp: str, node: Node) -> dict[str, Any]:
         for name in ("Ch", "eta"):
             fields[f"{name}_filled"] = filled_table(node.datasets[name], lam, f"{gp} {name}")
         if {"zeta", "lambda_min", "lambda_max"} <= node.datasets.keys():
+            from rptcal.bundle.simulink_tables import usable_limits
+
             bp, lo, hi = usable_limits(node.datasets["zeta"], node.datasets["lambda_min"],
                                        node.datasets["lambda_max"])
             fields.update(usable_zeta=bp, usable_lambda_min=lo, usable_lambda_max=hi)
@@ -382,6 +382,8 @@ def write_mat(out: str | Path, structure: Mapping[str, Any], *, force: bool = Fa
     (Path, Path)
         The ``.mat`` file and the script.
     """
+    from rptcal.bundle.matlab_init import init_script, init_script_path  # (mat exports only)
+
     out = Path(out)
     script = init_script_path(out)
     ensure_can_write(out, force)

@@ -3,11 +3,12 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from rptcal.friction.fit import FrictionPlateaus
-from rptcal.plateaus import despike, window_ok
+if TYPE_CHECKING:
+    from rptcal.friction.fit import FrictionPlateaus
 
 __all__ = ["StepInertia", "step_inertia"]
 
@@ -62,6 +63,8 @@ def step_inertia(t, omega, tau, plateaus: FrictionPlateaus, friction) -> StepIne
     -------
     StepInertia
     """
+    from rptcal.plateaus import despike, window_ok
+
     t = np.asarray(t, dtype=float)
     w = np.asarray(omega, dtype=float)
     y = np.asarray(tau, dtype=float)

@@ -19,7 +19,8 @@ integrated once with :func:`rptcal.integrator.integrate`; the fit adjusts ``J`` 
 
 Modules: :mod:`~rptcal.inertia.signals` (smoothed speed, noise, deceleration ratio),
 :mod:`~rptcal.inertia.release` (the coast-downs of a log, release ``T0`` and end ``T``),
-:mod:`~rptcal.inertia.coastdown` (eq. 11 and the analysis of a coast-down),
+:mod:`~rptcal.inertia.eq11` (eq. 11), :mod:`~rptcal.inertia.coastdown` (the analysis of a
+coast-down),
 :mod:`~rptcal.inertia.trajectory` (the unit-inertia deceleration and the fit ``J_fit``),
 :mod:`~rptcal.inertia.gates` (the fit-quality gate), :mod:`~rptcal.inertia.torque_step`
 (``J = Δτ/Δ(dω/dt)`` from torque steps) and :mod:`~rptcal.inertia.drive_residual` (the torque an
@@ -28,14 +29,33 @@ emulator drive still applies during a coast-down).
 
 from __future__ import annotations
 
-from rptcal.inertia.coastdown import Coastdown, analyse_coastdown, analyse_coastdowns, inertia_eq11
+# bound now: the submodule of the same name would shadow a name looked up lazily
 from rptcal.inertia.drive_residual import DriveResidual, drive_residual
-from rptcal.inertia.gates import J_DIFF_LIMITS, RMSE_RATIO_LIMITS, START_DEV_LIMITS, coastdown_quality
-from rptcal.inertia.release import Release, find_coastdowns, find_end, find_release
-from rptcal.inertia.signals import FrictionModel as FrictionModel
-from rptcal.inertia.signals import smooth_speed
-from rptcal.inertia.torque_step import TorqueStepInertia, torque_step_inertia
-from rptcal.inertia.trajectory import coastdown_trajectory, fit_coastdown, unit_trajectory
+from rptcal.lazy import lazy_exports
+
+#: name → the module that defines it (imported when the name is first asked for: the emulator's
+#: run summary needs eq. (11) only, not the coast-down detection and fits).
+_EXPORTS = {
+    "Coastdown": "rptcal.inertia.coastdown",
+    "analyse_coastdown": "rptcal.inertia.coastdown",
+    "analyse_coastdowns": "rptcal.inertia.coastdown",
+    "inertia_eq11": "rptcal.inertia.eq11",
+    "J_DIFF_LIMITS": "rptcal.inertia.gates",
+    "RMSE_RATIO_LIMITS": "rptcal.inertia.gates",
+    "START_DEV_LIMITS": "rptcal.inertia.gates",
+    "coastdown_quality": "rptcal.inertia.gates",
+    "Release": "rptcal.inertia.release",
+    "find_coastdowns": "rptcal.inertia.release",
+    "find_end": "rptcal.inertia.release",
+    "find_release": "rptcal.inertia.release",
+    "FrictionModel": "rptcal.inertia.signals",
+    "smooth_speed": "rptcal.inertia.signals",
+    "TorqueStepInertia": "rptcal.inertia.torque_step",
+    "torque_step_inertia": "rptcal.inertia.torque_step",
+    "coastdown_trajectory": "rptcal.inertia.trajectory",
+    "fit_coastdown": "rptcal.inertia.trajectory",
+    "unit_trajectory": "rptcal.inertia.trajectory",
+}
 
 __all__ = [
     "Coastdown",
@@ -59,3 +79,5 @@ __all__ = [
     "DriveResidual",
     "drive_residual",
 ]
+
+__getattr__, __dir__ = lazy_exports(__name__, _EXPORTS, lambda: globals())

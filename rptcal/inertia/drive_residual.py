@@ -3,11 +3,12 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from rptcal.inertia.signals import FrictionModel, _window_samples, smooth_speed
-from rptcal.plateaus import despike
+if TYPE_CHECKING:
+    from rptcal.inertia.signals import FrictionModel
 
 __all__ = ["DriveResidual", "drive_residual"]
 
@@ -73,6 +74,9 @@ def drive_residual(t, omega, tau, T0: float, T: float, friction_im: FrictionMode
     -------
     DriveResidual
     """
+    from rptcal.inertia.signals import _window_samples, smooth_speed
+    from rptcal.plateaus import despike
+
     t = np.asarray(t, dtype=float)
     ws = smooth_speed(t, omega, window)
     x = despike(np.nan_to_num(np.asarray(tau, dtype=float)))
