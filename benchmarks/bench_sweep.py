@@ -20,7 +20,7 @@ rows must be the same (``timing.*`` aside). The bundle is built from the synthet
 truth (``tests/test_runtime_helpers.py``) in a temporary folder.
 
 Usage: ``python benchmarks/bench_sweep.py [--runs N] [--jobs J] [--repeat K] [--unchunked]
-[--unbatched] [--json] [--check]``; ``--check`` exits with status 1 when a target is missed.
+[--unbatched] [--quiet-dask] [--json] [--check]``; ``--check`` exits with status 1 when a target is missed.
 """
 
 from __future__ import annotations
@@ -41,6 +41,16 @@ PLANT = ROOT / "datasets" / "plant.toml"
 TOTAL_RUNS = 1000
 POOL_TARGET_S = 60.0           # 1000 runs of 20 s on 2 cores
 DASK_RATIO_TARGET = 1.10       # Dask / pool
+
+#: The Dask settings of docs/sweeps-on-dask.md for compute-bound workers on a small host: Dask's
+#: own periodic work (the statistical profiler every 10 ms, the event-loop tick every 20 ms, the
+#: memory and system monitors, work stealing) off or slowed. ``--quiet-dask`` times a cluster
+#: started with them beside the default one.
+QUIET_DASK = {"distributed.worker.profile.enabled": False,
+              "distributed.admin.tick.interval": "1s",
+              "distributed.admin.system-monitor.interval": "5s",
+              "distributed.worker.memory.monitor-interval": "5s",
+              "distributed.scheduler.work-stealing": False}
 
 KP1 = [6.0 + 0.5 * i for i in range(10)]
 KI1 = [100.0 + 15.0 * i for i in range(10)]
@@ -94,6 +104,8 @@ def main() -> int:
                     help="also time one task per run (no chunks), for the ratio")
     ap.add_argument("--unbatched", action="store_true",
                     help="also time the chunks with every run on its own (no batched closed loop)")
+    ap.add_argument("--quiet-dask", action="store_true",
+                    help="also time a cluster with the settings of docs/sweeps-on-dask.md")
     ap.add_argument("--json", action="store_true", help="print the numbers as JSON")
     ap.add_argument("--check", action="store_true", help="exit 1 when a target is missed")
     args = ap.parse_args()
@@ -145,11 +157,21 @@ def main() -> int:
             return LocalCluster(n_workers=args.jobs, threads_per_worker=1, processes=True,
                                 host="127.0.0.1", dashboard_address=None)
 
+        def quiet_cluster():
+            import dask
+
+            with dask.config.set(QUIET_DASK):    # the nannies pass it on to their workers
+                return cluster()
+
         for _ in range(max(1, args.repeat)):
             timed("pool", lambda: run_sweep(sw, jobs=args.jobs, progress=False))
             with cluster() as c:
                 timed("dask", lambda: run_sweep(sw, scheduler=c.scheduler_address,
                                                 progress=False))
+            if args.quiet_dask:
+                with quiet_cluster() as c:
+                    timed("dask_quiet", lambda: run_sweep(sw, scheduler=c.scheduler_address,
+                                                          progress=False))
             if args.unbatched:
                 timed("pool_unbatched", lambda: unbatched(
                     lambda: run_sweep(sw, jobs=args.jobs, progress=False)))
@@ -181,6 +203,12 @@ def main() -> int:
            "kernel_s_per_run_median": kernel_pool,
            "kernel_s_per_run_median_each": {k: median(v) for k, v in kernels.items()},
            "targets": {"pool_s_1000": POOL_TARGET_S, "ratio_dask_pool": DASK_RATIO_TARGET}}
+    if args.quiet_dask:
+        out["dask_quiet_s"] = med["dask_quiet"]
+        out["dask_quiet_s_1000"] = med["dask_quiet"] * scale
+        out["ratio_dask_quiet_pool"] = med["dask_quiet"] / pool_s
+        out["ratio_dask_quiet_pool_each"] = [d / p for p, d in zip(times["pool"],
+                                                                   times["dask_quiet"], strict=True)]
     if args.unbatched:
         out["pool_unbatched_s"] = med["pool_unbatched"]
         out["ratio_batched_unbatched_pool"] = pool_s / med["pool_unbatched"]
@@ -210,6 +238,10 @@ def main() -> int:
         print(f"  ratio Dask/pool: {out['ratio_dask_pool']:.3f} (each: "
               f"{' '.join(f'{r:.3f}' for r in out['ratio_dask_pool_each'])})  target ≤ "
               f"{DASK_RATIO_TARGET:g}")
+        if args.quiet_dask:
+            print(f"  ratio Dask with the settings of docs/sweeps-on-dask.md/pool: "
+                  f"{out['ratio_dask_quiet_pool']:.3f} (each: "
+                  f"{' '.join(f'{r:.3f}' for r in out['ratio_dask_quiet_pool_each'])})")
         if args.unbatched:
             print(f"  batched/unbatched pool {out['ratio_batched_unbatched_pool']:.3f}")
         if args.unchunked:
