@@ -161,7 +161,7 @@ def emulate(bundle: str | os.PathLike, *, scenario: str | os.PathLike,
 
     if kernel_cache_cold("closed_loop"):
         info("emulate: compiling the emulator kernels (first run after install or update, "
-             "about 20 s; later runs load them from the cache; `rptcal warmup` does this "
+             "20–45 s on two cores; later runs load them from the cache; `rptcal warmup` does this "
              "ahead) …")
         from rptcal.commands.warmup import EMULATE_ENTRIES, compile_entries
         from rptcal.cores import usable_cores
