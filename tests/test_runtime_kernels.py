@@ -453,3 +453,55 @@ def test_the_generators_remainder_is_pythons_modulo():
         u = _uniform(S, 1)
         x = (16807.0 * x) % m
         assert S[1] == x and u == x / m
+
+
+# --- Pack: the buffer under construction, against a plain list of floats ------------------------
+
+_PACK_OPS = st.lists(st.one_of(
+    st.tuples(st.just("append"), st.lists(st.floats(allow_nan=True, allow_infinity=True),
+                                          max_size=6)),
+    st.tuples(st.just("set"), st.integers(0, 40), st.floats(allow_nan=False)),
+    st.tuples(st.just("get"), st.integers(0, 40))), max_size=30)
+
+
+@settings(max_examples=200, deadline=None)
+@given(size=st.integers(0, 5), ops=_PACK_OPS)
+def test_a_pack_holds_what_a_list_of_floats_would(size, ops):
+    """Ground truth: the list of floats Pack used to keep (``[0.0] * size``, ``extend``, item
+    assignment). Offsets, values (bit for bit, NaN and -0.0 included) and the buffer agree; a
+    position outside the pack is an IndexError (a list would wrap a negative one), and
+    :meth:`Pack.of` copies its values."""
+    pack, model = Pack(size), [0.0] * size
+    for op in ops:
+        if op[0] == "append":
+            assert pack.append(np.array(op[1])) == len(model)
+            model.extend(float(v) for v in op[1])
+        elif op[1] < len(model):
+            if op[0] == "set":
+                pack.set(op[1], op[2])
+                model[op[1]] = float(op[2])
+            else:
+                assert np.float64(pack.get(op[1])).tobytes() == np.float64(model[op[1]]).tobytes()
+        else:
+            with pytest.raises(IndexError):
+                pack.set(op[1], 0.0) if op[0] == "set" else pack.get(op[1])
+        assert len(pack) == len(model)
+    want = np.array(model, dtype=float)
+    assert pack.values().tobytes() == want.tobytes()
+    assert np.asarray(pack.buffer(), dtype=float).tobytes() == want.tobytes()
+    assert np.array(pack.data, dtype=float).tobytes() == want.tobytes()
+    with pytest.raises(IndexError):
+        pack.get(-1)
+    values = pack.values()
+    copy = Pack.of(values)
+    values[:] = 7.0
+    assert copy.values().tobytes() == want.tobytes()
+
+
+def test_appending_copies_the_values():
+    """An array appended and changed afterwards does not change the pack (as the list did)."""
+    src = np.array([1.0, 2.0, 3.0])
+    pack = Pack(1)
+    o = pack.append(src)
+    src[:] = 0.0
+    assert o == 1 and pack.values().tolist() == [0.0, 1.0, 2.0, 3.0]

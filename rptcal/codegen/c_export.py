@@ -125,7 +125,7 @@ def _pack(params, options) -> list[float]:
 
     pack = Pack(EMULATOR_SIZE)
     pack_emulator(pack, params, options)
-    return list(pack.data)
+    return pack.values().tolist()
 
 
 def mode_buffer(params, options) -> list[float]:

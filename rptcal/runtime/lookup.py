@@ -26,6 +26,8 @@ arrays are stored as floats):
 
 from __future__ import annotations
 
+from bisect import bisect_right
+
 import numpy as np
 
 from rptcal.errors import InputError
@@ -48,6 +50,10 @@ AXIS_SIZE = 7
 class Pack:
     """A flat float buffer under construction: ``size`` fixed slots, then appended arrays.
 
+    The values are kept as the float64 arrays appended (a list of floats converted back into
+    one array cost some 12 ms per closed-loop buffer of 246 000 values, a third of a run's set-up);
+    :meth:`buffer` joins them.
+
     Parameters
     ----------
     size : int
@@ -55,21 +61,60 @@ class Pack:
     """
 
     def __init__(self, size: int) -> None:
-        self.data: list[float] = [0.0] * int(size)
+        n = int(size)
+        self._chunks: list[np.ndarray] = [np.zeros(n)] if n else []
+        self._starts: list[int] = [0] if n else []
+        self._n = n
+
+    @classmethod
+    def of(cls, values) -> Pack:
+        """A pack that starts with ``values`` (a copy), e.g. a packed part kept for reuse."""
+        pack = cls(0)
+        pack.append(values)
+        return pack
+
+    def __len__(self) -> int:
+        return self._n
+
+    def _where(self, slot: int) -> tuple[np.ndarray, int]:
+        slot = int(slot)
+        if not 0 <= slot < self._n:
+            raise IndexError(f"pack slot {slot} outside 0..{self._n - 1}")
+        k = bisect_right(self._starts, slot) - 1
+        return self._chunks[k], slot - self._starts[k]
 
     def set(self, slot: int, value: float) -> None:
         """Set a fixed slot (or any earlier position) to ``value``."""
-        self.data[int(slot)] = float(value)
+        chunk, i = self._where(slot)
+        chunk[i] = float(value)
+
+    def get(self, slot: int) -> float:
+        """The value at position ``slot``."""
+        chunk, i = self._where(slot)
+        return float(chunk[i])
 
     def append(self, values) -> int:
         """Append values; returns the offset of the first one."""
-        off = len(self.data)
-        self.data.extend(np.asarray(values, dtype=float).ravel().tolist())
+        off = self._n
+        arr = np.array(values, dtype=float).ravel()       # a copy: later changes stay outside
+        if arr.size:
+            self._chunks.append(arr)
+            self._starts.append(off)
+            self._n += arr.size
         return off
+
+    def values(self) -> np.ndarray:
+        """Every value so far, as one new float64 array."""
+        return np.concatenate(self._chunks) if self._chunks else np.zeros(0)
+
+    @property
+    def data(self) -> list[float]:
+        """Every value so far as a list of floats (a copy; :meth:`values` is faster)."""
+        return self.values().tolist()
 
     def buffer(self):
         """The kernel buffer (float64 array or list, see :func:`rptcal.integrator.kernel_buffer`)."""
-        return kernel_buffer(self.data)
+        return kernel_buffer(self.values())
 
 
 def _axis_values(name: str, x) -> np.ndarray:

@@ -79,11 +79,11 @@ def pack_four_quadrant_table(pack: Pack, table, name: str = "runner", like=None)
         raise InputError(f"{name}: four-quadrant breakpoints must span x = ±90° and ψ = ±180°")
     o = pack.append(np.zeros(FQ_SIZE))
     if like is not None and np.array_equal(np.asarray(like[1].x, dtype=float), x):
-        pack.set(o + Q_AX, pack.data[like[0] + Q_AX])
+        pack.set(o + Q_AX, pack.get(like[0] + Q_AX))
     else:
         pack.set(o + Q_AX, pack_axis(pack, x, f"{name} four-quadrant x"))
     if like is not None and np.array_equal(np.asarray(like[1].psi, dtype=float), psi):
-        pack.set(o + Q_AP, pack.data[like[0] + Q_AP])
+        pack.set(o + Q_AP, pack.get(like[0] + Q_AP))
     else:
         pack.set(o + Q_AP, pack_axis(pack, psi, f"{name} four-quadrant psi"))
     # non-finite nodes (not described) are stored as NaN: the lookup reports them

@@ -347,16 +347,15 @@ def _packed(scenario: Scenario, params: EmulatorParams, plant: EmulatorRig, opti
     if hit is None:
         pack = Pack(SIM_SIZE)
         pack_emulator(pack, params, options)
-        cache[ekey] = hit = (params, list(pack.data))
+        cache[ekey] = hit = (params, pack.values())
     key = ("closed_loop", id(params), options, id(plant), id(plant.hydraulic), scenario.pmsm,
            float(scenario.dt), int(ppr), int(have))
     full = cache.get(key)
     if full is None:
-        pack = Pack(0)
-        pack.data = list(hit[1])
+        pack = Pack.of(hit[1])
         pack_plant(pack, plant, scenario.pmsm, scenario.dt, ppr, have=have)
         pack_reference(pack, hydraulic)
-        cache[key] = full = (params, plant, np.asarray(pack.data, dtype=float))
+        cache[key] = full = (params, plant, pack.values())
     return kernel_buffer(full[2].copy())   # a run never writes into the cached values
 
 
