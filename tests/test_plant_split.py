@@ -11,6 +11,7 @@ parameter objects (plant_params).
 from __future__ import annotations
 
 import ast
+import functools
 import importlib
 import importlib.util
 import re
@@ -41,13 +42,19 @@ def _file(module: str) -> Path:
     return Path(spec.origin).resolve()
 
 
+@functools.cache
+def _body(path: Path) -> list[ast.stmt]:
+    """The module-level statements of a source file (parsed once: some 150 lookups use them)."""
+    return ast.parse(path.read_text(encoding="utf-8")).body
+
+
 def _home(module: str, name: str, depth: int = 0) -> Path | None:
     """The file that assigns the module-level ``name`` that ``module`` has, following its
     ``from … import`` statements (None: not assigned in the package)."""
     if depth > 10 or not module.startswith("rptcal"):
         return None
     path = _file(module)
-    for node in ast.parse(path.read_text(encoding="utf-8")).body:
+    for node in _body(path):
         if isinstance(node, ast.Assign | ast.AnnAssign):
             targets = node.targets if isinstance(node, ast.Assign) else [node.target]
             if any(isinstance(t, ast.Name) and t.id == name for t in targets):
