@@ -353,7 +353,7 @@ def test_building_only_the_invoked_command_changes_nothing(tmp_path, monkeypatch
 # --- packages whose names are imported when asked for (rptcal.lazy) ----------------------------
 
 @pytest.mark.parametrize("package", ["rptcal.tables", "rptcal.dtc", "rptcal.friction", "rptcal.io",
-                                     "rptcal.inertia"])
+                                     "rptcal.inertia", "rptcal.options"])
 def test_a_lazy_package_gives_every_name_from_its_module(package):
     """Every name of ``__all__`` is the object its defining module has, also after every
     submodule has been imported (a submodule named like a function must not shadow it), and
