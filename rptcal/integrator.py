@@ -276,8 +276,22 @@ class unwrapped_indexing:
 def _unwrapped(compile_method):
     """A dispatcher's ``compile`` that compiles (or loads from the cache) inside
     :class:`unwrapped_indexing`: numba calls it for every new signature, the kernel's own first
-    call and the callers' typing alike."""
+    call and the callers' typing alike.
+
+    The argument types are compiled without their literal values. A kernel called by another
+    with a constant (the drive index ``0`` or ``1``, a tuple holding ``False``) is otherwise
+    typed by the constant, ``Literal[int](0)``, and numba compiles one specialisation per
+    constant: the hydraulic model's chain twice over, the drive functions once per drive. The
+    caller's typing then picks the plain signature (a literal converts to its type), and LLVM
+    still folds the constant where it inlines the call, so the machine code runs as fast and
+    gives the same bits (every shipped scenario's run table), while a cold compile of
+    ``rptcal emulate``'s kernels takes a quarter less CPU (59 → 45 s in one process).
+    """
     def compile(sig):
+        if isinstance(sig, tuple):
+            from numba.core.types import unliteral
+
+            sig = tuple(unliteral(a) for a in sig)
         with unwrapped_indexing():
             return compile_method(sig)
 

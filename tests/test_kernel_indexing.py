@@ -103,3 +103,31 @@ def test_without_numbas_compiler_lock_nothing_is_replaced(monkeypatch):
     with integrator.unwrapped_indexing():
         assert arrayobj.fix_integer_index is original
     assert arrayobj.fix_integer_index is original
+
+
+def _scaled(a, i, flags):
+    return a[i] * (2.0 if flags[0] else 3.0) + flags[1]
+
+
+def test_a_kernel_called_with_constants_is_compiled_once_without_the_literals():
+    """A callee called with a constant index and a tuple holding ``False`` from two places:
+    one plain signature (int64, a tuple of bool and float), not one per constant, and the
+    caller's results as with the literal specialisations."""
+    callee = numba.njit(_scaled)
+    callee.compile = integrator._unwrapped(callee.compile)
+
+    def _two_calls(a, x):
+        return callee(a, 0, (False, x)) + callee(a, 1, (True, x))
+
+    caller = numba.njit(_two_calls)
+    caller.compile = integrator._unwrapped(caller.compile)
+    a = np.array([1.5, 4.0])
+    assert caller(a, 0.25) == 1.5 * 3.0 + 0.25 + 4.0 * 2.0 + 0.25
+    (sig,) = callee.signatures                 # the two calls share one specialisation
+    assert not any(isinstance(t, numba.types.Literal) for t in sig)
+    assert sig[1] == numba.types.int64
+    assert sig[2] == numba.types.Tuple((numba.types.boolean, numba.types.float64))
+    plain = numba.njit(_scaled)              # without the wrapper: one per constant
+    literal = numba.njit(lambda a, x: plain(a, 0, (False, x)) + plain(a, 1, (True, x)))
+    assert literal(a, 0.25) == caller(a, 0.25)
+    assert len(plain.signatures) == 2
