@@ -225,11 +225,14 @@ def closed_loop(P, S, ref1, ref2, extra, k0, k1, release_step, trip_step, out):
     trip_step : int
         Sample of the trip: the AF-PMSM torques of both setups zero from there on (−1: none).
     out : buffer
-        Flat output, :data:`NCOL` values per sample (column order :data:`COLUMNS`).
+        Flat output of all the run's samples, column-major: :data:`NCOL` columns (order
+        :data:`COLUMNS`) of ``len(out) // NCOL`` samples each, so that the run's columns are
+        views of it (:func:`finish_loop`).
     """
     dt = P[PLANT_BASE + PL_DT]
     have = int(P[PLANT_BASE + PL_HAVE])
     water = P[CON_BASE + C_WATER_INERTIA] > 0.5
+    m = len(out) // NCOL                # samples: column c of sample k is out[k + c·m]
     for k in range(k0, k1):
         t = k * dt
         if k == release_step:
@@ -246,53 +249,52 @@ def closed_loop(P, S, ref1, ref2, extra, k0, k1, release_step, trip_step, out):
         tm1, tm2 = plant_control(P, S, ref1[k], ref2[k], extra[k])
         reference_measure(P, S)
         rm1, rm2 = reference_control(P, S, ref1[k], ref2[k], extra[k])
-        o = k * NCOL
         x = PS_BASE + PS_X
         y = RS_BASE + RS_X
-        out[o] = t
-        out[o + 1] = ref1[k]
-        out[o + 2] = ref2[k]
-        out[o + 3] = S[x + 1]
-        out[o + 4] = S[x + 3]
-        out[o + 5] = r[16]
-        out[o + 6] = r[17]
-        out[o + 7] = r[2]               # Q
-        out[o + 8] = r[3]               # lambda1
-        out[o + 9] = r[4]               # lambda2
-        out[o + 10] = r[5]              # zeta
-        out[o + 11] = r[6]              # Ch1
-        out[o + 12] = r[7]              # Ch2
-        out[o + 13] = r[8]              # eta1
-        out[o + 14] = r[9]              # eta2
-        out[o + 15] = r[10]             # h1
-        out[o + 16] = r[11]             # h2
-        out[o + 17] = r[12]             # tau_h1
-        out[o + 18] = r[13]             # tau_h2
-        out[o + 19] = r[14]             # tau_r1
-        out[o + 20] = r[15]             # tau_r2
-        out[o + 21] = r[0]
-        out[o + 22] = r[1]
-        out[o + 23] = tm1
-        out[o + 24] = tm2
-        out[o + 25] = r[19]
-        out[o + 26] = S[y + 1]
-        out[o + 27] = S[y + 3]
-        out[o + 28] = S[y + 4]
-        out[o + 29] = S[PS_BASE + PS_SH1]
-        out[o + 30] = S[PS_BASE + PS_SH2]
+        out[k] = t
+        out[k + 1 * m] = ref1[k]
+        out[k + 2 * m] = ref2[k]
+        out[k + 3 * m] = S[x + 1]
+        out[k + 4 * m] = S[x + 3]
+        out[k + 5 * m] = r[16]
+        out[k + 6 * m] = r[17]
+        out[k + 7 * m] = r[2]               # Q
+        out[k + 8 * m] = r[3]               # lambda1
+        out[k + 9 * m] = r[4]               # lambda2
+        out[k + 10 * m] = r[5]              # zeta
+        out[k + 11 * m] = r[6]              # Ch1
+        out[k + 12 * m] = r[7]              # Ch2
+        out[k + 13 * m] = r[8]              # eta1
+        out[k + 14 * m] = r[9]              # eta2
+        out[k + 15 * m] = r[10]             # h1
+        out[k + 16 * m] = r[11]             # h2
+        out[k + 17 * m] = r[12]             # tau_h1
+        out[k + 18 * m] = r[13]             # tau_h2
+        out[k + 19 * m] = r[14]             # tau_r1
+        out[k + 20 * m] = r[15]             # tau_r2
+        out[k + 21 * m] = r[0]
+        out[k + 22 * m] = r[1]
+        out[k + 23 * m] = tm1
+        out[k + 24 * m] = tm2
+        out[k + 25 * m] = r[19]
+        out[k + 26 * m] = S[y + 1]
+        out[k + 27 * m] = S[y + 3]
+        out[k + 28 * m] = S[y + 4]
+        out[k + 29 * m] = S[PS_BASE + PS_SH1]
+        out[k + 30 * m] = S[PS_BASE + PS_SH2]
         released = S[RS_BASE + RS_RELEASED] > 0.5
-        out[o + 33] = rm1
-        out[o + 34] = rm2
-        out[o + 35] = 1.0 if r[20] else 0.0
+        out[k + 33 * m] = rm1
+        out[k + 34 * m] = rm2
+        out[k + 35 * m] = 1.0 if r[20] else 0.0
         if not water:    # the quasi-static flow: τ_h at the state's own flow
             opr = operating_point(P, S[y + 4], S[y + 1], S[y + 3])
-            out[o + 31] = 0.0 if released else opr[9]
-            out[o + 32] = 0.0 if released else opr[10]
+            out[k + 31 * m] = 0.0 if released else opr[9]
+            out[k + 32 * m] = 0.0 if released else opr[10]
         plant_advance(P, S, t, r[0], r[1])
         reference_advance(P, S, t)
         if water:        # τ_h of the state the row shows: the first RK4 stage of the advance
-            out[o + 31] = 0.0 if released else S[RS_BASE + RS_TH1]
-            out[o + 32] = 0.0 if released else S[RS_BASE + RS_TH2]
+            out[k + 31 * m] = 0.0 if released else S[RS_BASE + RS_TH1]
+            out[k + 32 * m] = 0.0 if released else S[RS_BASE + RS_TH2]
 
 
 class LoopSetup:
@@ -307,7 +309,7 @@ class LoopSetup:
     ref1, ref2, extra : buffer
         Speed references [rad/s] and the torque excitation [N·m] per sample.
     out : buffer
-        Flat output, :data:`NCOL` values per sample.
+        Flat output, column-major: :data:`NCOL` columns of ``n`` samples.
     n : int
         Samples.
     dt : float
@@ -475,12 +477,11 @@ def finish_loop(setup: LoopSetup, wall: float) -> Run:
     Returns
     -------
     Run
-        Its columns are rows of one column-major copy of the output (views, no copy each).
+        Its columns are views of the column-major output buffer (no copy).
     """
     s = setup
     scenario, params, options = s.scenario, s.params, s.options
-    table = np.asarray(s.out, dtype=float).reshape(s.n, NCOL)
-    columns = np.ascontiguousarray(table.T)
+    columns = np.asarray(s.out, dtype=float).reshape(NCOL, s.n)     # column-major: views
     data = {name: columns[i] for i, name in enumerate(COLUMNS)}
     data["fault"] = data["fault"].astype(np.int64)
     data["extrapolated"] = data["extrapolated"].astype(np.int64)
