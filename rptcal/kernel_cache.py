@@ -52,7 +52,7 @@ _ALWAYS = ("integrator.py", "plant_layout.py")
 _NEVER = ("kernel_cache.py",)
 #: The version of :func:`build_aot`'s settings, part of the module's path: raise it when they
 #: change, so that modules built before are not used.
-_AOT_BUILD = 3
+_AOT_BUILD = 4
 
 
 def package_stamp(name: str) -> bytes:
@@ -335,7 +335,7 @@ def build_aot(entries, *, compiler_log=None) -> Path:
             cc.export(k.aot_name, sig)(k.py_func)
         from rptcal.integrator import unwrapped_indexing
 
-        with _redirected_output(compiler_log), unwrapped_indexing():
+        with _redirected_output(compiler_log), unwrapped_indexing(), _gil_released():
             cc.compile()
         built = build / cc.output_file
         if not built.is_file():
@@ -351,6 +351,39 @@ def build_aot(entries, *, compiler_log=None) -> Path:
         shutil.rmtree(build, ignore_errors=True)
     _STATE.pop("aot", None)
     return target
+
+
+class _gil_released:
+    """Context manager: the functions ``numba.pycc`` compiles inside it release the GIL.
+
+    The just-in-time kernels are compiled with ``nogil=True``: their CPython wrapper releases
+    the GIL while the machine code runs, so that other threads go on meanwhile (``rptcal
+    emulate`` imports its Parquet writer during the closed loop). ``numba.pycc`` builds its
+    wrappers from a default ``Flags()``, whose ``release_gil`` is false; inside this manager its
+    ``Flags`` sets it. The kernels touch no Python object, so the wrapper may release it.
+    Where ``numba.pycc.compiler`` has no ``Flags`` (another numba), nothing is changed and the
+    module's functions hold the GIL.
+    """
+
+    def __enter__(self):
+        from numba.pycc import compiler
+
+        self._module = compiler
+        self._saved = getattr(compiler, "Flags", None)
+        if self._saved is not None:
+            saved = self._saved
+
+            def flags():
+                f = saved()
+                f.release_gil = True
+                return f
+
+            compiler.Flags = flags
+        return self
+
+    def __exit__(self, *exc) -> None:
+        if self._saved is not None:
+            self._module.Flags = self._saved
 
 
 class _redirected_output:

@@ -349,3 +349,78 @@ def test_sources_are_ordered_as_pathlib_orders_them(tmp_path):
     got = [rel for rel, _ in kc._source_files(tmp_path)]
     paths = sorted(p for p in tmp_path.rglob("*.py"))
     assert got == [str(p.relative_to(tmp_path)) for p in paths]
+
+
+_GIL_DRIVER = r"""
+import json, sys, threading, time
+import numpy as np
+from rptcal.bundle import load
+from rptcal.runtime.emulator import EmulatorParams
+from rptcal.runtime.plant_file import load_plant
+from rptcal.runtime.scenario import load_scenario
+import rptcal.runtime.simulate
+sim = sys.modules["rptcal.runtime.simulate"]
+bundle, scenario, plant = sys.argv[1:4]
+sc = load_scenario(scenario)
+setup = sim.prepare_loop(sc, EmulatorParams.from_bundle(load(bundle), sc.mode, sc.fallhead),
+                         load_plant(plant))
+sim.closed_loop(setup.P, setup.S, setup.ref1, setup.ref2, setup.extra, 0, 0, setup.release_step,
+                setup.trip_step, setup.out)               # bound (and numba loaded) beforehand
+span = []
+
+def loop():
+    span.append(time.perf_counter())
+    sim.closed_loop(setup.P, setup.S, setup.ref1, setup.ref2, setup.extra, 0, setup.n,
+                    setup.release_step, setup.trip_step, setup.out)   # one call, all samples
+    span.append(time.perf_counter())
+
+ticks = []
+worker = threading.Thread(target=loop)
+worker.start()
+while worker.is_alive():
+    ticks.append(time.perf_counter())
+worker.join()
+a, b = span
+bins = int((b - a) / 1e-3)                    # 1 ms bins of the call: those the main thread ran in
+ran = {int((t - a) / 1e-3) for t in ticks if a < t < b}
+print(json.dumps({"numba": "numba" in sys.modules, "seconds": b - a, "bins": bins,
+                  "covered": len(ran & set(range(bins))) / max(1, bins)}))
+"""
+
+
+@compiled
+@pytest.mark.parametrize("aot", ["1", "0"])
+def test_kernels_release_the_gil_while_they_run(bundle_case, warmed, aot):
+    """The closed loop called in a thread lets the main thread run Python meanwhile: the JIT
+    kernels (``nogil=True``) and the ahead-of-time module's (built with ``release_gil``) alike.
+    One call runs 30 s of samples (some 0.1 s). A kernel that held the GIL would leave the
+    main thread none of the call's 1 ms bins (the module built without ``release_gil`` left
+    it 0–2 %); released, the main thread ticks in nearly all of them, unless the machine's
+    other load takes its core (≥ 30 % is a wide margin)."""
+    if aot == "1" and warmed[2]["aot"]["status"] != "cached":
+        pytest.skip(f"no ahead-of-time module here: {warmed[0]['aot'].get('error', '')}")
+    from test_runtime_helpers import scenario_text
+
+    bundle, _, plant, tmp = bundle_case
+    scenario = tmp / "pump-30s.toml"
+    scenario.write_text(scenario_text("pump", duration=30.0, release_at=20.0, ppr=1024))
+    res = _run(["-c", _GIL_DRIVER, str(bundle), str(scenario), str(plant)],
+               env={"RPTCAL_AOT": aot}, cwd=tmp)
+    assert res.returncode == 0, res.stderr
+    out = json.loads(res.stdout)
+    assert out["numba"] is (aot == "0")           # the module ran, not numba's JIT
+    assert out["bins"] >= 10 and out["covered"] >= 0.3, out
+
+
+@pytest.mark.filterwarnings("ignore::numba.NumbaPendingDeprecationWarning")
+def test_the_ahead_of_time_build_sets_release_gil_only_inside():
+    pytest.importorskip("numba")
+    from numba.pycc import compiler
+
+    from rptcal.kernel_cache import _gil_released
+
+    original = compiler.Flags
+    assert not compiler.Flags().release_gil
+    with _gil_released():
+        assert compiler.Flags().release_gil
+    assert compiler.Flags is original and not compiler.Flags().release_gil
