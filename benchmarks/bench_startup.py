@@ -74,17 +74,23 @@ marks["imports"] = time.perf_counter() - t
 timed(rptcal.runtime.scenario, "load_scenario", "scenario")
 timed(rptcal.bundle, "load", "bundle")
 timed(rptcal.runtime.plant_file, "load_plant", "plant")
-timed(sim, "simulate", "simulate")
+# the simulation's stages, called by emulate directly or through sim.simulate (which looks
+# them up in its module): set-up and finish, and the loop (its kernel time; the rest of
+# run_loop counts as set-up)
+timed(sim, "prepare_loop", "simulate")
+timed(sim, "finish_loop", "simulate")
 timed(rptcal.runtime.run.Run, "fidelity", "fidelity")
 timed(rptcal.runtime.run.Run, "save", "save")
 timed(rptcal.runtime.run.Run, "summary", "summary")
 loop = []
-original = sim.simulate
-def simulate(*a, **k):
-    run = original(*a, **k)
-    loop.append(run.wall_time)
-    return run
-sim.simulate = simulate
+original = sim.run_loop
+def run_loop(*a, **k):
+    t = time.perf_counter()
+    wall = original(*a, **k)
+    marks["simulate"] = marks.get("simulate", 0.0) + time.perf_counter() - t - wall
+    loop.append(wall)
+    return wall
+sim.run_loop = run_loop
 sys.argv = ["rptcal", "-q", "emulate", *sys.argv[1:]]
 try:
     rptcal.cli.main()
@@ -92,7 +98,6 @@ except SystemExit as exc:
     if exc.code:
         raise
 marks["loop"] = loop[0] if loop else float("nan")
-marks["simulate"] = marks.get("simulate", 0.0) - marks["loop"]
 marks["driver"] = time.perf_counter() - T0
 kernels = "aot" if "numba" not in sys.modules else "jit"
 print(json.dumps({"marks": marks, "kernels": kernels}))

@@ -373,3 +373,71 @@ def test_a_lazy_package_gives_every_name_from_its_module(package):
         assert name in dir(pkg)
     with pytest.raises(AttributeError):
         pkg.no_such_name  # noqa: B018
+
+
+# --- imports ahead of need (rptcal.lazy.import_ahead) ------------------------------------------
+
+_AHEAD = r"""
+import json, sys, threading
+from rptcal.lazy import import_ahead
+from rptcal.io.arrays import writer_modules
+names = list(writer_modules(sys.argv[1]))
+before = {n: n in sys.modules for n in names}
+thread = import_ahead(["rptcal_no_such_module", *names])
+thread.join()
+again = import_ahead(names)              # everything there now: no thread
+try:
+    import rptcal_no_such_module          # skipped in the thread, raised here
+    raised = False
+except ModuleNotFoundError:
+    raised = True
+print(json.dumps({"names": names, "before": before, "after": {n: n in sys.modules for n in names},
+                  "again": again is None, "daemon": thread.daemon, "raised": raised}))
+"""
+
+
+@pytest.mark.parametrize(("suffix", "expected"), [
+    (".parquet", {"pyarrow", "pyarrow.parquet"}), (".pq", {"pyarrow", "pyarrow.parquet"}),
+    (".h5", {"pandas"}), (".csv", {"pandas"})])
+def test_the_writer_of_a_run_file_is_imported_ahead(tmp_path, suffix, expected):
+    """In a fresh process: the modules :func:`write_columns` needs for the suffix are imported
+    by the background thread (none of them before), a module that does not exist is skipped
+    there and raises in the main thread, and a second call with nothing left to import starts
+    no thread."""
+    res = subprocess.run([sys.executable, "-c", _AHEAD, str(tmp_path / f"run{suffix}")],
+                         capture_output=True, text=True, cwd=tmp_path)
+    assert res.returncode == 0, res.stderr
+    out = json.loads(res.stdout)
+    assert expected <= set(out["names"])
+    assert not any(out["before"][n] for n in expected)
+    assert all(out["after"].values()) and out["again"] and out["daemon"] and out["raised"]
+
+
+def test_an_unknown_suffix_has_no_writer_to_import():
+    from rptcal.io.arrays import writer_modules
+
+    assert writer_modules("run.xlsx") == ()
+
+
+def test_emulate_imports_its_writer_while_the_loop_runs(monkeypatch, tmp_path, truth):
+    """``emulate`` asks for the run file's writer after the loop's set-up, before the loop."""
+    from test_runtime_helpers import scenario_text, truth_bundle
+
+    import rptcal.commands.emulate as E
+    import rptcal.runtime.simulate  # noqa: F401
+    sim = sys.modules["rptcal.runtime.simulate"]
+
+    order = []
+    monkeypatch.setattr(E, "import_ahead", lambda names: order.append(("ahead", list(names))))
+    prepare, run_loop = sim.prepare_loop, sim.run_loop
+    monkeypatch.setattr(sim, "prepare_loop", lambda *a, **k: order.append("prepare") or
+                        prepare(*a, **k))
+    monkeypatch.setattr(sim, "run_loop", lambda *a, **k: order.append("loop") or run_loop(*a, **k))
+    scenario = tmp_path / "pump.toml"
+    scenario.write_text(scenario_text("pump", duration=1.5, release_at=1.2))
+    E.emulate(truth_bundle(tmp_path / "b", truth), scenario=scenario,
+              output=tmp_path / "r.parquet", plant=ROOT / "datasets" / "plant.toml",
+              progress=False)
+    assert order[0] == "prepare" and order[2] == "loop"
+    assert order[1][0] == "ahead" and "pyarrow.parquet" in order[1][1]
+    assert (tmp_path / "r.parquet").is_file()

@@ -18,7 +18,9 @@ import numpy as np
 from rptcal.commands.outputs import check_outputs
 from rptcal.console import info, warn
 from rptcal.errors import InputError
+from rptcal.io.arrays import writer_modules
 from rptcal.io.suffixes import HDF5_SUFFIXES, PARQUET_SUFFIXES
+from rptcal.lazy import import_ahead
 from rptcal.report.figure_file import write_figure
 
 __all__ = ["emulate", "delivered_torque", "RUN_SUFFIXES"]
@@ -131,7 +133,7 @@ def emulate(bundle: str | os.PathLike, *, scenario: str | os.PathLike,
     from rptcal.runtime.emulator import EmulatorParams
     from rptcal.runtime.plant_params import EmulatorRig
     from rptcal.runtime.scenario import load_scenario
-    from rptcal.runtime.simulate import simulate
+    from rptcal.runtime.simulate import finish_loop, prepare_loop, run_loop
 
     out_path = Path(output)
     if out_path.suffix.lower() not in RUN_SUFFIXES:
@@ -168,7 +170,12 @@ def emulate(bundle: str | os.PathLike, *, scenario: str | os.PathLike,
 
         # all of them now, the closed loop's in a helper process where there are two cores
         compile_entries(EMULATE_ENTRIES, jobs=min(2, usable_cores()))
-    run = simulate(sc, params, rig_plant, progress=progress)
+    setup = prepare_loop(sc, params, rig_plant)
+    # the run file's writer (pyarrow: some 0.1 s) and the figure's are imported while the
+    # closed loop runs (its kernels release the GIL), not before: the set-up holds it
+    import_ahead([*writer_modules(out_path),
+                  *(["rptcal.report.emulate_plot"] if plot_path is not None else [])])
+    run = finish_loop(setup, run_loop(setup, progress=progress))
     run.meta["bundle"] = str(bundle)
 
     figure_bytes = None

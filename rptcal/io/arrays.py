@@ -19,7 +19,31 @@ import numpy as np
 from rptcal.errors import InputError
 from rptcal.io.suffixes import HDF5_SUFFIXES, PARQUET_SUFFIXES
 
-__all__ = ["write_columns"]
+__all__ = ["write_columns", "writer_modules"]
+
+
+def writer_modules(path: str | os.PathLike) -> tuple[str, ...]:
+    """The modules :func:`write_columns` imports to write ``path`` (by its suffix).
+
+    For :func:`rptcal.lazy.import_ahead`: pyarrow for Parquet (numeric columns are written with
+    it alone), pandas and the table writer for CSV and HDF5, none for an unknown suffix (which
+    :func:`write_columns` refuses).
+
+    Parameters
+    ----------
+    path : str or path-like
+        The file to be written.
+
+    Returns
+    -------
+    tuple of str
+    """
+    suffix = Path(path).suffix.lower()
+    if suffix in PARQUET_SUFFIXES:
+        return ("pyarrow", "pyarrow.parquet", "rptcal.io.formats.parquet", "rptcal.io.atomic")
+    if suffix in (".csv", *HDF5_SUFFIXES):
+        return ("pandas", "rptcal.io.tables")
+    return ()
 
 
 def write_columns(columns: Mapping[str, np.ndarray], path: str | os.PathLike, *,

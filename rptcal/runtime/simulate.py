@@ -28,7 +28,7 @@ import time
 
 import numpy as np
 
-from rptcal.console import Progress
+from rptcal.console import Progress, is_quiet
 from rptcal.errors import ComputationError
 from rptcal.integrator import kernel, kernel_backend, kernel_buffer
 from rptcal.runtime.conduit import C_WATER_INERTIA, CON_BASE
@@ -431,7 +431,7 @@ def prepare_loop(scenario: Scenario, params: EmulatorParams, plant: EmulatorRig,
 
 
 def run_loop(setup: LoopSetup, *, progress: bool = False) -> float:
-    """Run all samples of a prepared closed loop (in chunks, for a progress display).
+    """Run all samples of a prepared closed loop (in chunks where progress is shown).
 
     Parameters
     ----------
@@ -450,9 +450,13 @@ def run_loop(setup: LoopSetup, *, progress: bool = False) -> float:
     closed_loop(s.P, s.S, s.ref1, s.ref2, s.extra, 0, 0, s.release_step, s.trip_step,
                 s.out)   # compile, untimed
     wall = 0.0
-    bar = Progress(f"emulate {s.scenario.mode}", n) if progress else None
-    for k0 in range(0, n, _CHUNK):
-        k1 = min(n, k0 + _CHUNK)
+    shown = progress and not is_quiet()
+    bar = Progress(f"emulate {s.scenario.mode}", n) if shown else None
+    # without a progress display, one call: each return into Python takes the GIL back, which
+    # waits for the switch interval (5 ms) when another thread holds it (rptcal.lazy.import_ahead)
+    chunk = _CHUNK if shown else max(1, n)
+    for k0 in range(0, n, chunk):
+        k1 = min(n, k0 + chunk)
         start = time.perf_counter()
         closed_loop(s.P, s.S, s.ref1, s.ref2, s.extra, k0, k1, s.release_step, s.trip_step,
                     s.out)
