@@ -163,7 +163,7 @@ def emulate(bundle: str | os.PathLike, *, scenario: str | os.PathLike,
 
     if kernel_cache_cold("closed_loop"):
         info("emulate: compiling the emulator kernels (first run after install or update, "
-             "20–45 s on two cores; later runs load them from the cache; `rptcal warmup` does this "
+             "30–50 s on two cores; later runs load them from the cache; `rptcal warmup` does this "
              "ahead) …")
         from rptcal.commands.warmup import EMULATE_ENTRIES, compile_entries
         from rptcal.cores import usable_cores

@@ -97,7 +97,7 @@ def sweep(sweep_file: str | os.PathLike, *, output: str | os.PathLike,
          f"point(s) × {max(sw.mc_n, 1)} draw(s)) on {where}")
     if kernel_cache_cold("closed_loop"):
         info("sweep: the emulator kernels are not compiled yet; each worker compiles them on "
-             "its first run (20–45 s on two cores, once after an install or update)")
+             "its first run (30–50 s on two cores, once after an install or update)")
     start = time.perf_counter()
     rows = run_sweep(sw, jobs=n_jobs, scheduler=scheduler, progress=progress)
     seconds = time.perf_counter() - start
