@@ -19,6 +19,18 @@ ROOT = Path(__file__).resolve().parents[1]
 DATASETS = ROOT / "datasets"
 
 
+@pytest.fixture(autouse=True)
+def _no_warnings_from_earlier_tests():
+    """Each test starts with no recorded warnings (``rptcal.console``). The CLI clears them at
+    the start of a command, the Python API does not, so a stage called directly by one test
+    left its warnings in a later test's ``--json`` summary, depending on which tests pytest-xdist
+    ran before it in the same process."""
+    from rptcal.console import clear_warnings
+
+    clear_warnings()
+    yield
+
+
 @pytest.fixture(scope="session")
 def datasets_dir() -> Path:
     """The committed synthetic datasets (``rptcal synth datasets --seed 0``)."""
