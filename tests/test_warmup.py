@@ -395,8 +395,9 @@ def test_kernels_release_the_gil_while_they_run(bundle_case, warmed, aot):
     kernels (``nogil=True``) and the ahead-of-time module's (built with ``release_gil``) alike.
     One call runs 30 s of samples (some 0.1 s). A kernel that held the GIL would leave the
     main thread none of the call's 1 ms bins (the module built without ``release_gil`` left
-    it 0–2 %); released, the main thread ticks in nearly all of them, unless the machine's
-    other load takes its core (≥ 30 % is a wide margin)."""
+    it about 3 %); released, the main thread ticks in most of them, unless the machine's
+    other load takes its core (measured 69–74 %; ≥ 15 % keeps 5× the held case's margin on
+    a machine whose other test process competes for the second core)."""
     if aot == "1" and warmed[2]["aot"]["status"] != "cached":
         pytest.skip(f"no ahead-of-time module here: {warmed[0]['aot'].get('error', '')}")
     from test_runtime_helpers import scenario_text
@@ -409,7 +410,7 @@ def test_kernels_release_the_gil_while_they_run(bundle_case, warmed, aot):
     assert res.returncode == 0, res.stderr
     out = json.loads(res.stdout)
     assert out["numba"] is (aot == "0")           # the module ran, not numba's JIT
-    assert out["bins"] >= 10 and out["covered"] >= 0.3, out
+    assert out["bins"] >= 10 and out["covered"] >= 0.15, out
 
 
 @pytest.mark.filterwarnings("ignore::numba.NumbaPendingDeprecationWarning")
